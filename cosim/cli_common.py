@@ -1,0 +1,40 @@
+"""Pieces every command shares: parsing ``--set NAME=VALUE`` and checking output paths."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from cosim.errors import BadInput
+
+
+def parse_assignments(assignments) -> dict[str, float]:
+    """``["k=0.6", "kp=5"]`` -> ``{"k": 0.6, "kp": 5.0}``; BadInput for anything else."""
+    values: dict[str, float] = {}
+    for text in assignments:
+        name, equals, value = text.partition("=")
+        name, value = name.strip(), value.strip()
+        if not equals or not name:
+            raise BadInput(f"--set expects NAME=VALUE, not {text!r}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise BadInput(f"--set {name}: {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise BadInput(f"--set {name}: the value must be finite, not {value!r}")
+        values[name] = number
+    return values
+
+
+def output_path(path: str | None, suffixes: tuple[str, ...] = ()) -> Path | None:
+    """Check before any work that ``path`` can be written: its folder exists, its suffix fits."""
+    if path is None:
+        return None
+    path = Path(path)
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise BadInput(f"{path}: expected a file ending in {' or '.join(suffixes)}")
+    if not path.parent.is_dir():
+        raise BadInput(f"{path}: the folder {path.parent} does not exist")
+    if path.is_dir():
+        raise BadInput(f"{path}: is a folder, not a file")
+    return path

@@ -1,0 +1,127 @@
+"""Time-delay filters (input shapers): Eq. 16, G(s) = sum_i A_i exp(-s T_i), and their TOML files.
+
+A shaper turns a step of the reference from ``initial`` to ``final`` into a staircase: at time
+``times[i]`` the reference rises by ``amplitudes[i] * (final - initial)``. For a rest-to-rest
+manoeuvre the amplitudes sum to one, so the staircase ends at ``final``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from cosim.errors import BadInput
+from cosim.files import write_atomically
+
+
+@dataclass(frozen=True)
+class Shaper:
+    """Amplitudes ``A_i`` at times ``T_i`` of Eq. 16, ascending times, same length."""
+
+    amplitudes: tuple[float, ...]
+    times: tuple[float, ...]
+    method: str = "custom"
+    extra: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self):
+        amplitudes = tuple(float(a) for a in self.amplitudes)
+        times = tuple(float(t) for t in self.times)
+        object.__setattr__(self, "amplitudes", amplitudes)
+        object.__setattr__(self, "times", times)
+        problem = _problem(amplitudes, times)
+        if problem:
+            raise BadInput(f"invalid shaper: {problem}")
+
+    @classmethod
+    def step(cls) -> Shaper:
+        """The unshaped step: one impulse of unit amplitude at t = 0."""
+        return cls((1.0,), (0.0,), method="step")
+
+    @property
+    def final_time(self) -> float:
+        """The time of the last impulse, the manoeuvre's final time T."""
+        return self.times[-1]
+
+    @property
+    def gain(self) -> float:
+        """G(0) = sum A_i: the fraction of the commanded move the filtered reference reaches."""
+        return math.fsum(self.amplitudes)
+
+    def reference(self, t, initial: float = 0.0, final: float = 1.0):
+        """The shaped reference at time(s) ``t``; right-continuous (an impulse at t counts at t)."""
+        t = np.asarray(t, dtype=float)
+        steps = np.searchsorted(np.asarray(self.times), t, side="right")
+        cumulative = np.concatenate([[0.0], np.cumsum(self.amplitudes)])
+        return initial + (final - initial) * cumulative[steps]
+
+    def __str__(self) -> str:
+        rows = "\n".join(f"  A={a:9.5f}  t={t:9.4f} s" for a, t in zip(self.amplitudes, self.times))
+        return f"Shaper {self.method!r}, {len(self.times)} impulses, sum A = {self.gain:.6f}\n{rows}"
+
+
+def _problem(amplitudes: tuple[float, ...], times: tuple[float, ...]) -> str | None:
+    if len(amplitudes) != len(times):
+        return f"'amplitudes' has {len(amplitudes)} values but 'times' has {len(times)}"
+    if not amplitudes:
+        return "it has no impulses"
+    if not all(math.isfinite(v) for v in amplitudes + times):
+        return "amplitudes and times must be finite numbers"
+    if times[0] < 0:
+        return f"times must not be negative (first is {times[0]})"
+    for i in range(1, len(times)):
+        if times[i] <= times[i - 1]:
+            return f"times must be strictly ascending (times[{i}] = {times[i]} follows {times[i - 1]})"
+    return None
+
+
+def read_shaper(path: str | os.PathLike) -> Shaper:
+    """Read a shaper file (CONTRACT: a ``[shaper]`` table with ``method``, ``amplitudes``,
+    ``times``); tables other than ``[shaper]`` are kept in ``extra`` and otherwise ignored."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise BadInput(f"{path}: shaper file not found") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise BadInput(f"{path}: cannot read shaper file ({error})") from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise BadInput(f"{path}: not valid TOML: {error}") from None
+    table = document.get("shaper")
+    if not isinstance(table, dict):
+        raise BadInput(f"{path}: no [shaper] table")
+    for key in ("amplitudes", "times"):
+        values = table.get(key)
+        if not isinstance(values, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
+        ):
+            raise BadInput(f"{path}: [shaper] {key} must be a list of numbers")
+    method = table.get("method", "custom")
+    if not isinstance(method, str):
+        raise BadInput(f"{path}: [shaper] method must be a string")
+    problem = _problem(tuple(map(float, table["amplitudes"])), tuple(map(float, table["times"])))
+    if problem:
+        raise BadInput(f"{path}: {problem}")
+    extra = {k: v for k, v in document.items() if k != "shaper"}
+    return Shaper(tuple(table["amplitudes"]), tuple(table["times"]), method, extra)
+
+
+def write_shaper(shaper: Shaper, path: str | os.PathLike, **tables: dict) -> None:
+    """Write ``shaper`` as TOML, with any further ``tables`` after ``[shaper]``; whole or not at
+    all (a temporary file renamed into place)."""
+    document = {
+        "shaper": {
+            "method": shaper.method,
+            "amplitudes": list(shaper.amplitudes),
+            "times": list(shaper.times),
+        }
+    }
+    document.update(tables)
+    write_atomically(path, tomli_w.dumps(document))
