@@ -1,0 +1,856 @@
+"""The plant: an FMU behind plain methods. This is the one module of cosim that touches fmpy's FMI
+objects; everything above it speaks of parameters, references, states and outputs.
+
+A ``Plant`` opens an FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange), extracts it once into a
+private temporary folder, and runs it with a shaped reference (Eq. 16): the input holds the
+staircase of the shaper between its switching times, which are the only communication points.
+One FMU instance is reused from run to run through the FMI reset, and replaced by a fresh one
+where an FMU's reset fails. Model Exchange FMUs are integrated with fmpy's CVode.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import shutil
+import stat
+import tempfile
+import warnings
+import weakref
+import zipfile
+from ctypes import byref, c_double
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+from cosim.errors import BadInput, SimulationFailed
+from cosim.shaper import Shaper
+
+DEFAULT_TOLERANCE = 1e-8
+# CVode's BDF method keeps the local error per step within its tolerance; over a manoeuvre the
+# global error grows to about 100 times that (measured on the oscillator against the closed
+# form), so the Model Exchange path asks CVode for 1/100 of the tolerance to match Co-Simulation.
+CVODE_TOLERANCE_FACTOR = 0.01
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One model variable as the FMU declares it."""
+
+    name: str
+    value_reference: int
+    type: str
+    causality: str
+    variability: str
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    unit: str | None = None
+    description: str | None = None
+    derivative_of: str | None = None  # for a derivative variable: the state it differentiates
+
+    def __str__(self) -> str:
+        parts = [f"{self.name}"]
+        if self.start is not None:
+            parts.append(f"= {self.start:g}")
+        if self.unit:
+            parts.append(f"[{self.unit}]")
+        if self.min is not None or self.max is not None:
+            parts.append(f"in [{_fmt(self.min)}, {_fmt(self.max)}]")
+        if self.description:
+            parts.append(f"  {self.description}")
+        return " ".join(parts)
+
+
+def _fmt(value: float | None) -> str:
+    return "-inf" if value is None else f"{value:g}"
+
+
+@dataclass
+class RunResult:
+    """What one run of the plant ends in, read at ``time`` after the input has been set to its
+    final value (CONTRACT: "The final time")."""
+
+    time: float
+    reference: float
+    states: dict[str, float]
+    outputs: dict[str, float]
+    trajectory: np.ndarray | None = field(default=None, repr=False)
+
+    def __getitem__(self, name: str) -> float:
+        if name in self.outputs:
+            return self.outputs[name]
+        if name in self.states:
+            return self.states[name]
+        raise KeyError(name)
+
+
+class Plant:
+    """An FMU as a plant.
+
+    >>> with Plant("fmus/ThreeMassOscillator.fmu") as plant:
+    ...     plant.set_parameters({"k": 0.6})
+    ...     result = plant.run(Shaper.step(), stop_time=12.0)
+    ...     result.outputs["F"]
+    """
+
+    def __init__(self, path, interface: str | None = None, tolerance: float | None = None):
+        self.path = Path(path)
+        self._directory = _extract(self.path)
+        # the folder goes when the plant is garbage collected or the interpreter exits
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._directory, True)
+        try:
+            self._read_description()
+            self.interface = self._choose_interface(interface)
+            self._ensure_binary()
+        except BaseException:
+            self._cleanup()
+            raise
+        experiment_tolerance = self.default_experiment.get("tolerance")
+        self.tolerance = tolerance or experiment_tolerance or DEFAULT_TOLERANCE
+        self._parameters: dict[str, float] = {}
+        self._instance: _Instance | None = None
+        self._warned_reset = False
+        self._log: list[str] = []  # the FMU's log lines since the current run started
+
+    # -- what the FMU is ---------------------------------------------------------------------
+
+    def _read_description(self) -> None:
+        from fmpy import read_model_description
+
+        try:
+            md = read_model_description(str(self._directory), validate=False)
+        except Exception as error:  # fmpy raises bare Exceptions for malformed descriptions
+            raise BadInput(f"{self.path}: cannot read modelDescription.xml ({error})") from None
+        self._md = md
+        if md.fmiVersion not in ("2.0",) and not md.fmiVersion.startswith("3."):
+            raise BadInput(f"{self.path}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
+        self.fmi_version = md.fmiVersion
+        self.model_name = md.modelName
+        variables = {}
+        for v in md.modelVariables:
+            variables[v.name] = Variable(
+                name=v.name,
+                value_reference=v.valueReference,
+                type=v.type,
+                causality=v.causality,
+                variability=v.variability,
+                start=_number(v.start),
+                min=_number(v.min),
+                max=_number(v.max),
+                unit=v.declaredType.unit if v.unit is None and v.declaredType else v.unit,
+                description=v.description,
+                derivative_of=v.derivative.name if v.derivative is not None else None,
+            )
+        self.variables: dict[str, Variable] = variables
+        self.states = [d.variable.derivative.name for d in md.derivatives]
+        self._derivative_names = [d.variable.name for d in md.derivatives]
+        self.parameters = [v for v in variables.values() if v.causality == "parameter"]
+        self.calculated_parameters = [
+            v for v in variables.values() if v.causality == "calculatedParameter"
+        ]
+        self.inputs = [v for v in variables.values() if v.causality == "input"]
+        self.outputs = [v for v in variables.values() if v.causality == "output"]
+        de = md.defaultExperiment
+        self.default_experiment = {}
+        if de is not None:
+            for key, attribute in (
+                ("start_time", "startTime"),
+                ("stop_time", "stopTime"),
+                ("tolerance", "tolerance"),
+                ("step_size", "stepSize"),
+            ):
+                value = _number(getattr(de, attribute, None))
+                if value is not None:
+                    self.default_experiment[key] = value
+        self.kinds = [
+            kind
+            for kind, present in (
+                ("CoSimulation", md.coSimulation),
+                ("ModelExchange", md.modelExchange),
+            )
+            if present is not None
+        ]
+
+    def _choose_interface(self, interface: str | None) -> str:
+        if not self.kinds:
+            raise BadInput(f"{self.path}: the FMU offers neither Co-Simulation nor Model Exchange")
+        if interface is None:
+            return self.kinds[0]
+        if interface not in ("CoSimulation", "ModelExchange"):
+            raise BadInput(f"unknown FMI interface {interface!r} (CoSimulation or ModelExchange)")
+        if interface not in self.kinds:
+            raise BadInput(f"{self.path}: the FMU has no {interface} interface")
+        return interface
+
+    def _library_paths(self) -> dict[str, Path]:
+        import fmpy
+
+        platform = fmpy.platform if self.fmi_version == "2.0" else fmpy.platform_tuple
+        paths = {}
+        for kind, element in (
+            ("CoSimulation", self._md.coSimulation),
+            ("ModelExchange", self._md.modelExchange),
+        ):
+            if element is not None:
+                name = element.modelIdentifier + fmpy.sharedLibraryExtension
+                paths[kind] = self._directory / "binaries" / platform / name
+        return paths
+
+    def _ensure_binary(self) -> None:
+        import fmpy
+
+        missing = [p for p in self._library_paths().values() if not p.is_file()]
+        if not missing:
+            return
+        platform = fmpy.platform if self.fmi_version == "2.0" else fmpy.platform_tuple
+        if not (self._directory / "sources").is_dir():
+            raise BadInput(
+                f"{self.path}: the FMU has no binary for this platform ({platform}) and ships no "
+                "sources to build one from"
+            )
+        from cosim.fmubuild import build_binary
+
+        try:
+            build_binary(self._directory)
+        except BadInput as error:
+            raise BadInput(
+                f"{self.path}: the FMU has no binary for {platform}; building it from its sources "
+                f"failed: {error}"
+            ) from None
+        if any(not p.is_file() for p in self._library_paths().values()):
+            raise BadInput(f"{self.path}: building the {platform} binary from sources made no library")
+
+    # -- looking things up -------------------------------------------------------------------
+
+    def variable(self, name: str, causality: str | tuple[str, ...] | None = None) -> Variable:
+        """The variable ``name``; BadInput with the closest names where there is none, or where
+        it is not of the given causality."""
+        if name not in self.variables:
+            close = difflib.get_close_matches(name, list(self.variables), n=3, cutoff=0.5)
+            hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+            raise BadInput(f"{self.path.name} has no variable {name!r}{hint}")
+        variable = self.variables[name]
+        if causality is not None:
+            wanted = (causality,) if isinstance(causality, str) else causality
+            if variable.causality not in wanted:
+                raise BadInput(
+                    f"{name!r} in {self.path.name} is a {variable.causality} variable, not "
+                    f"{' or '.join(wanted)}"
+                )
+        return variable
+
+    @property
+    def input(self) -> Variable:
+        """The plant's one real input, the reference the shaper drives."""
+        reals = [v for v in self.inputs if v.type in ("Real", "Float64")]
+        if len(reals) != 1:
+            names = ", ".join(v.name for v in reals) or "none"
+            raise BadInput(
+                f"{self.path.name} has {len(reals)} real inputs ({names}); cosim drives exactly one"
+            )
+        return reals[0]
+
+    # -- parameters --------------------------------------------------------------------------
+
+    def set_parameters(self, values: dict[str, float]) -> None:
+        """Set parameters (or start values of states) for every following run."""
+        checked = {}
+        for name, value in values.items():
+            variable = self.variable(name)
+            if variable.causality == "calculatedParameter":
+                raise BadInput(f"{name!r} is a calculated parameter of {self.path.name}; set the "
+                               "parameters it is computed from instead")
+            settable = variable.causality in ("parameter", "input") or (
+                variable.name in self.states and variable.start is not None
+            )
+            if not settable:
+                raise BadInput(
+                    f"{name!r} in {self.path.name} is a {variable.causality} variable and cannot be set"
+                )
+            if variable.type not in ("Real", "Float64"):
+                raise BadInput(f"{name!r} is of type {variable.type}; cosim sets only real values")
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                raise BadInput(f"value of {name!r} must be a number, not {value!r}") from None
+            if not math.isfinite(number):
+                raise BadInput(f"value of {name!r} must be finite, not {value!r}")
+            if variable.min is not None and number < variable.min or (
+                variable.max is not None and number > variable.max
+            ):
+                raise BadInput(
+                    f"{name} = {number:g} is outside its declared range "
+                    f"[{_fmt(variable.min)}, {_fmt(variable.max)}]"
+                )
+            checked[name] = number
+        self._parameters.update(checked)
+
+    @property
+    def parameter_values(self) -> dict[str, float]:
+        """The values set so far with ``set_parameters``."""
+        return dict(self._parameters)
+
+    # -- running -----------------------------------------------------------------------------
+
+    def run(
+        self,
+        shaper: Shaper | None = None,
+        stop_time: float | None = None,
+        initial: float = 0.0,
+        final: float = 1.0,
+        trajectory: np.ndarray | int | None = None,
+    ) -> RunResult:
+        """Drive the input with ``shaper``'s staircase from ``initial`` to ``final`` and return the
+        state and outputs at ``stop_time`` (default: the shaper's final time, or the FMU's default
+        stop time for a step at 0), read after the input has been set to its value there.
+
+        ``trajectory``: output times (an array) or their number (an int, evenly spaced) at which to
+        record the reference, outputs and states; these become extra communication points.
+        """
+        shaper = shaper or Shaper.step()
+        if stop_time is None:
+            stop_time = shaper.final_time
+            if stop_time <= 0:
+                stop_time = self.default_experiment.get("stop_time", 1.0)
+        stop_time = float(stop_time)
+        if not (stop_time > 0 and math.isfinite(stop_time)):
+            raise BadInput(f"the stop time must be a positive number, not {stop_time}")
+        points = [t for t in shaper.times if 0 < t < stop_time] + [stop_time]
+        record = None
+        if trajectory is not None:
+            if isinstance(trajectory, (int, np.integer)):
+                record = np.linspace(0.0, stop_time, int(trajectory))
+            else:
+                record = np.asarray(trajectory, dtype=float)
+                record = record[(record >= 0) & (record <= stop_time)]
+            points = sorted(set(points) | {t for t in record if t > 0})
+        instance = self._ready_instance()
+        self._log.clear()
+        input_vr = self.input.value_reference
+        state_vrs = [self.variables[n].value_reference for n in self.states]
+        output_vrs = [v.value_reference for v in self.outputs]
+        rows = []
+
+        def sample(t: float, r: float) -> None:
+            rows.append((t, r, *instance.get_real(output_vrs), *instance.get_real(state_vrs)))
+
+        try:
+            instance.start(self.tolerance, stop_time, self._start_values(initial))
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            self._drop_instance()
+            raise BadInput(message) from None
+        try:
+            t = 0.0
+            r = float(shaper.reference(0.0, initial, final))
+            instance.set_real([input_vr], [r])
+            wanted = set(record) if record is not None else set()
+            if 0.0 in wanted:
+                sample(0.0, r)
+            for point in points:
+                instance.advance(t, point - t)
+                t = point
+                r = float(shaper.reference(t, initial, final))
+                instance.set_real([input_vr], [r])
+                if t in wanted:
+                    sample(t, r)
+            states = dict(zip(self.states, instance.get_real(state_vrs)))
+            outputs = dict(zip((v.name for v in self.outputs), instance.get_real(output_vrs)))
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(message) from None
+        bad = [n for n, v in {**states, **outputs}.items() if not math.isfinite(v)]
+        if bad:
+            raise SimulationFailed(
+                f"{self.path.name} returned non-finite values for {', '.join(bad)} at t = {t:g} "
+                f"with {self._describe_parameters()}"
+            )
+        result = RunResult(t, r, states, outputs)
+        if record is not None:
+            names = ["time", self.input.name, *(v.name for v in self.outputs), *self.states]
+            result.trajectory = np.array(rows, dtype=[(n, float) for n in names])
+        return result
+
+    def _start_values(self, initial: float) -> dict[int, float]:
+        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+        values[self.input.value_reference] = float(initial)
+        return values
+
+    def _ready_instance(self) -> _Instance:
+        if self._instance is not None:
+            if self._instance.reset():
+                return self._instance
+            if not self._warned_reset:
+                warnings.warn(
+                    f"{self.path.name}: fmi2Reset failed; using a fresh instance for every run",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                self._warned_reset = True
+            self._instance.discard()
+        self._instance = self._new_instance(self.interface)
+        return self._instance
+
+    def _new_instance(self, interface: str) -> _Instance:
+        cls = _Fmi2Instance if self.fmi_version == "2.0" else _Fmi3Instance
+        try:
+            return cls(self._md, self._directory, interface, self._log)
+        except _FmuFailed as failure:
+            raise BadInput(f"{self.path}: cannot instantiate the FMU: {failure}") from None
+
+    def _describe_parameters(self) -> str:
+        if not self._parameters:
+            return "the default parameters"
+        return ", ".join(f"{k} = {v:g}" for k, v in self._parameters.items())
+
+    def _drop_instance(self) -> None:
+        if self._instance is not None:
+            self._instance.discard()
+            self._instance = None
+
+    def _failure_message(self, failure: _FmuFailed, what: str = "failed") -> str:
+        errors = [line for line in self._log if line.startswith(("[Error]", "[Fatal]"))]
+        said = errors or self._log
+        said = f"; the FMU said: {said[0]}" if said else ""
+        return f"{self.path.name} {what} ({failure}) with {self._describe_parameters()}{said}"
+
+    # -- Model Exchange view for linearization -----------------------------------------------
+
+    def model_functions(self, energy_output: str | None = "E") -> ModelFunctions:
+        """The model's right-hand side and outputs as functions of states and inputs, through its
+        Model Exchange interface, with the parameters set so far (cosim.linearize's protocol)."""
+        if "ModelExchange" not in self.kinds:
+            raise BadInput(
+                f"{self.path.name} has no Model Exchange interface; linearization needs it to set "
+                "states and read derivatives (export the FMU with Model Exchange)"
+            )
+        if energy_output is not None and energy_output not in {v.name for v in self.outputs}:
+            energy_output = None
+        instance = self._new_instance("ModelExchange")
+        self._log.clear()
+        try:
+            instance.start(self.tolerance, None, self._start_values(0.0), continuous=True)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            instance.discard()
+            raise BadInput(message) from None
+        return ModelFunctions(self, instance, energy_output)
+
+    # -- lifetime ----------------------------------------------------------------------------
+
+    def close(self) -> None:
+        self._drop_instance()
+        self._cleanup()
+
+    def __enter__(self) -> Plant:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (f"Plant({str(self.path)!r}, FMI {self.fmi_version}, {self.interface}, "
+                f"{len(self.states)} states)")
+
+
+class ModelFunctions:
+    """States -> derivatives and outputs of a Model Exchange instance (cosim.linearize.ModelFunctions)."""
+
+    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None):
+        self._plant = plant
+        self._instance = instance
+        self._finalizer = weakref.finalize(self, instance.discard)
+        v = plant.variables
+        self.states = list(plant.states)
+        self.inputs = [plant.input.name]
+        self.outputs = [o.name for o in plant.outputs]
+        self.energy_output = energy_output
+        self._input_vrs = [v[n].value_reference for n in self.inputs]
+        self._output_vrs = [v[n].value_reference for n in self.outputs]
+        self._derivative_vrs = [v[n].value_reference for n in plant._derivative_names]
+        self._state_vrs = [v[n].value_reference for n in self.states]
+        self.start_states = np.array([v[n].start or 0.0 for n in self.states])
+        self.nominals = instance.nominals(len(self.states))
+        self.positions, self.rates = self._second_order_structure()
+
+    def _second_order_structure(self) -> tuple[list[str], list[str]]:
+        """Pairs (position, rate) with der(position) = rate: the derivative variable is an alias
+        of the rate state, or numerically equal to it at a random point."""
+        vr_to_state = {vr: name for vr, name in zip(self._state_vrs, self.states)}
+        rng = np.random.default_rng(0)
+        x = rng.uniform(-1.0, 1.0, len(self.states)) * np.maximum(self.nominals, 1e-3)
+        dx = self.derivatives(x, np.zeros(len(self.inputs)))
+        positions, rates = [], []
+        for i, (state, dvr) in enumerate(zip(self.states, self._derivative_vrs)):
+            rate = vr_to_state.get(dvr)
+            if rate is None:
+                matches = [j for j in range(len(x)) if j != i and dx[i] == x[j]]
+                rate = self.states[matches[0]] if len(matches) == 1 else None
+            if rate is not None and rate != state:
+                positions.append(state)
+                rates.append(rate)
+        return positions, rates
+
+    def derivatives(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._set(x, u)
+        return self._instance.derivatives(len(self.states))
+
+    def output_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._set(x, u)
+        return np.array(self._instance.get_real(self._output_vrs))
+
+    def directional_jacobians(self, x: np.ndarray, u: np.ndarray):
+        """Exact (A, B, C, D) from the FMU's directional derivatives, or None without them."""
+        if not self._instance.provides_directional_derivative:
+            return None
+        self._set(x, u)
+        unknowns = self._derivative_vrs + self._output_vrs
+        columns = []
+        for known in self._state_vrs + self._input_vrs:
+            columns.append(self._instance.directional_derivative(unknowns, [known], [1.0]))
+        jacobian = np.array(columns).T
+        n = len(self.states)
+        return jacobian[:n, :n], jacobian[:n, n:], jacobian[n:, :n], jacobian[n:, n:]
+
+    def _set(self, x, u) -> None:
+        x = np.asarray(x, dtype=float)
+        self._instance.set_real(self._input_vrs, [float(a) for a in np.atleast_1d(u)])
+        self._instance.set_continuous_states(x)
+
+    def close(self) -> None:
+        self._finalizer()
+
+
+# -- the FMI layer proper ---------------------------------------------------------------------
+
+
+class _FmuFailed(Exception):
+    """An FMI call returned an error status, or the integrator failed."""
+
+
+class _NoInput:
+    """fmpy's CVode wrapper asks an input object to apply itself; cosim sets inputs itself."""
+
+    def apply(self, time, continuous=True, discrete=True, after_event=False):
+        return None
+
+
+class _Instance:
+    """One FMU instance, either interface, with the handful of operations cosim needs."""
+
+    provides_directional_derivative = False
+
+    def __init__(self, md, directory: Path, interface: str, log: list[str]):
+        self.md = md
+        self.interface = interface
+        self.log = log
+        self.solver = None
+        self.nx = md.numberOfContinuousStates if hasattr(md, "numberOfContinuousStates") else 0
+        self.nz = md.numberOfEventIndicators or 0
+        try:
+            self._create(directory)
+        except _FmuFailed:
+            raise
+        except Exception as error:
+            raise _FmuFailed(str(error)) from None
+
+    def _call(self, function, *args):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return function(*args)
+        except FMICallException as error:
+            raise _FmuFailed(str(error)) from None
+        except RuntimeError as error:  # CVode
+            raise _FmuFailed(str(error)) from None
+
+    def advance(self, t: float, h: float) -> None:
+        if self.interface == "CoSimulation":
+            self._do_step(t, h)
+        else:
+            self._integrate(t, t + h)
+
+    def _integrate(self, t0: float, t1: float) -> None:
+        # the input may have jumped at t0: restart the multistep integrator there
+        self._call(self.solver.reset, t0)
+        t = t0
+        while t < t1:
+            state_event, _, t = self._call(self.solver.step, t, t1)
+            self._call(self.fmu.setTime, t)
+            step_event = self._completed_step()
+            if state_event or step_event:
+                self._handle_event()
+                self._call(self.solver.reset, t)
+
+    def _make_solver(self) -> None:
+        from fmpy.sundials import CVodeSolver
+
+        fmu = self.fmu
+        self.solver = CVodeSolver(
+            nx=self.nx,
+            nz=self.nz,
+            get_x=fmu.getContinuousStates,
+            set_x=fmu.setContinuousStates,
+            get_dx=self._get_dx_function(),
+            get_z=fmu.getEventIndicators,
+            get_nominals=fmu.getNominalsOfContinuousStates,
+            set_time=fmu.setTime,
+            input=_NoInput(),
+            startTime=0.0,
+            relativeTolerance=self.tolerance * CVODE_TOLERANCE_FACTOR,
+            maxNumSteps=1_000_000,
+        )
+
+    def nominals(self, n: int) -> np.ndarray:
+        values = (c_double * n)()
+        self._call(self.fmu.getNominalsOfContinuousStates, values, n)
+        return np.array(values[:])
+
+    def derivatives(self, n: int) -> np.ndarray:
+        values = (c_double * n)()
+        self._call(self._get_dx_function(), values, n)
+        return np.array(values[:])
+
+    def set_continuous_states(self, x: np.ndarray) -> None:
+        values = (c_double * len(x))(*x)
+        self._call(self.fmu.setContinuousStates, values, len(x))
+
+    def discard(self) -> None:
+        fmu, self.fmu = getattr(self, "fmu", None), None
+        self.solver = None
+        if fmu is None:
+            return
+        try:
+            fmu.terminate()
+        except Exception:  # an instance in error may refuse to terminate; free it regardless
+            pass
+        try:
+            fmu.freeInstance()
+        except Exception:
+            pass
+
+    def _logger_message(self, status: int, category: bytes, message: bytes) -> None:
+        labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+        label = labels[status] if 0 <= status < len(labels) else str(status)
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self.log.append(f"[{label}] {text}")
+
+
+class _Fmi2Instance(_Instance):
+    def _create(self, directory: Path) -> None:
+        from fmpy.fmi2 import (
+            FMU2Model,
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.fmi1 import calloc, free
+        from fmpy.logging import addLoggerProxy
+
+        element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
+        self.provides_directional_derivative = bool(element.providesDirectionalDerivative)
+        cls = FMU2Slave if self.interface == "CoSimulation" else FMU2Model
+        self.fmu = cls(
+            guid=self.md.guid,
+            unzipDirectory=str(directory),
+            modelIdentifier=element.modelIdentifier,
+            instanceName="cosim",
+        )
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(
+            lambda env, name, status, category, message: self._logger_message(status, category, message)
+        )
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(callbacks))
+        self._callbacks = callbacks
+        self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
+        self.nx = self.md.numberOfContinuousStates
+
+    def start(self, tolerance, stop_time, values: dict[int, float], continuous: bool = False):
+        self.tolerance = tolerance
+        fmu = self.fmu
+        self._call(fmu.setupExperiment, tolerance, 0.0, stop_time)
+        self.set_real(list(values), list(values.values()))
+        self._call(fmu.enterInitializationMode)
+        self._call(fmu.exitInitializationMode)
+        if self.interface == "ModelExchange":
+            self._handle_event(entered=True)
+            if not continuous:
+                self._make_solver()
+
+    def _handle_event(self, entered: bool = False) -> None:
+        fmu = self.fmu
+        if not entered:
+            self._call(fmu.enterEventMode)
+        while True:
+            needed, terminate, *_ = self._call(fmu.newDiscreteStates)
+            if terminate:
+                raise _FmuFailed("the FMU asked to terminate the simulation")
+            if not needed:
+                break
+        self._call(fmu.enterContinuousTimeMode)
+
+    def _completed_step(self) -> bool:
+        step_event, terminate = self._call(self.fmu.completedIntegratorStep)
+        if terminate:
+            raise _FmuFailed("the FMU asked to terminate the simulation")
+        return bool(step_event)
+
+    def _get_dx_function(self):
+        return self.fmu.getDerivatives
+
+    def _do_step(self, t: float, h: float) -> None:
+        self._call(self.fmu.doStep, t, h)
+
+    def set_real(self, vrs, values) -> None:
+        if vrs:
+            self._call(self.fmu.setReal, vrs, values)
+
+    def get_real(self, vrs) -> list[float]:
+        return self._call(self.fmu.getReal, vrs) if vrs else []
+
+    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
+        return self._call(self.fmu.getDirectionalDerivative, unknowns, knowns, seed)
+
+    def reset(self) -> bool:
+        try:
+            self.fmu.reset()
+        except Exception:
+            return False
+        self.solver = None
+        return True
+
+
+class _Fmi3Instance(_Instance):
+    def _create(self, directory: Path) -> None:
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+        element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
+        self.provides_directional_derivative = bool(element.providesDirectionalDerivatives)
+        cls = FMU3Slave if self.interface == "CoSimulation" else FMU3Model
+        self.fmu = cls(
+            guid=self.md.guid,
+            unzipDirectory=str(directory),
+            modelIdentifier=element.modelIdentifier,
+            instanceName="cosim",
+        )
+        self.fmu.instantiate(
+            logMessage=lambda env, status, category, message: self._logger_message(
+                status, category, message
+            )
+        )
+        self.nx = self.fmu.getNumberOfContinuousStates() if self.interface == "ModelExchange" else 0
+
+    def start(self, tolerance, stop_time, values: dict[int, float], continuous: bool = False):
+        self.tolerance = tolerance
+        fmu = self.fmu
+        self.set_real(list(values), list(values.values()))
+        self._call(fmu.enterInitializationMode, tolerance, 0.0, stop_time)
+        self._call(fmu.exitInitializationMode)
+        if self.interface == "ModelExchange":
+            self._handle_event(entered=True)
+            if not continuous:
+                self._make_solver()
+
+    def _handle_event(self, entered: bool = False) -> None:
+        fmu = self.fmu
+        if not entered:
+            self._call(fmu.enterEventMode)
+        while True:
+            needed, terminate, *_ = self._call(fmu.updateDiscreteStates)
+            if terminate:
+                raise _FmuFailed("the FMU asked to terminate the simulation")
+            if not needed:
+                break
+        self._call(fmu.enterContinuousTimeMode)
+
+    def _completed_step(self) -> bool:
+        enter_event, terminate = self._call(self.fmu.completedIntegratorStep)
+        if terminate:
+            raise _FmuFailed("the FMU asked to terminate the simulation")
+        return bool(enter_event)
+
+    def _get_dx_function(self):
+        return self.fmu.getContinuousStateDerivatives
+
+    def _do_step(self, t: float, h: float) -> None:
+        _, terminate, _, _ = self._call(self.fmu.doStep, t, h)
+        if terminate:
+            raise _FmuFailed("the FMU asked to terminate the simulation")
+
+    def set_real(self, vrs, values) -> None:
+        if vrs:
+            self._call(self.fmu.setFloat64, vrs, values)
+
+    def get_real(self, vrs) -> list[float]:
+        return self._call(self.fmu.getFloat64, vrs) if vrs else []
+
+    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
+        return self._call(self.fmu.getDirectionalDerivative, unknowns, knowns, seed)
+
+    def reset(self) -> bool:
+        try:
+            self.fmu.reset()
+        except Exception:
+            return False
+        self.solver = None
+        return True
+
+
+# -- extraction -------------------------------------------------------------------------------
+
+
+def _number(value) -> float | None:
+    if value is None:
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def _extract(path: Path) -> Path:
+    """Extract an FMU into a new private temporary folder, refusing any entry that is absolute,
+    climbs out with '..', or is a link: an FMU is an untrusted archive."""
+    if not path.exists():
+        raise BadInput(f"{path}: no such file")
+    if not path.is_file():
+        raise BadInput(f"{path}: not a file")
+    if not zipfile.is_zipfile(path):
+        raise BadInput(f"{path}: not an FMU (not a ZIP archive)")
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as error:
+        raise BadInput(f"{path}: cannot open the archive ({error})") from None
+    with archive:
+        entries = archive.infolist()
+        for entry in entries:
+            name = entry.filename
+            pure = PurePosixPath(name)
+            if (
+                name.startswith(("/", "\\"))
+                or "\\" in name
+                or ":" in pure.parts[0]
+                or ".." in pure.parts
+            ):
+                raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} would land "
+                               "outside the extraction folder")
+            if stat.S_ISLNK(entry.external_attr >> 16):
+                raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} is a link")
+        if "modelDescription.xml" not in archive.namelist():
+            raise BadInput(f"{path}: not an FMU (no modelDescription.xml in the archive)")
+        directory = Path(tempfile.mkdtemp(prefix="cosim-fmu-"))
+        try:
+            archive.extractall(directory)
+        except BaseException as error:
+            shutil.rmtree(directory, ignore_errors=True)
+            if isinstance(error, Exception):
+                raise BadInput(f"{path}: cannot extract the FMU ({error})") from None
+            raise
+    return directory
