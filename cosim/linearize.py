@@ -176,8 +176,10 @@ def equilibrium(model: ModelFunctions, u: np.ndarray | None = None) -> Equilibri
 
     Uses scipy.optimize.root (MINPACK's hybrid Powell method, then Levenberg-Marquardt if that
     fails) on the states scaled by their nominals. Converged when max|f| is at most
-    EQUILIBRIUM_TOLERANCE * max(1, max|f(start)|). On a continuum of equilibria (a rigid-body mode,
-    singular Jacobian) it returns one of them, and says so in `message`.
+    EQUILIBRIUM_TOLERANCE * max(1, max|f(start)|). A nonlinear model can have several equilibria
+    (the crane's angles modulo 2 pi, its inverted pendulums); the start states choose among them,
+    and `message` says when the one found is unstable. On a continuum of equilibria (a rigid-body
+    mode, singular Jacobian) it returns one of them, and says so in `message`.
 
     Raises SimulationFailed naming the inputs and the residual reached when it does not converge.
     """
@@ -210,11 +212,22 @@ def equilibrium(model: ModelFunctions, u: np.ndarray | None = None) -> Equilibri
                 f"stopped after {nfev} evaluations with max|dx/dt| = {worst:.3g} "
                 f"(needed <= {tolerance:.3g}; {sol.message.strip()})"
             )
-    res = float(np.max(np.abs(model.derivatives(x, u)), initial=0.0))
+    f = np.asarray(model.derivatives(x, u), dtype=float)
     A = _central_jacobian(lambda xx: model.derivatives(xx, u), x, _steps(model, x))
-    nfev += 2 * len(x)
+    nfev += 2 * len(x) + 1
     rank = np.linalg.matrix_rank(A)
+    if rank == len(x) and np.any(f != 0):
+        # One Newton step polishes the root scipy's tolerance left (~1e-10 on the crane).
+        polished = x - np.linalg.solve(A, f)
+        f_polished = np.asarray(model.derivatives(polished, u), dtype=float)
+        nfev += 1
+        if np.max(np.abs(f_polished)) < np.max(np.abs(f)):
+            x, f = polished, f_polished
+    res = float(np.max(np.abs(f), initial=0.0))
     message = f"{how}, max|dx/dt| = {res:.3g} after {nfev} evaluations"
+    growth = float(np.max(np.linalg.eigvals(A).real, initial=-np.inf))
+    if growth > 1e-9 * max(1.0, float(np.max(np.abs(A)))):
+        message += f"; unstable (an eigenvalue of A has real part {growth:.3g})"
     if rank < len(x):
         message += (
             f"; not isolated (rank of A is {rank} of {len(x)}, e.g. a rigid-body mode): "
