@@ -1,0 +1,96 @@
+"""The command line: exit statuses, one-line messages, files written whole (CONTRACT)."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
+CRANE = ROOT / "fmus" / "DoublePendulumCrane.fmu"
+
+
+def cosim(*args, cwd=None):
+    """Run the installed command line as a user would, in a subprocess."""
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+def assert_one_line_error(result, status, pattern):
+    assert result.returncode == status, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    assert pattern in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("fmu", [OSCILLATOR, CRANE])
+def test_info_lists_the_contract_names(fmu):
+    result = cosim("info", fmu)
+    assert result.returncode == 0, result.stderr
+    out = result.stdout
+    assert "FMI 2.0: CoSimulation, ModelExchange" in out
+    for name in ("r ", "y ", "F ", "E ", "kp = ", "kd = "):
+        assert name in out
+    assert "stop time: " in out and "tolerance: 1e-08" in out
+
+
+def test_simulate_writes_csv_and_plot(tmp_path):
+    csv_file, png_file = tmp_path / "run.csv", tmp_path / "run.png"
+    result = cosim("simulate", CRANE, "--set", "ratio=5", "--csv", csv_file, "--plot", png_file,
+                   "--points", 61)
+    assert result.returncode == 0, result.stderr
+    with open(csv_file) as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == 61
+    assert list(rows[0]) == ["time", "r", "y", "F", "E", "x", "theta1", "theta2", "v", "w1", "w2"]
+    assert float(rows[-1]["time"]) == 6.0
+    # y is Eq. 42's payload displacement, (l1 + l1c)*theta1 + l2*theta2, l1 = 5*0.3
+    last = {k: float(v) for k, v in rows[-1].items()}
+    assert last["y"] == pytest.approx(1.6 * last["theta1"] + 0.3 * last["theta2"], rel=1e-9)
+    assert png_file.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "wrote" in result.stdout and "x " in result.stdout
+
+
+def test_simulate_with_a_shaper_file(tmp_path):
+    shaper = tmp_path / "half.toml"
+    shaper.write_text("[shaper]\nmethod = 'zv'\namplitudes = [0.5, 0.5]\ntimes = [0.0, 2.0]\n")
+    result = cosim("simulate", OSCILLATOR, "--shaper", shaper, "--csv", tmp_path / "s.csv",
+                   "--points", 5)
+    assert result.returncode == 0, result.stderr
+    data = np.genfromtxt(tmp_path / "s.csv", delimiter=",", names=True)
+    np.testing.assert_allclose(data["time"], [0.0, 0.5, 1.0, 1.5, 2.0])
+    np.testing.assert_allclose(data["r"], [0.5, 0.5, 0.5, 0.5, 1.0])
+
+
+@pytest.mark.parametrize(
+    "args, status, message",
+    [
+        (("simulate", "missing.fmu"), 2, "no such file"),
+        (("simulate", OSCILLATOR, "--set", "kk=1"), 2, "did you mean 'k'"),
+        (("simulate", OSCILLATOR, "--set", "k=soft"), 2, "'soft' is not a number"),
+        (("simulate", OSCILLATOR, "--set", "k"), 2, "expects NAME=VALUE"),
+        (("simulate", OSCILLATOR, "--set", "y=1"), 2, "cannot be set"),
+        (("simulate", OSCILLATOR, "--set", "m3=0"), 2, "the FMU said: [Error]"),
+        (("simulate", OSCILLATOR, "--stop-time", "-1"), 2, "must be positive"),
+        (("simulate", OSCILLATOR, "--shaper", "none.toml"), 2, "shaper file not found"),
+        (("simulate", OSCILLATOR, "--csv", "/no/such/dir/x.csv"), 2, "does not exist"),
+        (("simulate", OSCILLATOR, "--plot", "x.jpg"), 2, "ending in .png"),
+        (("info", ROOT / "README.md"), 2, "not a ZIP archive"),
+    ],
+)
+def test_bad_input_is_status_2_and_one_line(args, status, message, tmp_path):
+    result = cosim(*args, cwd=tmp_path)
+    assert_one_line_error(result, status, message)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_shaper_leaves_no_output(tmp_path):
+    shaper = tmp_path / "bad.toml"
+    shaper.write_text("[shaper]\namplitudes = [0.5, 0.5]\ntimes = [2.0, 1.0]\n")
+    result = cosim("simulate", OSCILLATOR, "--shaper", shaper, "--csv", tmp_path / "out.csv")
+    assert_one_line_error(result, 2, "strictly ascending")
+    assert not (tmp_path / "out.csv").exists()
