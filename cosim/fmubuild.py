@@ -115,8 +115,8 @@ def build_binary(unzipdir: str | os.PathLike) -> Path:
     ext = {"linux": ".so", "darwin": ".dylib", "windows": ".dll"}[fmpy.system]
     binary = unzipdir / "binaries" / fmpy.platform / (interface.modelIdentifier + ext)
     if error is not None or not binary.is_file():
-        raise BadInput(f"building the binary of {interface.modelIdentifier} failed: "
-                       f"{_first_error(log)}")
+        first = _first_error(log).replace(unzipdir.as_posix() + "/", "")
+        raise BadInput(f"building the binary of {interface.modelIdentifier} failed: {first}")
     return binary
 
 
