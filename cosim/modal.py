@@ -47,7 +47,7 @@ class Modes:
       so that its largest-magnitude component is positive (the first of several equal ones).
     - `eigenvalues`, `damping`: the eigenvalue of the first-order A matched to each mode (the one
       with imaginary part >= 0 whose magnitude is nearest omega_i, one per mode) and its damping
-      ratio -Re(lambda)/|lambda| (nan for lambda = 0). An overdamped mode gets a real eigenvalue
+      ratio -Re(lambda)/|lambda| (nan for a rigid mode). An overdamped mode gets a real eigenvalue
       and damping 1.
     - `modal_stiffness` Phi^T K Phi (~diag(omega^2)), `modal_damping` Phi^T C Phi with
       C = -M A[rates, rates], and `modal_input` Phi^T M B[rates, :]: the modal form
@@ -232,9 +232,12 @@ def modal_analysis(lin, output: str) -> Modes:
     rat = [states.index(n) for n in ms.rates]
     A = np.asarray(lin.system.A, dtype=float)
     B = np.asarray(lin.system.B, dtype=float)
-    row = np.asarray(lin.system.C, dtype=float)[lin.outputs.index(output)]
+    C = np.asarray(lin.system.C, dtype=float)
+    row = C[lin.outputs.index(output)]
     size = np.max(np.abs(row), initial=0.0)
-    if size == 0.0:
+    # Finite differences leave ~1e-16 relative noise on a zero row (an energy's gradient at its
+    # minimum); a row that small next to the other outputs' is zero.
+    if size <= np.sqrt(np.finfo(float).eps) * np.max(np.abs(C)) or size == 0.0:
         raise BadInput(
             f"output {output!r} does not depend on the states to first order at the equilibrium "
             "(its row of C is zero), so no mode shows in it; choose a displacement output"
@@ -259,7 +262,7 @@ def modal_analysis(lin, output: str) -> Modes:
     c = C_o @ Phi
     gamma, lam = observability(A, row, omega)
     with np.errstate(invalid="ignore", divide="ignore"):
-        damping = np.where(np.abs(lam) > 0, -lam.real / np.abs(lam), np.nan)
+        damping = np.where(rigid | (np.abs(lam) == 0), np.nan, -lam.real / np.abs(lam))
     weights = {
         "energy": np.ones_like(omega),
         "modal": modal_weights(omega, c, rigid),
