@@ -27,18 +27,19 @@ MODELS = ("ThreeMassOscillator", "DoublePendulumCrane")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _REPO = Path(__file__).resolve().parent.parent
 
-# CMake cache entries passed to fmpy's build: link the math library and keep absolute build paths
-# out of the binary so that it depends on the sources only.
-_CMAKE_OPTIONS = {
-    "CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm",
-}
-
-
 def _flags_for(unzipdir: Path) -> dict[str, str]:
-    options = dict(_CMAKE_OPTIONS)
-    options["CMAKE_C_FLAGS:STRING"] = f"-ffile-prefix-map={unzipdir.as_posix()}=fmu"
-    options["CMAKE_SHARED_LINKER_FLAGS:STRING"] = "-s"
-    return options
+    """CMake cache entries passed to fmpy's build (gcc/clang only): link the math library, and
+    keep absolute build paths and symbol tables out of the binary so that its bytes depend on the
+    sources only."""
+    import fmpy
+
+    if fmpy.system == "windows":
+        return {}
+    return {
+        "CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm",
+        "CMAKE_C_FLAGS:STRING": f"-ffile-prefix-map={unzipdir.as_posix()}=fmu",
+        "CMAKE_SHARED_LINKER_FLAGS:STRING": "-s" if fmpy.system == "linux" else "",
+    }
 
 
 def _check_tools() -> None:
@@ -73,7 +74,7 @@ def _run_captured(func, *args, **kwargs) -> tuple[str, BaseException | None]:
             error = None
             try:
                 func(*args, **kwargs)
-            except Exception as e:  # reported below with the compiler's message
+            except Exception as e:  # noqa: BLE001 - reported with the compiler's message
                 error = e
         finally:
             sys.stdout.flush()
@@ -99,7 +100,7 @@ def build_binary(unzipdir: str | os.PathLike) -> Path:
     unzipdir = Path(unzipdir).resolve()
     try:
         md = read_model_description(str(unzipdir))
-    except Exception as e:
+    except Exception as e:  # noqa: BLE001 - any parse failure is bad input
         raise BadInput(f"cannot build {unzipdir}: unreadable modelDescription.xml ({e})") from None
     interface = md.coSimulation or md.modelExchange
     if interface is None or not md.buildConfigurations or not md.buildConfigurations[0].sourceFileSets:

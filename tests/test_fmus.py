@@ -101,8 +101,8 @@ def osc_matrices(k, m=(1.0, 1.0, 1.0), kp=5.0, kd=0.1):
     return A, B
 
 
-CRANE_DEFAULTS = dict(m=8.0, m1=0.5, m2=6.0, l2=0.3, ratio=5.0, l1c=0.1, I1=0.0008, I2=0.06,
-                      a=1.0, g=9.81, kp=10.0, kd=1.0)
+CRANE_DEFAULTS = {"m": 8.0, "m1": 0.5, "m2": 6.0, "l2": 0.3, "ratio": 5.0, "l1c": 0.1,
+                  "I1": 0.0008, "I2": 0.06, "a": 1.0, "g": 9.81, "kp": 10.0, "kd": 1.0}
 
 
 def crane_c(p):
@@ -110,10 +110,11 @@ def crane_c(p):
     l1 = p["ratio"] * p["l2"]
     L = l1 + p["l1c"]
     m1, m2, l2, g = p["m1"], p["m2"], p["l2"], p["g"]
-    return dict(
-        c11=p["m"] + m1 + m2, c12=m1 * l1 + m2 * L, c13=m2 * l2, c21=m1 * l1 + m2 * L,
-        c22=m1 * l1**2 + m2 * L**2 + p["I1"], c23=m2 * l2 * L, c24=m1 * g * l1 + m2 * g * L,
-        c31=m2 * l2, c32=m2 * l2 * L, c33=m2 * l2**2 + p["I2"], c34=m2 * g * l2, L=L, l1=l1)
+    return {
+        "c11": p["m"] + m1 + m2, "c12": m1 * l1 + m2 * L, "c13": m2 * l2,
+        "c21": m1 * l1 + m2 * L, "c22": m1 * l1**2 + m2 * L**2 + p["I1"], "c23": m2 * l2 * L,
+        "c24": m1 * g * l1 + m2 * g * L, "c31": m2 * l2, "c32": m2 * l2 * L,
+        "c33": m2 * l2**2 + p["I2"], "c34": m2 * g * l2, "L": L, "l1": l1}
 
 
 def crane_linear(p):
@@ -160,7 +161,7 @@ def crane_python(p, s, r):
         return -p["m1"] * p["g"] * l1 * np.cos(a1) - m2 * p["g"] * (L * np.cos(a1) + l2 * np.cos(a2))
 
     E = T + V(th1, th2) - V(0.0, 0.0) + 0.5 * p["kp"] * (x - r) ** 2
-    return dict(y=y, F=KE + PE, E=E, qdd=qdd)
+    return {"y": y, "F": KE + PE, "E": E, "qdd": qdd}
 
 
 # ----------------------------------------------------------------------------- (a) validation
@@ -178,8 +179,8 @@ def test_validate_fmu(fmu):
 def test_variables_match_contract(unzipped):
     _, md = unzipped["ThreeMassOscillator"]
     v = {x.name: x for x in md.modelVariables}
-    assert {n: float(v[n].start) for n in ["m1", "m2", "m3", "k", "kp", "kd", "r"]} == dict(
-        m1=1, m2=1, m3=1, k=1, kp=5, kd=0.1, r=0)
+    assert {n: float(v[n].start) for n in ["m1", "m2", "m3", "k", "kp", "kd", "r"]} == {
+        "m1": 1, "m2": 1, "m3": 1, "k": 1, "kp": 5, "kd": 0.1, "r": 0}
     assert [s.variable.name for s in md.outputs] == ["y", "F", "E"]
     assert [s.variable.name for s in md.derivatives] == [
         f"der({n})" for n in ["x1", "x2", "x3", "v1", "v2", "v3"]]
@@ -535,7 +536,7 @@ def test_invalid_parameters_rejected_at_initialization(unzipped, name, param, va
 
 def test_bad_tolerance_and_serialized_state(unzipped):
     log = Logged()
-    fmu, vr = open_fmu(unzipped, "ThreeMassOscillator", log=log)
+    fmu, _ = open_fmu(unzipped, "ThreeMassOscillator", log=log)
     with pytest.raises(FMICallException):
         fmu.setupExperiment(tolerance=-1.0)
     assert "tolerance" in log.text()

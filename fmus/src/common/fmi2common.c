@@ -79,7 +79,7 @@ static fmi2Status require(Instance *c, const char *fn, int allowed_mask) {
         FAIL(c, "%s: not allowed in the current state of the FMU (mode %d)", fn, (int)c->mode);
     return fmi2OK;
 }
-#define ANY ((1 << MODE_INSTANTIATED) | (1 << MODE_INIT) | (1 << MODE_RUN) | (1 << MODE_TERMINATED))
+#define ANY ((1 << MODE_INSTANTIATED) | (1 << MODE_INIT) | (1 << MODE_RUN) | (1 << MODE_TERMINATED) | (1 << MODE_ERROR))
 #define BEFORE_RUN ((1 << MODE_INSTANTIATED) | (1 << MODE_INIT))
 #define RUN (1 << MODE_RUN)
 #define INIT_OR_RUN ((1 << MODE_INIT) | (1 << MODE_RUN))
@@ -258,7 +258,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         default:
             FAIL(c, "fmi2SetReal: variable %s cannot be set", var->name);
         }
-        if (isnan(value[i])) FAIL(c, "fmi2SetReal: value of %s is NaN", var->name);
+        if (!isfinite(value[i])) FAIL(c, "fmi2SetReal: value %g of %s is not finite", value[i], var->name);
     }
     for (i = 0; i < nvr; i++) c->v[vr[i]] = value[i];
     return fmi2OK;
@@ -480,7 +480,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_
     if (require(c, "fmi2SetContinuousStates", BEFORE_RUN | RUN)) return fmi2Error;
     if (nx != (size_t)M->nx || (nx && !x)) FAIL(c, "fmi2SetContinuousStates: expected %d states, got %u", M->nx, (unsigned)nx);
     for (i = 0; i < nx; i++)
-        if (isnan(x[i])) FAIL(c, "fmi2SetContinuousStates: state %s is NaN", M->vars[M->x0 + (int)i].name);
+        if (!isfinite(x[i])) FAIL(c, "fmi2SetContinuousStates: state %s is not finite", M->vars[M->x0 + (int)i].name);
     memcpy(c->v + M->x0, x, nx * sizeof(double));
     return fmi2OK;
 }
