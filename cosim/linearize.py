@@ -155,8 +155,8 @@ class LinearModel:
 
     def __str__(self) -> str:
         lines = [
-            f"linear model at {_assignments(self.inputs, self.u)}: {len(self.states)} states, "
-            f"Jacobians by {self.jacobian_source}",
+            (f"linear model at {_assignments(self.inputs, self.u)}: {len(self.states)} states, "
+             f"Jacobians by {self.jacobian_source}"),
             f"  x = {_assignments(self.states, self.x)}",
         ]
         if self.equilibrium is not None:

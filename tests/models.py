@@ -15,14 +15,14 @@ import numpy as np
 class Oscillator:
     """Three masses, springs k between 1-2 and 2-3, u = kp (r - x1) - kd v1 on mass 1."""
 
-    states = ["x1", "x2", "x3", "v1", "v2", "v3"]
-    inputs = ["r"]
-    outputs = ["y", "F", "E"]
-    positions = ["x1", "x2", "x3"]
-    rates = ["v1", "v2", "v3"]
     energy_output = "E"
 
     def __init__(self, k=1.0, kp=5.0, kd=0.1, m1=1.0, m2=1.0, m3=1.0, exact=True, start=None):
+        self.states = ["x1", "x2", "x3", "v1", "v2", "v3"]
+        self.inputs = ["r"]
+        self.outputs = ["y", "F", "E"]
+        self.positions = ["x1", "x2", "x3"]
+        self.rates = ["v1", "v2", "v3"]
         self.k, self.kp, self.kd = k, kp, kd
         self.m = np.array([m1, m2, m3])
         self.exact = exact
@@ -73,21 +73,21 @@ class Oscillator:
         return A, B
 
 
-CRANE_DEFAULTS = dict(m=8.0, m1=0.5, m2=6.0, l2=0.3, ratio=5.0, l1c=0.1, I1=0.0008, I2=0.06,
-                      a=1.0, g=9.81, kp=10.0, kd=1.0)
+CRANE_DEFAULTS = {"m": 8.0, "m1": 0.5, "m2": 6.0, "l2": 0.3, "ratio": 5.0, "l1c": 0.1,
+                  "I1": 0.0008, "I2": 0.06, "a": 1.0, "g": 9.81, "kp": 10.0, "kd": 1.0}
 
 
 class Crane:
     """Double-pendulum gantry crane, nonlinear (CONTRACT.md's Lagrangian), PD on the trolley."""
 
-    states = ["x", "theta1", "theta2", "v", "w1", "w2"]
-    inputs = ["r"]
-    outputs = ["y", "F", "E"]
-    positions = ["x", "theta1", "theta2"]
-    rates = ["v", "w1", "w2"]
     energy_output = "E"
 
     def __init__(self, exact=True, start=None, **parameters):
+        self.states = ["x", "theta1", "theta2", "v", "w1", "w2"]
+        self.inputs = ["r"]
+        self.outputs = ["y", "F", "E"]
+        self.positions = ["x", "theta1", "theta2"]
+        self.rates = ["v", "w1", "w2"]
         p = {**CRANE_DEFAULTS, **parameters}
         self.p = p
         self.l1 = p["ratio"] * p["l2"]

@@ -2,9 +2,11 @@
 
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
+from models import Crane, Oscillator, Wrapped, complex_step_jacobians
 
 from cosim.errors import BadInput, SimulationFailed
 from cosim.linearize import (
@@ -18,7 +20,6 @@ from cosim.linearize import (
     linearize,
     mass_stiffness,
 )
-from models import Crane, Oscillator, Wrapped, complex_step_jacobians
 
 # A state far from equilibrium, large angles and rates, where every term of the crane's
 # nonlinear equations matters.
@@ -238,3 +239,56 @@ def test_contract_dict():
                                np.sort_complex(np.linalg.eigvals(lin.system.A)), atol=1e-12)
     assert all(eig.real < 0)
     assert "eigenvalues" in str(lin)
+
+
+# -- the bundled FMUs through cosim.plant (skipped where the plant layer or the FMUs are missing)
+
+FMUS = Path(__file__).resolve().parent.parent / "fmus"
+
+
+def _fmu_model(name, **parameters):
+    plant_module = pytest.importorskip("cosim.plant")
+    path = FMUS / f"{name}.fmu"
+    if not path.exists():
+        pytest.skip(f"{path} not built")
+    plant = plant_module.Plant(path)
+    plant.set_parameters(parameters)
+    return plant, plant.model_functions()
+
+
+@pytest.mark.parametrize(
+    "name, parameters, reference",
+    [("ThreeMassOscillator", {"k": 0.8}, Oscillator(k=0.8)),
+     ("DoublePendulumCrane", {"ratio": 3.0}, Crane(ratio=3.0))],
+    ids=["oscillator", "crane"],
+)
+def test_fmu_finite_differences_agree_with_directional_derivatives(name, parameters, reference):
+    plant, model = _fmu_model(name, **parameters)
+    try:
+        exact = model.directional_jacobians(GENERIC_X, GENERIC_U)
+        if exact is None:
+            pytest.skip(f"{name} provides no directional derivatives")
+        fd = finite_difference_jacobians(model, GENERIC_X, GENERIC_U)
+        for label, e, f in zip("AB", exact, fd):
+            assert relative(f, e) < 1e-6, label
+        # The FMU's y and E rows (F has a kink only at rest, not at GENERIC_X).
+        assert relative(fd[2], exact[2]) < 1e-6
+        # And the FMU is the model of tests/models.py.
+        assert relative(exact[0], reference.directional_jacobians(GENERIC_X, GENERIC_U)[0]) < 1e-9
+    finally:
+        model.close()
+        plant.close()
+
+
+@pytest.mark.parametrize("ratio", [2.0, 5.0, 8.0])
+def test_fmu_crane_linear_model(ratio):
+    plant, model = _fmu_model("DoublePendulumCrane", ratio=ratio)
+    try:
+        lin = linear_model(model, [1.0])
+    finally:
+        model.close()
+        plant.close()
+    M, K, A, _ = Crane(ratio=ratio).small_angle()
+    assert relative(lin.system.A, A) < 1e-5
+    np.testing.assert_allclose(lin.mass_stiffness.M, M, rtol=1e-6, atol=1e-6 * np.max(M))
+    np.testing.assert_allclose(lin.mass_stiffness.K, K, rtol=1e-6, atol=1e-6 * np.max(K))

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from models import Crane, Oscillator, Wrapped
 
 from cosim.errors import BadInput
 from cosim.linearize import linear_model
-from cosim.modal import METHODS, match_eigenvalues, modal_analysis, mode_shapes, modal_weights
-from models import Crane, Oscillator, Wrapped
+from cosim.modal import METHODS, match_eigenvalues, modal_analysis, modal_weights, mode_shapes
 
 K_RANGE = np.linspace(0.6, 1.4, 9)  # Sect. 6.1's uncertainty in k
 RATIO_RANGE = np.linspace(2.0, 8.0, 13)  # Sect. 6.2's uncertainty in l1/l2
@@ -133,8 +133,8 @@ def test_oscillator_weights_fig8():
         modes = oscillator_modes(k)
         np.testing.assert_allclose(modes.weights["modal"], a, rtol=1e-4)
         np.testing.assert_allclose(modes.weights["observability"], g, rtol=1e-3)
-    spread = lambda w: np.ptp(np.array(w)[:, 0])  # noqa: E731
-    assert spread(gammas) > 3 * spread(alphas)
+    spread_alpha, spread_gamma = np.ptp(np.array(alphas)[:, 0]), np.ptp(np.array(gammas)[:, 0])
+    assert spread_gamma > 3 * spread_alpha
 
 
 CRANE_WEIGHTS = {  # l1/l2: (alpha, gamma^2), output y = L theta1 + l2 theta2 (Eq. 42)
