@@ -63,11 +63,19 @@ def _first_error(log: str) -> str:
 def _run_captured(func, *args, **kwargs) -> tuple[str, BaseException | None]:
     """Run func with the process's stdout/stderr (file descriptors 1 and 2, which the cmake and
     compiler subprocesses inherit) redirected into a temporary file; return its text and the
-    exception raised, if any."""
+    exception raised, if any.  The redirection is process-wide: output of other threads during
+    the build lands in the log too."""
     sys.stdout.flush()
     sys.stderr.flush()
     with tempfile.TemporaryFile(mode="w+b") as log:
-        saved = os.dup(1), os.dup(2)
+        try:
+            saved = os.dup(1), os.dup(2)
+        except OSError:  # no stdout/stderr descriptors (daemon): run without capturing
+            try:
+                func(*args, **kwargs)
+            except Exception as e:  # noqa: BLE001 - reported by the caller
+                return "", e
+            return "", None
         try:
             os.dup2(log.fileno(), 1)
             os.dup2(log.fileno(), 2)
