@@ -92,10 +92,11 @@ class Modes:
         self, positions: np.ndarray, rates: np.ndarray, target: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """(y - y_f, y') of a state: y - y_f = Phi^T M (q - q_f), y' = Phi^T M q' (Eqs. 19, 23,
-        with Phi^-1 = Phi^T M for mass-normalised Phi). Arrays over `positions`, in that order."""
+        with Phi^-1 = Phi^T M for mass-normalised Phi; the paper's Phi^T x of Eq. 23 is this for
+        M = I). Arrays over `positions` on the last axis; leading axes (many states) broadcast."""
         projection = self.shapes.T @ self.mass
         dq = np.asarray(positions, dtype=float) - np.asarray(target, dtype=float)
-        return projection @ dq, projection @ np.asarray(rates, dtype=float)
+        return dq @ projection.T, np.asarray(rates, dtype=float) @ projection.T
 
     def modal_energies(
         self, positions: np.ndarray, rates: np.ndarray, target: np.ndarray
@@ -106,14 +107,16 @@ class Modes:
 
     def residual_cost(
         self, positions: np.ndarray, rates: np.ndarray, target: np.ndarray, method: str
-    ) -> float:
+    ) -> float | np.ndarray:
         """The residual cost of a final state for `method` (Eqs. 20, 28, 31):
         sum_i 0.5 (y_i'^2 + omega_i^2 (y_i - y_i^f)^2) w_i, with `target` the positions of the
         target equilibrium. For `energy` this equals Eq. 17, 0.5 v^T M v + 0.5 dq^T K dq (up to
-        rounding, and up to the stiffness of rigid modes, which is taken as exactly 0)."""
+        rounding, and up to the stiffness of rigid modes, which is taken as exactly 0). Given
+        arrays of states (positions on the last axis), an array of costs."""
         if method not in self.weights:
             raise BadInput(f"unknown cost method {method!r}; expected one of {', '.join(METHODS)}")
-        return float(self.weights[method] @ self.modal_energies(positions, rates, target))
+        cost = self.modal_energies(positions, rates, target) @ self.weights[method]
+        return float(cost) if np.ndim(cost) == 0 else cost
 
     def __str__(self) -> str:
         head = (f"{'mode':>4}  {'omega [rad/s]':>13}  {'f [Hz]':>9}  {'damping':>8}  "

@@ -77,6 +77,9 @@ def test_energy_cost_is_eq17():
         dq = q - target
         eq17 = 0.5 * v @ modes.mass @ v + 0.5 * dq @ modes.stiffness @ dq
         assert modes.residual_cost(q, v, target, "energy") == pytest.approx(eq17, rel=1e-12)
+        # Many states at once: one cost each.
+        many = modes.residual_cost(np.stack([q, target]), np.stack([v, 0 * v]), target, "energy")
+        np.testing.assert_allclose(many, [eq17, 0.0], rtol=1e-12, atol=1e-300)
 
 
 def test_weighted_costs_eqs_28_31_weight_each_mode():
