@@ -151,12 +151,17 @@ def test_crane_weights_fig15():
     """Fig. 15: both weightings put the most on mode 2 and the least on mode 3 over 2 <= l1/l2 <= 8.
     Mode 1 is the closed loop's lowest (the trolley under its PD, ~0.8 rad/s)."""
     print("\nratio  omega_1..3  alpha_1..3  gamma^2_1..3")
+    alphas, gammas = [], []
     for ratio in RATIO_RANGE:
         modes = crane_modes(ratio)
         a, g = modes.weights["modal"], modes.weights["observability"]
         print(f"{ratio:4.1f}  {modes.frequencies}  {a}  {g}")
         for w in (a, g):
             assert np.argmax(w) == 1 and np.argmin(w) == 2
+        alphas.append(a[1])
+        gammas.append(g[1])
+    # As the paper says of Fig. 15: alpha varies more than gamma^2 (relative, on mode 2).
+    assert np.ptp(alphas) / np.mean(alphas) > 5 * np.ptp(gammas) / np.mean(gammas)
     for ratio, (a, g) in CRANE_WEIGHTS.items():
         modes = crane_modes(ratio, exact=False)
         np.testing.assert_allclose(modes.weights["modal"], a, rtol=1e-4)
