@@ -1,0 +1,38 @@
+"""``cosim shaper``: a classic input shaper for one mode, or several convolved, as a shaper file."""
+
+from __future__ import annotations
+
+import click
+
+from cosim.cli_common import output_path
+from cosim.errors import BadInput
+
+
+@click.command("shaper")
+@click.argument("name")
+@click.option("--frequency", "frequencies", type=float, multiple=True, required=True,
+              metavar="HZ", help="Natural frequency of a mode [Hz]; repeat for several modes.")
+@click.option("--damping", "dampings", type=float, multiple=True, metavar="Z",
+              help="Damping ratio: one for all modes or one per --frequency (default 0).")
+@click.option("-o", "--output", metavar="S.toml", help="Write the shaper file (default: print it).")
+def shaper_command(name, frequencies, dampings, output):
+    """The classic shaper NAME (zv, zvd, zvdd, ei, 2hump_ei, si); several --frequency give one
+    shaper per mode, convolved."""
+    from cosim.classic import multi_mode
+    from cosim.shaper import write_shaper
+
+    path = output_path(output, (".toml",))
+    if not dampings:
+        dampings = (0.0,) * len(frequencies)
+    elif len(dampings) == 1:
+        dampings = dampings * len(frequencies)
+    elif len(dampings) != len(frequencies):
+        raise BadInput(f"give one --damping or one per --frequency ({len(frequencies)}), "
+                       f"not {len(dampings)}")
+    shaper = multi_mode(name, zip(frequencies, dampings))
+    if path is None:
+        click.echo(str(shaper))
+        return
+    provenance = {"classic": name, "frequencies": list(frequencies), "dampings": list(dampings)}
+    write_shaper(shaper, path, provenance=provenance)
+    click.echo(f"wrote {path}")
