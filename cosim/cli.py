@@ -135,19 +135,12 @@ def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_fil
             click.echo(f"wrote {plot_path}")
 
 
-def _register_optional_commands() -> None:
-    """Commands that live in their own modules."""
-    try:
-        from cosim import cli_linear
-    except ImportError:
-        return
-    for name in ("linearize_command", "modes_command"):
-        command = getattr(cli_linear, name, None)
-        if command is not None:
-            main.add_command(command)
+from cosim.cli_linear import linearize_command, modes_command  # noqa: E402
+from cosim.cli_shaper import shaper_command  # noqa: E402
 
-
-_register_optional_commands()
+main.add_command(linearize_command)
+main.add_command(modes_command)
+main.add_command(shaper_command)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,308 @@
+"""The minimax time-delay filter (Eq. 18): the amplitudes and switching times of Eq. 16 that make
+the worst cost over the uncertainty samples as small as possible.
+
+In epigraph form: minimise s over (A_0..A_{n-1}, t_1..t_{n-2}, s) subject to
+w_j cost_j(A, t) <= s for every sample j (w_j its probability weight, 1 for uniform), sum A_i = 1,
+t_0 = 0 < t_1 < ... < t_{n-1} = T with the minimum spacing between neighbours, and the amplitude
+bounds; solved with scipy.optimize's SLSQP from several seeded starts, the best kept. Each
+candidate's costs come from co-simulating the plant at every sample (cosim.evaluation); their
+gradients from forward differences, one batch of runs per gradient.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import OptimizeWarning, minimize
+
+from cosim.costs import CostModel
+from cosim.evaluation import Evaluator
+from cosim.shaper import Shaper
+
+# Forward-difference steps on amplitudes and on times [s]. The plant's integrator is good to
+# ~1e-8 relative, so a step of 1e-5 keeps the noise in a difference quotient near 1e-3 of the
+# state's sensitivity, while the truncation error (the step times the curvature) stays smaller.
+AMPLITUDE_STEP = 1e-5
+TIME_STEP = 1e-5
+
+
+@dataclass(frozen=True)
+class Filter:
+    """The shape of the filter sought: ``impulses`` impulses from 0 to ``final_time`` with at
+    least ``min_spacing`` between neighbours, amplitudes within ``amplitude_bounds``."""
+
+    impulses: int
+    final_time: float
+    amplitude_bounds: tuple[float, float] = (0.0, 1.0)
+    min_spacing: float = 0.0
+
+    @property
+    def size(self) -> int:
+        return 2 * self.impulses - 2  # amplitudes and interior times
+
+    def shaper(self, x: np.ndarray, method: str = "custom") -> Shaper:
+        return Shaper(self.amplitudes(x), self.times(x), method)
+
+    def amplitudes(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x[: self.impulses], dtype=float)
+
+    def times(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], x[self.impulses:], [self.final_time]])
+
+    def vector(self, shaper: Shaper) -> np.ndarray:
+        return np.concatenate([shaper.amplitudes, shaper.times[1:-1]])
+
+    def repair(self, x: np.ndarray) -> np.ndarray:
+        """The nearest admissible point: amplitudes in bounds summing to one, times ordered with
+        the minimum spacing (SLSQP ends within its tolerance of the constraints, not on them)."""
+        x = np.array(x, dtype=float)
+        low, high = self.amplitude_bounds
+        a = np.clip(x[: self.impulses], low, high)
+        for _ in range(50):  # spread the sum's error over the amplitudes that can take it
+            error = 1.0 - a.sum()
+            if abs(error) < 1e-15:
+                break
+            free = (a < high) if error > 0 else (a > low)
+            if not free.any():
+                break
+            a[free] += error / free.sum()
+            a = np.clip(a, low, high)
+        t = self.times(x)
+        for i in range(1, self.impulses - 1):
+            t[i] = max(t[i], t[i - 1] + self.min_spacing)
+        for i in range(self.impulses - 2, 0, -1):
+            t[i] = min(t[i], t[i + 1] - self.min_spacing)
+        x[: self.impulses] = a
+        x[self.impulses:] = t[1:-1]
+        return x
+
+    def random_start(self, rng: np.random.Generator) -> np.ndarray:
+        low, high = self.amplitude_bounds
+        a = rng.dirichlet(np.ones(self.impulses))
+        a = low + (min(high, 1.0) - low) * a
+        gaps = rng.dirichlet(np.full(self.impulses - 1, 2.0))
+        free = self.final_time - self.min_spacing * (self.impulses - 1)
+        t = np.cumsum(self.min_spacing + free * gaps)[:-1]
+        return self.repair(np.concatenate([a, t]))
+
+    def admissible(self, shaper: Shaper) -> Shaper:
+        """``shaper`` fitted to this filter, to start the optimizer from a classic shaper: times
+        scaled into [0, T], a zero impulse added at T, then the smallest impulses merged into
+        their nearer neighbour (or zero impulses put into the widest gaps) to make the count."""
+        a, t = list(shaper.amplitudes), list(shaper.times)
+        T = self.final_time
+        if t[-1] > T:
+            t = [v * T / t[-1] for v in t]
+        if t[-1] < T:
+            a.append(0.0)
+            t.append(T)
+        t[0] = 0.0
+        while len(a) > self.impulses:
+            i = 1 + int(np.argmin(a[1:-1]))  # the first and last impulse stay at 0 and T
+            j = i - 1 if t[i] - t[i - 1] < t[i + 1] - t[i] else i + 1
+            if 0 < j < len(a) - 1 and a[i] + a[j] > 0:
+                t[j] = (a[i] * t[i] + a[j] * t[j]) / (a[i] + a[j])
+            a[j] += a[i]
+            del a[i], t[i]
+        while len(a) < self.impulses:
+            i = int(np.argmax(np.diff(t)))
+            a.insert(i + 1, 0.0)
+            t.insert(i + 1, 0.5 * (t[i] + t[i + 1]))
+        x = np.concatenate([a, t[1:-1]])
+        return self.shaper(self.repair(x), shaper.method)
+
+
+@dataclass
+class StartResult:
+    start: str
+    worst: float
+    success: bool
+    message: str
+    nit: int
+
+
+@dataclass
+class DesignResult:
+    """What one minimax design did (after scipy.optimize's OptimizeResult)."""
+
+    method: str
+    shaper: Shaper
+    worst: float  # max_j w_j cost_j on the design samples
+    costs: np.ndarray  # cost_j at each design sample, unweighted
+    success: bool
+    message: str
+    nfev: int  # candidates whose costs were computed (a gradient counts its perturbed points)
+    runs: int  # co-simulations
+    starts: list[StartResult] = field(default_factory=list)
+
+    def __str__(self) -> str:
+        state = "converged" if self.success else "did not converge"
+        return (f"{self.method}: worst cost {self.worst:.6g} ({state}: {self.message}; "
+                f"{len(self.starts)} starts, {self.runs} co-simulations)")
+
+
+class _Problem:
+    """The costs of candidates, computed in batches and remembered for the point last asked."""
+
+    def __init__(self, evaluator: Evaluator, cost_model: CostModel, method: str, filt: Filter,
+                 samples: list[dict[str, float]], weights: np.ndarray, scale: float,
+                 stop_time: float):
+        self.evaluator = evaluator
+        self.cost_model = cost_model
+        self.method = method
+        self.filter = filt
+        self.samples = samples
+        self.weights = weights
+        self.scale = scale
+        self.stop_time = stop_time
+        self.nfev = 0
+        self._point: bytes | None = None
+        self._costs: np.ndarray | None = None
+        self._jacobian_point: bytes | None = None
+        self._jacobian: np.ndarray | None = None
+        steps = [AMPLITUDE_STEP] * filt.impulses + [TIME_STEP] * (filt.impulses - 2)
+        self.steps = np.array(steps)
+
+    def costs_of(self, xs: list[np.ndarray]) -> np.ndarray:
+        """Unweighted costs ``[candidate, sample]``."""
+        shapers = [Shaper(self.filter.amplitudes(x), _strictly_ascending(self.filter.times(x)))
+                   for x in xs]
+        values = self.evaluator.final_values(shapers, self.samples, [self.stop_time] * len(xs))
+        self.nfev += len(xs)
+        return self.cost_model.costs(values, self.method)
+
+    def scaled(self, x: np.ndarray) -> np.ndarray:
+        key = x.tobytes()
+        if key != self._point:
+            self._costs = self.weights * self.costs_of([x])[0] / self.scale
+            self._point = key
+        return self._costs
+
+    def scaled_jacobian(self, x: np.ndarray) -> np.ndarray:
+        key = x.tobytes()
+        if key != self._jacobian_point:
+            base = self.scaled(x)
+            points = []
+            for i, h in enumerate(self.steps):
+                step = h if self._can_step_up(x, i, h) else -h
+                p = x.copy()
+                p[i] += step
+                points.append((p, step))
+            perturbed = self.costs_of([p for p, _ in points])
+            perturbed = self.weights * perturbed / self.scale
+            self._jacobian = np.stack([(perturbed[i] - base) / step
+                                       for i, (_, step) in enumerate(points)], axis=1)
+            self._jacobian_point = key
+        return self._jacobian
+
+    def _can_step_up(self, x: np.ndarray, i: int, h: float) -> bool:
+        """A time step may not cross its neighbour or T (the run needs ascending times)."""
+        n = self.filter.impulses
+        if i < n:
+            return True
+        t = self.filter.times(x)
+        k = i - n + 1
+        return t[k] + h < t[k + 1]
+
+
+def _strictly_ascending(t: np.ndarray) -> np.ndarray:
+    """Times a hair apart where an optimizer's iterate made two equal (zero minimum spacing)."""
+    t = np.array(t, dtype=float)
+    for i in range(1, len(t)):
+        if t[i] <= t[i - 1]:
+            t[i] = np.nextafter(t[i - 1], np.inf)
+    return t
+
+
+def minimax(evaluator: Evaluator, cost_model: CostModel, method: str, filt: Filter,
+            samples: list[dict[str, float]], weights: np.ndarray, starts: list[tuple[str, Shaper]],
+            max_iterations: int = 200, tolerance: float = 1e-10, stop_time: float | None = None,
+            progress: Callable[[], None] | None = None) -> DesignResult:
+    """Solve Eq. 18 for ``method`` from each start; keep the best."""
+    stop_time = filt.final_time if stop_time is None else stop_time
+    runs_before = evaluator.runs
+    weights = np.asarray(weights, dtype=float)
+    scale = float(np.max(weights * step_costs(evaluator, cost_model, method, samples,
+                                              stop_time))) or 1.0
+    problem = _Problem(evaluator, cost_model, method, filt, samples, weights, scale, stop_time)
+    n = filt.impulses
+    size = filt.size
+
+    def objective(z):
+        return z[-1]
+
+    def objective_gradient(z):
+        g = np.zeros_like(z)
+        g[-1] = 1.0
+        return g
+
+    def worst_gap(z):
+        return z[-1] - problem.scaled(z[:-1])
+
+    def worst_gap_jacobian(z):
+        J = problem.scaled_jacobian(z[:-1])
+        return np.hstack([-J, np.ones((J.shape[0], 1))])
+
+    ordering = np.zeros((n - 1, size + 1))
+    ordering_offset = np.zeros(n - 1)
+    # t_{k+1} - t_k - spacing >= 0 for k = 0..n-2, with t_0 = 0 and t_{n-1} = T fixed
+    for k in range(n - 1):
+        if k + 1 <= n - 2:
+            ordering[k, n + k] = 1.0
+        else:
+            ordering_offset[k] += filt.final_time
+        if k >= 1:
+            ordering[k, n + k - 1] = -1.0
+        ordering_offset[k] -= filt.min_spacing
+    constraints = [
+        {"type": "ineq", "fun": worst_gap, "jac": worst_gap_jacobian},
+        {"type": "eq", "fun": lambda z: np.sum(z[:n]) - 1.0,
+         "jac": lambda z: np.concatenate([np.ones(n), np.zeros(size + 1 - n)])},
+        {"type": "ineq", "fun": lambda z: ordering @ z + ordering_offset,
+         "jac": lambda z: ordering},
+    ]
+    low, high = filt.amplitude_bounds
+    bounds = [(low, high)] * n + [(0.0, filt.final_time)] * (n - 2) + [(0.0, None)]
+
+    best_x, best_worst, best = None, math.inf, None
+    results = []
+    for label, shaper in starts:
+        x0 = filt.repair(filt.vector(shaper))
+        z0 = np.concatenate([x0, [float(np.max(problem.scaled(x0)))]])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OptimizeWarning)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            solution = minimize(objective, z0, jac=objective_gradient, method="SLSQP",
+                                bounds=bounds, constraints=constraints,
+                                options={"maxiter": max_iterations, "ftol": tolerance})
+        x = filt.repair(solution.x[:-1])
+        worst = float(np.max(problem.scaled(x))) * scale
+        results.append(StartResult(label, worst, bool(solution.success), str(solution.message),
+                                   int(solution.nit)))
+        if worst < best_worst:
+            best_x, best_worst, best = x, worst, solution
+        if progress is not None:
+            progress()
+    costs = problem.costs_of([best_x])[0]
+    return DesignResult(
+        method=method,
+        shaper=filt.shaper(best_x, method),
+        worst=float(np.max(weights * costs)),
+        costs=costs,
+        success=bool(best.success),
+        message=str(best.message),
+        nfev=problem.nfev,
+        runs=evaluator.runs - runs_before,
+        starts=results,
+    )
+
+
+def step_costs(evaluator: Evaluator, cost_model: CostModel, method: str,
+                   samples: list[dict[str, float]], stop_time: float) -> np.ndarray:
+    """The unshaped step's cost at each sample: the yardstick the minimax's s is scaled by."""
+    values = evaluator.final_values([Shaper.step()], samples, [stop_time])
+    return cost_model.costs(values, method)[0]

@@ -1,0 +1,391 @@
+"""The design spec: one TOML file naming the plant, its uncertainty, the manoeuvre, the filter, the
+methods and how to run them. Paths in it are relative to the spec's own folder.
+
+Every problem is a ``BadInput`` naming the file, the key and its line, so that a user can go
+straight to what to fix. ``load_spec`` checks the file on its own; ``check_against`` checks it
+against the FMU it names (variables exist, ranges inside the FMU's declared min/max).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim.errors import BadInput
+
+METHODS = ("energy", "modal", "observability", "direct")
+SAMPLINGS = ("grid", "lhs", "sobol")
+DISTRIBUTIONS = ("uniform", "normal")
+
+
+@dataclass(frozen=True)
+class UncertainParameter:
+    """A parameter known only to lie in [low, high]; ``distribution`` weights the samples' costs
+    by their probability (the remark after Eq. 18), "uniform" weights them all alike."""
+
+    name: str
+    low: float
+    high: float
+    nominal: float
+    distribution: str = "uniform"
+    mean: float | None = None
+    std: float | None = None
+
+
+@dataclass(frozen=True)
+class Spec:
+    path: Path
+    fmu: Path
+    input: str
+    output: str
+    performance: str
+    energy: str | None
+    interface: str | None
+    tolerance: float | None
+    parameters: dict[str, float]
+    uncertain: tuple[UncertainParameter, ...]
+    sampling: str
+    samples: int
+    sampling_seed: int
+    validation_factor: int
+    initial: float
+    final: float
+    final_time: float
+    impulses: int
+    amplitude_bounds: tuple[float, float]
+    min_spacing: float
+    methods: tuple[str, ...]
+    direct_with_energy: bool
+    starts: int
+    seed: int
+    optimizer_tolerance: float
+    max_iterations: int
+    workers: int
+    extra: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def name(self) -> str:
+        return self.path.stem
+
+    @property
+    def nominal(self) -> dict[str, float]:
+        return {p.name: p.nominal for p in self.uncertain}
+
+
+# The schema: table -> key -> (type, required, default). Types are checked as TOML gives them.
+_NUMBER = (int, float)
+_SCHEMA: dict[str, dict[str, tuple]] = {
+    "plant": {
+        "fmu": (str, True, None),
+        "input": (str, False, None),
+        "output": (str, True, None),
+        "performance": (str, True, None),
+        "energy": (str, False, "E"),
+        "interface": (str, False, None),
+        "tolerance": (_NUMBER, False, None),
+    },
+    "parameters": {},  # free names, numbers; checked against the FMU
+    "uncertainty": {
+        "sampling": (str, False, "grid"),
+        "samples": (int, False, 9),
+        "seed": (int, False, 0),
+        "validation_factor": (int, False, 4),
+        "parameters": (dict, True, None),
+    },
+    "manoeuvre": {
+        "initial": (_NUMBER, False, 0.0),
+        "final": (_NUMBER, False, 1.0),
+        "final_time": (_NUMBER, True, None),
+    },
+    "filter": {
+        "impulses": (int, True, None),
+        "amplitude_bounds": (list, False, [0.0, 1.0]),
+        "min_spacing": (_NUMBER, False, 0.0),
+    },
+    "design": {
+        "methods": (list, False, ["energy", "modal", "observability"]),
+        "direct_with_energy": (bool, False, False),
+        "starts": (int, False, 6),
+        "seed": (int, False, 0),
+        "tolerance": (_NUMBER, False, 1e-10),
+        "max_iterations": (int, False, 200),
+    },
+    "execution": {
+        "workers": (int, False, 2),
+    },
+}
+_UNCERTAIN_KEYS = {"range": (list, True, None), "nominal": (_NUMBER, False, None),
+                   "distribution": (str, False, "uniform"), "mean": (_NUMBER, False, None),
+                   "std": (_NUMBER, False, None)}
+
+
+class _Reader:
+    """Looks keys up and words errors with the file, the key and its line."""
+
+    def __init__(self, path: Path, text: str):
+        self.path = path
+        self.lines = text.splitlines()
+
+    def line_of(self, table: str, key: str | None = None) -> int | None:
+        header = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
+        current = ""
+        for number, line in enumerate(self.lines, start=1):
+            match = header.match(line)
+            if match:
+                current = match.group(1).replace('"', "").replace(" ", "")
+                if key is None and current == table:
+                    return number
+                continue
+            if key is not None and current == table and re.match(
+                rf'^\s*"?{re.escape(key)}"?\s*=', line
+            ):
+                return number
+        if key is not None and "." in table:  # a dotted key such as parameters.k = {...}
+            parent, _, child = table.rpartition(".")
+            return self.line_of(parent, child)
+        return None
+
+    def fail(self, table: str, key: str | None, message: str):
+        where = f"[{table}]" if key is None else f"{table}.{key}"
+        line = self.line_of(table, key)
+        at = f" (line {line})" if line else ""
+        raise BadInput(f"{self.path}: {where}{at}: {message}")
+
+    def table(self, raw, name: str, schema: dict) -> dict:
+        """Check the table ``raw`` (called ``name`` in messages) against ``schema``."""
+        if not isinstance(raw, dict):
+            self.fail(name, None, "must be a table")
+        values = {}
+        for key in raw:
+            if key not in schema:
+                close = difflib.get_close_matches(key, list(schema), n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else f"; known keys: {', '.join(schema)}"
+                self.fail(name, key, f"unknown key{hint}")
+        for key, (kind, required, default) in schema.items():
+            if key not in raw:
+                if required:
+                    self.fail(name, None, f"missing required key {key!r}")
+                values[key] = default
+                continue
+            value = raw[key]
+            if isinstance(value, bool) and kind is not bool:
+                self.fail(name, key, f"must be {_kind_name(kind)}, not a boolean")
+            if not isinstance(value, kind):
+                self.fail(name, key, f"must be {_kind_name(kind)}, not {value!r}")
+            if isinstance(value, float) and not math.isfinite(value):
+                self.fail(name, key, f"must be finite, not {value!r}")
+            values[key] = value
+        return values
+
+
+def _kind_name(kind) -> str:
+    names = {str: "a string", int: "an integer", bool: "true or false", list: "a list",
+             dict: "a table"}
+    return "a number" if kind == _NUMBER else names.get(kind, str(kind))
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Read and check a spec file on its own (not yet against its FMU)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise BadInput(f"{path}: spec file not found") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise BadInput(f"{path}: cannot read the spec ({error})") from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise BadInput(f"{path}: not valid TOML: {error}") from None
+    reader = _Reader(path, text)
+    for name in document:
+        if name not in _SCHEMA:
+            close = difflib.get_close_matches(name, list(_SCHEMA), n=1)
+            hint = f"; did you mean [{close[0]}]?" if close else f"; known tables: {', '.join(_SCHEMA)}"
+            reader.fail(name, None, f"unknown table{hint}")
+    plant = reader.table(document.get("plant", {}), "plant", _SCHEMA["plant"])
+    uncertainty = reader.table(document.get("uncertainty", {}), "uncertainty", _SCHEMA["uncertainty"])
+    manoeuvre = reader.table(document.get("manoeuvre", {}), "manoeuvre", _SCHEMA["manoeuvre"])
+    filter_ = reader.table(document.get("filter", {}), "filter", _SCHEMA["filter"])
+    design = reader.table(document.get("design", {}), "design", _SCHEMA["design"])
+    execution = reader.table(document.get("execution", {}), "execution", _SCHEMA["execution"])
+
+    fixed = document.get("parameters", {})
+    if not isinstance(fixed, dict):
+        reader.fail("parameters", None, "must be a table of NAME = VALUE")
+    parameters = {}
+    for key, value in fixed.items():
+        if isinstance(value, bool) or not isinstance(value, _NUMBER) or not math.isfinite(value):
+            reader.fail("parameters", key, f"must be a finite number, not {value!r}")
+        parameters[key] = float(value)
+
+    fmu = (path.parent / plant["fmu"]).resolve()
+    if not fmu.is_file():
+        reader.fail("plant", "fmu", f"FMU file {fmu} not found")
+    if plant["interface"] not in (None, "CoSimulation", "ModelExchange"):
+        reader.fail("plant", "interface", "must be \"CoSimulation\" or \"ModelExchange\"")
+    if plant["tolerance"] is not None and not 0 < plant["tolerance"] < 1:
+        reader.fail("plant", "tolerance", "must lie between 0 and 1")
+
+    uncertain = []
+    for name, entry in uncertainty["parameters"].items():
+        table = f"uncertainty.parameters.{name}"
+        if not isinstance(entry, dict):
+            reader.fail("uncertainty.parameters", name, "must be a table with a 'range'")
+        values = reader.table(entry, table, _UNCERTAIN_KEYS)
+        bounds = values["range"]
+        if len(bounds) != 2 or not all(
+            isinstance(b, _NUMBER) and not isinstance(b, bool) and math.isfinite(b) for b in bounds
+        ):
+            reader.fail(table, "range", f"must be [low, high], two finite numbers, not {bounds!r}")
+        low, high = float(bounds[0]), float(bounds[1])
+        if not low < high:
+            reader.fail(table, "range", f"low must be below high, not {bounds!r}")
+        nominal = values["nominal"] if values["nominal"] is not None else 0.5 * (low + high)
+        if not low <= nominal <= high:
+            reader.fail(table, "nominal", f"{nominal:g} lies outside the range [{low:g}, {high:g}]")
+        distribution = values["distribution"]
+        if distribution not in DISTRIBUTIONS:
+            reader.fail(table, "distribution", f"must be one of {', '.join(DISTRIBUTIONS)}")
+        mean, std = values["mean"], values["std"]
+        if distribution == "normal":
+            mean = nominal if mean is None else float(mean)
+            if std is None or not std > 0:
+                reader.fail(table, "std", "a normal distribution needs a positive std")
+        if name in parameters:
+            reader.fail(table, None, f"{name!r} is also given a fixed value in [parameters]")
+        uncertain.append(UncertainParameter(name, low, high, float(nominal), distribution,
+                                            mean, None if std is None else float(std)))
+    if not uncertain:
+        reader.fail("uncertainty.parameters", None, "name at least one uncertain parameter")
+
+    if uncertainty["sampling"] not in SAMPLINGS:
+        reader.fail("uncertainty", "sampling", f"must be one of {', '.join(SAMPLINGS)}")
+    minimum_samples = 2 if uncertainty["sampling"] == "grid" else 1
+    if uncertainty["samples"] < minimum_samples:
+        reader.fail("uncertainty", "samples", f"must be at least {minimum_samples}")
+    if uncertainty["validation_factor"] < 1:
+        reader.fail("uncertainty", "validation_factor", "must be at least 1")
+
+    final_time = float(manoeuvre["final_time"])
+    if not final_time > 0:
+        reader.fail("manoeuvre", "final_time", f"must be positive, not {final_time:g}")
+    if manoeuvre["initial"] == manoeuvre["final"]:
+        reader.fail("manoeuvre", "final", "equals the initial reference: there is no move to shape")
+
+    impulses = filter_["impulses"]
+    if impulses < 2:
+        reader.fail("filter", "impulses", f"a time-delay filter needs at least two impulses, not {impulses}")
+    bounds = filter_["amplitude_bounds"]
+    if len(bounds) != 2 or not all(isinstance(b, _NUMBER) and not isinstance(b, bool) for b in bounds):
+        reader.fail("filter", "amplitude_bounds", f"must be [low, high], not {bounds!r}")
+    a_low, a_high = float(bounds[0]), float(bounds[1])
+    if not (a_low < a_high and a_low * impulses <= 1.0 <= a_high * impulses):
+        reader.fail("filter", "amplitude_bounds",
+                    f"[{a_low:g}, {a_high:g}] cannot hold {impulses} amplitudes that sum to 1")
+    spacing = float(filter_["min_spacing"])
+    if spacing < 0:
+        reader.fail("filter", "min_spacing", "must not be negative")
+    if spacing * (impulses - 1) > final_time:
+        reader.fail("filter", "min_spacing",
+                    f"{impulses} impulses {spacing:g} s apart do not fit in the final time "
+                    f"{final_time:g} s (at most {final_time / (impulses - 1):g} s apart)")
+
+    methods = design["methods"]
+    if not methods:
+        reader.fail("design", "methods", "name at least one method")
+    for method in methods:
+        if method not in METHODS:
+            close = difflib.get_close_matches(str(method), METHODS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            reader.fail("design", "methods", f"unknown method {method!r}{hint} "
+                        f"(known: {', '.join(METHODS)})")
+    if len(set(methods)) != len(methods):
+        reader.fail("design", "methods", "names a method twice")
+    for key in ("starts", "max_iterations"):
+        if design[key] < 1:
+            reader.fail("design", key, "must be at least 1")
+    if not 0 < design["tolerance"] < 1:
+        reader.fail("design", "tolerance", "must lie between 0 and 1")
+    if execution["workers"] < 1:
+        reader.fail("execution", "workers", "must be at least 1")
+
+    return Spec(
+        path=path,
+        fmu=fmu,
+        input=plant["input"],
+        output=plant["output"],
+        performance=plant["performance"],
+        energy=plant["energy"],
+        interface=plant["interface"],
+        tolerance=plant["tolerance"],
+        parameters=parameters,
+        uncertain=tuple(uncertain),
+        sampling=uncertainty["sampling"],
+        samples=uncertainty["samples"],
+        sampling_seed=uncertainty["seed"],
+        validation_factor=uncertainty["validation_factor"],
+        initial=float(manoeuvre["initial"]),
+        final=float(manoeuvre["final"]),
+        final_time=final_time,
+        impulses=impulses,
+        amplitude_bounds=(a_low, a_high),
+        min_spacing=spacing,
+        methods=tuple(methods),
+        direct_with_energy=design["direct_with_energy"],
+        starts=design["starts"],
+        seed=design["seed"],
+        optimizer_tolerance=float(design["tolerance"]),
+        max_iterations=design["max_iterations"],
+        workers=execution["workers"],
+        extra={"text": text},
+    )
+
+
+def check_against(spec: Spec, plant) -> None:
+    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant)."""
+    reader = _Reader(spec.path, spec.extra.get("text", ""))
+
+    def known(table, key, name, causality):
+        try:
+            plant.variable(name, causality)
+        except BadInput as error:
+            reader.fail(table, key, str(error))
+
+    if spec.input is not None:
+        known("plant", "input", spec.input, "input")
+    else:
+        try:
+            plant.input
+        except BadInput as error:
+            reader.fail("plant", None, f"{error}; name it with 'input'")
+    known("plant", "output", spec.output, "output")
+    known("plant", "performance", spec.performance, "output")
+    if spec.energy is not None and spec.energy not in {v.name for v in plant.outputs}:
+        if any(m in ("energy", "modal", "observability") for m in spec.methods):
+            reader.fail("plant", "energy", f"{plant.path.name} has no output {spec.energy!r}; the "
+                        "energy, modal and observability methods need an energy output to "
+                        "recover M and K")
+    for name, value in spec.parameters.items():
+        known("parameters", name, name, ("parameter",))
+        try:
+            plant.set_parameters({name: value})
+        except BadInput as error:
+            reader.fail("parameters", name, str(error))
+    for parameter in spec.uncertain:
+        table = f"uncertainty.parameters.{parameter.name}"
+        try:
+            variable = plant.variable(parameter.name, "parameter")
+        except BadInput as error:
+            reader.fail("uncertainty.parameters", parameter.name, str(error))
+        for bound in (parameter.low, parameter.high):
+            if (variable.min is not None and bound < variable.min) or (
+                variable.max is not None and bound > variable.max
+            ):
+                reader.fail(table, "range", f"[{parameter.low:g}, {parameter.high:g}] reaches "
+                            f"outside {parameter.name}'s declared range [{variable.min}, "
+                            f"{variable.max}] in {plant.path.name}")
