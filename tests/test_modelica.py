@@ -28,7 +28,6 @@ form is <= 3e-9, and against a DOP853 solution at rtol 1e-11 about 1e-8 on the c
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +36,7 @@ from scipy.integrate import simpson, solve_ivp
 from scipy.linalg import expm
 
 rumoca = pytest.importorskip("rumoca", reason="rumoca (the Modelica compiler) is not importable")
-import fmpy  # noqa: E402
+import fmpy
 
 ROOT = Path(__file__).resolve().parents[1]
 OSC_MO = ROOT / "fmus" / "src" / "ThreeMassOscillator" / "ThreeMassOscillator.mo"
@@ -56,13 +55,17 @@ CRANE_STATES = ["x", "theta1", "theta2", "v", "w1", "w2"]
 OUTPUTS = ["y", "F", "E"]
 
 # Tight rumoca settings used for every quantitative comparison (see module docstring).
-TIGHT = dict(solver="rk-like", rtol=1e-10, atol=1e-10)
+TIGHT = {"solver": "rk-like", "rtol": 1e-10, "atol": 1e-10}
 
 # Measured max abs errors (rumoca TIGHT vs closed form, 0..30 s, k = 0.6, 1, 1.4):
 # states <= 2.6e-9 (velocities), positions <= 1.0e-9; bounds below leave ~4x margin.
 TOL_CLOSED_FORM_TIGHT = 1e-8
 # Default settings (BDF, atol 1e-6): measured 6.3e-4 (v1 at k = 1); bound 2e-3.
 TOL_CLOSED_FORM_DEFAULT = 2e-3
+# E(T) vs E(0) minus the dissipated energy (Simpson, dt = 0.01): measured <= 4.2e-9.
+TOL_ENERGY_BALANCE = 1e-7
+# rumoca TIGHT vs the independent Euler-Lagrange solution: measured <= 1.1e-8.
+TOL_LAGRANGE = 1e-7
 
 
 def tight():
@@ -160,23 +163,25 @@ def oscillator_outputs(z, r, k, kp=5.0):
     }
 
 
-@pytest.mark.parametrize("k", [0.6, 1.0, 1.4])
-def test_oscillator_matches_closed_form(osc_step, k):
+@pytest.mark.parametrize("k, r_final", [(0.6, 1.0), (1.0, 1.0), (1.4, 1.0), (1.0, -0.5)])
+def test_oscillator_matches_closed_form(osc_step, k, r_final):
     t_end, dt = 30.0, 0.05
-    res = osc_step.simulate(t=(0, t_end), dt=dt, params={"k": k}, config=tight())
+    res = osc_step.simulate(t=(0, t_end), dt=dt, params={"k": k, "r_final": r_final},
+                            config=tight())
     t = np.asarray(res.time)
     assert len(t) == round(t_end / dt) + 1 and t[-1] == pytest.approx(t_end)
-    z = oscillator_closed_form(k, 1.0, t)
-    ref = dict(zip(OSC_STATES, z)) | oscillator_outputs(z, 1.0, k)
+    z = oscillator_closed_form(k, r_final, t)
+    ref = dict(zip(OSC_STATES, z)) | oscillator_outputs(z, r_final, k)
     got = columns(res, OSC_STATES + OUTPUTS)
     tight_err = max(np.abs(got[n] - ref[n]).max() for n in ref)
     assert tight_err < TOL_CLOSED_FORM_TIGHT, tight_err
 
     # rumoca's default settings: within their documented (coarse) accuracy, and the tight
     # run is at least 1000x closer -- the remaining error is the solver's, not the model's.
-    dflt = columns(osc_step.simulate(t=(0, t_end), dt=dt, params={"k": k}), OSC_STATES)
+    dflt = columns(osc_step.simulate(t=(0, t_end), dt=dt, params={"k": k, "r_final": r_final}),
+                   OSC_STATES)
     dflt_err = max(np.abs(dflt[n] - ref[n]).max() for n in OSC_STATES)
-    assert dflt_err < TOL_CLOSED_FORM_DEFAULT, dflt_err
+    assert dflt_err < TOL_CLOSED_FORM_DEFAULT * abs(r_final), dflt_err
     assert tight_err < 1e-3 * dflt_err
 
 
@@ -188,7 +193,8 @@ def test_oscillator_energy_balance(osc_step):
     assert c["E"][0] == pytest.approx(0.5 * 5.0 * 1.0**2, abs=1e-12)  # all in the PD spring
     dissipated = 0.1 * simpson(c["v1"] ** 2, x=t)
     assert dissipated > 0.1  # a real test: a sizeable part of E(0) = 2.5 is dissipated
-    assert c["E"][-1] == pytest.approx(c["E"][0] - dissipated, abs=1e-6)
+    # measured |residual| <= 4.2e-9 (solver + Simpson error)
+    assert c["E"][-1] == pytest.approx(c["E"][0] - dissipated, abs=TOL_ENERGY_BALANCE)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -250,6 +256,70 @@ def test_crane_nonlinearity_matters_for_1m_move(crane_step, ratio):
     assert max(np.abs(nl[n] - lin[n]).max() for n in CRANE_STATES) > 5e-3
 
 
+def contract_lagrangian(ratio):
+    """T(q, qd) and V(q) of CONTRACT.md, literally: positions of the two centres of mass
+    differentiated by hand, nothing else derived. Works on complex numbers (complex step)."""
+    p = CRANE_DEFAULTS
+    l2 = p["l2"]
+    l1 = ratio * l2
+    L = l1 + p["l1c"]
+
+    def T(q, qd):
+        _x, t1, t2 = q
+        v, w1, w2 = qd
+        # d/dt (x + l1 sin th1, -l1 cos th1) and d/dt (x + L sin th1 + l2 sin th2, -L cos th1 - ...)
+        v1x, v1y = v + l1 * np.cos(t1) * w1, l1 * np.sin(t1) * w1
+        v2x = v + L * np.cos(t1) * w1 + l2 * np.cos(t2) * w2
+        v2y = L * np.sin(t1) * w1 + l2 * np.sin(t2) * w2
+        return (0.5 * p["m"] * v**2 + 0.5 * p["m1"] * (v1x**2 + v1y**2) + 0.5 * p["I1"] * w1**2
+                + 0.5 * p["m2"] * (v2x**2 + v2y**2) + 0.5 * p["I2"] * w2**2)
+
+    def V(q):
+        _x, t1, t2 = q
+        return -p["m1"] * p["g"] * l1 * np.cos(t1) - p["m2"] * p["g"] * (L * np.cos(t1)
+                                                                          + l2 * np.cos(t2))
+    return T, V
+
+
+def euler_lagrange_solution(ratio, r, t):
+    """d/dt dT/dqd - dT/dq + dV/dq = (u - a v, 0, 0), evaluated numerically from T and V alone:
+    M(q) by polarisation of the quadratic form T(q, .), and every partial derivative by the
+    complex step (exact to rounding). Independent of the hand-derived equations in the .mo."""
+    p = CRANE_DEFAULTS
+    T, V = contract_lagrangian(ratio)
+    eye = np.eye(3)
+    h = 1e-30
+
+    def mass(q):
+        d = [T(q, eye[i]) for i in range(3)]
+        return np.array([[2 * d[i] if i == j else T(q, eye[i] + eye[j]) - d[i] - d[j]
+                          for j in range(3)] for i in range(3)])
+
+    def rhs(_t, s):
+        q, qd = s[:3], s[3:]
+        mdot = mass(q + 1j * h * qd).imag / h  # dM/dt along the motion
+        dT_dq = np.array([T(q + 1j * h * eye[k], qd).imag / h for k in range(3)])
+        dV_dq = np.array([V(q + 1j * h * eye[k]).imag / h for k in range(3)])
+        u = p["kp"] * (r - q[0]) - p["kd"] * qd[0]
+        Q = np.array([u - p["a"] * qd[0], 0.0, 0.0])
+        return np.concatenate([qd, np.linalg.solve(mass(q), Q - mdot @ qd + dT_dq - dV_dq)])
+
+    sol = solve_ivp(rhs, (0, t[-1]), np.zeros(6), t_eval=t, method="DOP853",
+                    rtol=1e-10, atol=1e-12)
+    assert sol.success
+    return dict(zip(CRANE_STATES, sol.y))
+
+
+@pytest.mark.parametrize("ratio, r_final", [(2.0, 1.0), (5.0, 3.0)])
+def test_crane_is_euler_lagrange_of_contract_lagrangian(crane_step, ratio, r_final):
+    # 1 m: angles up to 0.13 rad; 3 m: up to 0.35 rad, where the large-angle terms are large.
+    t, mo = crane_run(crane_step, ratio, r_final)
+    ref = euler_lagrange_solution(ratio, r_final, t)
+    assert np.abs(ref["theta2"]).max() > 0.1 * r_final
+    err = max(np.abs(mo[n] - ref[n]).max() for n in CRANE_STATES)
+    assert err < TOL_LAGRANGE * r_final, err
+
+
 def crane_energy_terms(c, ratio, r):
     p = CRANE_DEFAULTS
     m, m1, m2, l2, g, I1, I2 = p["m"], p["m1"], p["m2"], p["l2"], p["g"], p["I1"], p["I2"]
@@ -270,18 +340,19 @@ def crane_energy_terms(c, ratio, r):
             "E": T + dV + 0.5 * p["kp"] * (c["x"] - r) ** 2}
 
 
-@pytest.mark.parametrize("ratio", [2.0, 8.0])
-def test_crane_outputs_and_energy_balance(crane_step, ratio):
+@pytest.mark.parametrize("ratio, r_final", [(2.0, 1.0), (8.0, 0.7)])
+def test_crane_outputs_and_energy_balance(crane_step, ratio, r_final):
     """Outputs are Eq. 42, Eqs. 43-46 and the contract's E; and dE/dt = -(a + kd) v^2
-    (the equations of motion are those of the Lagrangian whose T and V make up E)."""
-    t, c = crane_run(crane_step, ratio, 1.0, t_end=8.0, dt=0.01)
-    ref = crane_energy_terms(c, ratio, 1.0)
+    (the equations of motion conserve the T + V that make up E, up to the dissipation)."""
+    t, c = crane_run(crane_step, ratio, r_final, t_end=8.0, dt=0.01)
+    ref = crane_energy_terms(c, ratio, r_final)
     for n in OUTPUTS:
         assert np.abs(c[n] - ref[n]).max() < 1e-12 * max(1.0, np.abs(ref[n]).max()), n
-    assert c["E"][0] == pytest.approx(0.5 * 10.0, abs=1e-12)
+    assert c["E"][0] == pytest.approx(0.5 * 10.0 * r_final**2, abs=1e-12)
     dissipated = (1.0 + 1.0) * simpson(c["v"] ** 2, x=t)
-    assert dissipated > 1.0
-    assert c["E"][-1] == pytest.approx(c["E"][0] - dissipated, abs=1e-5)
+    assert dissipated > 0.4 * c["E"][0]
+    # measured |residual| <= 4.2e-9 (solver + Simpson error)
+    assert c["E"][-1] == pytest.approx(c["E"][0] - dissipated, abs=TOL_ENERGY_BALANCE)
 
 
 # ---------------------------------------------------------------------------------------------
