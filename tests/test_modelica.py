@@ -359,14 +359,26 @@ def test_crane_outputs_and_energy_balance(crane_step, ratio, r_final):
 # (c) the Modelica models vs the bundled FMUs
 # ---------------------------------------------------------------------------------------------
 
-# Measured max abs errors rumoca(TIGHT) vs FMU (Co-Simulation, the FMU's default tolerance
-# 1e-8 relative), over states and y, F, E -- filled in from the real FMUs, see the report:
-TOL_FMU = 1e-6
+# Measured max abs differences rumoca(TIGHT) vs FMU (Co-Simulation at the FMU's default
+# tolerance, 1e-8 relative, output every 0.05 s), over the six states and y, F, E:
+#   oscillator, k = 0.6 / 1 / 1.4, 0..30 s:         2.6e-8 / 2.9e-8 / 2.9e-8  (v1, E)
+#   crane, 0..10 s, ratio 2 / 5 / 8, 0.1 m step:    3.0e-9 / 1.2e-9 / 4.9e-10 (w2)
+#                                    1 m step:      8.5e-8 / 6.4e-8 / 4.9e-8  (w2)
+#                                    3 m step (r5): 2.1e-7                    (w2)
+# The difference is the FMU's integration error: at relative_tolerance=1e-10 it falls to
+# 8.9e-9 (ratio 2, 1 m), rumoca's own level against the Euler-Lagrange solution. It scales
+# with the move, hence the crane bound per metre of move.
+TOL_FMU_OSC = 1e-7
+TOL_FMU_CRANE_PER_M = 3e-7
 
 
-def fmu_run(path, start_values, r_final, t_end, dt, names):
+def fmu_run(path, start_values, r_final, t_end, dt, names, t_step=0.0):
+    """FMU response to r = 0 before t_step, r_final from t_step on (fmpy input table)."""
     assert path.is_file(), f"{path} is missing: the bundled FMU has not been built"
-    signal = np.array([(0.0, r_final), (t_end, r_final)], dtype=[("time", float), ("r", float)])
+    rows = [(0.0, r_final), (t_end, r_final)]
+    if t_step > 0:
+        rows = [(0.0, 0.0), (t_step, 0.0), (t_step, r_final), (t_end, r_final)]
+    signal = np.array(rows, dtype=[("time", float), ("r", float)])
     res = fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", start_values=start_values,
                             input=signal, output=names, stop_time=t_end, output_interval=dt)
     return np.asarray(res["time"]), {n: np.asarray(res[n], dtype=float) for n in names}
@@ -377,22 +389,67 @@ def compare(t_mo, mo, t_fmu, fm, names):
     return {n: float(np.abs(mo[n] - fm[n]).max()) for n in names}
 
 
-@pytest.mark.parametrize("k", [0.6, 1.0, 1.4])
-def test_oscillator_matches_fmu(osc_step, k):
+@pytest.mark.parametrize(
+    "path, mo_path, plant, defaults",
+    [
+        (OSC_FMU, OSC_MO, "ThreeMassOscillator", OSC_DEFAULTS),
+        (CRANE_FMU, CRANE_MO, "DoublePendulumCrane", CRANE_DEFAULTS),
+    ],
+    ids=["oscillator", "crane"],
+)
+def test_fmu_interface_matches_modelica(session, path, mo_path, plant, defaults):
+    assert path.is_file(), f"{path} is missing: the bundled FMU has not been built"
+    md = fmpy.read_model_description(str(path))
+    mo = session.load(str(mo_path), model=plant)
+    by_name = {v.name: v for v in md.modelVariables}
+    params = {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter"}
+    mo_values = {p.name: p.value for p in mo.parameters}
+    assert params == {n: mo_values[n] for n in params} == defaults
+    assert [v.name for v in md.modelVariables if v.causality == "input"] == list(mo.inputs.names)
+    assert [v.name for v in md.modelVariables if v.causality == "output"] == list(mo.outputs.names)
+    assert all(n in by_name for n in mo.states.names)
+    assert [d.variable.name for d in md.derivatives] == [
+        f"der({n})" for n in mo.states.names]
+
+
+@pytest.mark.parametrize("k, r_final", [(0.6, 1.0), (1.0, 1.0), (1.4, 1.0), (1.0, -0.5)])
+def test_oscillator_matches_fmu(osc_step, k, r_final):
     names = OSC_STATES + OUTPUTS
     t_end, dt = 30.0, 0.05
-    res = osc_step.simulate(t=(0, t_end), dt=dt, params={"k": k}, config=tight())
-    t_fmu, fm = fmu_run(OSC_FMU, {"k": k}, 1.0, t_end, dt, names)
+    res = osc_step.simulate(t=(0, t_end), dt=dt, params={"k": k, "r_final": r_final},
+                            config=tight())
+    t_fmu, fm = fmu_run(OSC_FMU, {"k": k}, r_final, t_end, dt, names)
     errs = compare(np.asarray(res.time), columns(res, names), t_fmu, fm, names)
-    assert max(errs.values()) < TOL_FMU, errs
+    assert max(errs.values()) < TOL_FMU_OSC, errs
 
 
-@pytest.mark.parametrize("r_final", [0.1, 1.0])
-@pytest.mark.parametrize("ratio", [2.0, 5.0, 8.0])
+@pytest.mark.parametrize(
+    "ratio, r_final",
+    [(2.0, 0.1), (5.0, 0.1), (8.0, 0.1), (2.0, 1.0), (5.0, 1.0), (8.0, 1.0), (5.0, 3.0)],
+)
 def test_crane_matches_fmu(crane_step, ratio, r_final):
+    # 1 m and 3 m: large-angle regime (see test_crane_nonlinearity_matters_for_1m_move:
+    # a linearised plant would differ by > 5e-3, four orders of magnitude above the bound)
     names = CRANE_STATES + OUTPUTS
     t_end, dt = 10.0, 0.05
     t_mo, mo = crane_run(crane_step, ratio, r_final, t_end, dt)
     t_fmu, fm = fmu_run(CRANE_FMU, {"ratio": ratio}, r_final, t_end, dt, names)
     errs = compare(t_mo, mo, t_fmu, fm, names)
-    assert max(errs.values()) < TOL_FMU * max(1.0, r_final), errs
+    assert max(errs.values()) < TOL_FMU_CRANE_PER_M * max(1.0, r_final), errs
+
+
+def test_crane_fmu_step_mid_run(crane_step):
+    """The FMU at rest until its input steps at t = 1 s: the rumoca step response, delayed.
+    (At the sample t = 1 itself the FMU output still reports the old input, so F and E are
+    compared from the next sample on.)"""
+    names = CRANE_STATES + OUTPUTS
+    t_mo, mo = crane_run(crane_step, 5.0, 1.0, 9.0, 0.05)
+    t_fmu, fm = fmu_run(CRANE_FMU, {}, 1.0, 10.0, 0.05, names, t_step=1.0)
+    i = int(np.searchsorted(t_fmu, 1.0 - 1e-9))
+    assert t_fmu[i] == pytest.approx(1.0)
+    assert np.allclose(t_fmu[i:] - 1.0, t_mo, atol=1e-9)
+    for n in names:
+        assert np.abs(fm[n][:i]).max() == 0.0, n  # at rest, r = 0: everything is zero
+        j = 1 if n in ("F", "E") else 0
+        err = np.abs(fm[n][i + j:] - mo[n][j:]).max()
+        assert err < TOL_FMU_CRANE_PER_M, (n, err)
