@@ -44,6 +44,10 @@
 //                            available"), so tests simulate this class, e.g.
 //                              m = rumoca.Session().load(path, model="DoublePendulumCraneStep")
 //                              m.simulate(t=(0, 10), dt=0.05, params={"ratio": 2, "r_final": 1})
+//                            rumoca's default solver settings (BDF, behaving like
+//                            atol = 1e-6) leave global errors of ~1e-3 here; pass
+//                            config=rumoca.SimConfig(solver="rk-like", rtol=1e-10,
+//                            atol=1e-10) for ~1e-8 (tests/test_modelica.py).
 //                            (l1 and L are recomputed from an overridden ratio).
 //
 // All quantities SI.

@@ -20,6 +20,10 @@
 //                            available"), so tests simulate this class, e.g.
 //                              m = rumoca.Session().load(path, model="ThreeMassOscillatorStep")
 //                              m.simulate(t=(0, 20), dt=0.05, params={"k": 1.4, "r_final": 1})
+//                            rumoca's default solver settings (BDF, behaving like
+//                            atol = 1e-6) leave global errors of ~1e-3 here; pass
+//                            config=rumoca.SimConfig(solver="rk-like", rtol=1e-10,
+//                            atol=1e-10) for ~1e-8 (tests/test_modelica.py).
 //
 // All quantities SI.
 model ThreeMassOscillator "Three unit masses, two springs k, collocated PD on mass 1 (Eqs. 8, 35, 37)"
