@@ -32,6 +32,9 @@ DEFAULT_TOLERANCE = 1e-8
 # global error grows to about 100 times that (measured on the oscillator against the closed
 # form), so the Model Exchange path asks CVode for 1/100 of the tolerance to match Co-Simulation.
 CVODE_TOLERANCE_FACTOR = 0.01
+# Switching times closer than this fraction of the run are one switching time: an FMU cannot
+# take a communication step of a few ulps (an optimizer's iterate may put two impulses there).
+MERGE_INTERVAL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -349,13 +352,16 @@ class Plant:
             wanted = set(record) if record is not None else set()
             if 0.0 in wanted:
                 sample(0.0, r)
+            negligible = MERGE_INTERVAL * stop_time
             for point in points:
-                instance.advance(t, point - t)
-                t = point
-                r = float(shaper.reference(t, initial, final))
+                if point - t > negligible:
+                    instance.advance(t, point - t)
+                    t = point
+                # else: impulses closer than an FMU can step apart act as one, at time t
+                r = float(shaper.reference(point, initial, final))
                 instance.set_real([input_vr], [r])
-                if t in wanted:
-                    sample(t, r)
+                if point in wanted:
+                    sample(point, r)
             states = dict(zip(self.states, instance.get_real(state_vrs)))
             outputs = dict(zip((v.name for v in self.outputs), instance.get_real(output_vrs)))
         except _FmuFailed as failure:
@@ -368,7 +374,7 @@ class Plant:
                 f"{self.path.name} returned non-finite values for {', '.join(bad)} at t = {t:g} "
                 f"with {self._describe_parameters()}"
             )
-        result = RunResult(t, r, states, outputs)
+        result = RunResult(stop_time, r, states, outputs)
         if record is not None:
             names = ["time", self.input.name, *(v.name for v in self.outputs), *self.states]
             result.trajectory = np.array(rows, dtype=[(n, float) for n in names])

@@ -81,3 +81,9 @@ def validation_samples(spec: Spec, count: int | None = None) -> Samples:
     if spec.sampling == "grid":
         return make_samples(spec.uncertain, "grid", factor * (spec.samples - 1) + 1)
     return make_samples(spec.uncertain, spec.sampling, factor * spec.samples, spec.sampling_seed + 1)
+
+
+def nominal_samples(spec: Spec) -> Samples:
+    """The one sample at the uncertain parameters' nominal values."""
+    names = tuple(p.name for p in spec.uncertain)
+    return Samples(names, np.array([[p.nominal for p in spec.uncertain]]), np.ones(1))

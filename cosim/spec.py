@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import BadInput
+from cosim.shaper import read_shaper
 
 METHODS = ("energy", "modal", "observability", "direct")
 SAMPLINGS = ("grid", "lhs", "sobol")
@@ -60,6 +61,7 @@ class Spec:
     min_spacing: float
     methods: tuple[str, ...]
     direct_with_energy: bool
+    baselines: tuple[Path, ...]
     starts: int
     seed: int
     optimizer_tolerance: float
@@ -109,6 +111,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     "design": {
         "methods": (list, False, ["energy", "modal", "observability"]),
         "direct_with_energy": (bool, False, False),
+        "baselines": (list, False, []),
         "starts": (int, False, 6),
         "seed": (int, False, 0),
         "tolerance": (_NUMBER, False, 1e-10),
@@ -306,6 +309,16 @@ def load_spec(path: str | Path) -> Spec:
                         f"(known: {', '.join(METHODS)})")
     if len(set(methods)) != len(methods):
         reader.fail("design", "methods", "names a method twice")
+    baselines = []
+    for entry in design["baselines"]:
+        if not isinstance(entry, str):
+            reader.fail("design", "baselines", f"must be a list of shaper file paths, not {entry!r}")
+        baseline = (path.parent / entry).resolve()
+        try:
+            read_shaper(baseline)
+        except BadInput as error:
+            reader.fail("design", "baselines", str(error))
+        baselines.append(baseline)
     for key in ("starts", "max_iterations"):
         if design[key] < 1:
             reader.fail("design", key, "must be at least 1")
@@ -337,6 +350,7 @@ def load_spec(path: str | Path) -> Spec:
         min_spacing=spacing,
         methods=tuple(methods),
         direct_with_energy=design["direct_with_energy"],
+        baselines=tuple(baselines),
         starts=design["starts"],
         seed=design["seed"],
         optimizer_tolerance=float(design["tolerance"]),

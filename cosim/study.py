@@ -1,0 +1,238 @@
+"""A whole study of one spec: the samples and their linear models, the minimax design of every
+method the spec asks for, and the evaluation of every shaper (designed ones and baselines) on
+the design samples and on the finer validation set. The command line and the report are shells
+over this; it writes nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cosim import classic
+from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model
+from cosim.design import DesignResult, Filter, minimax
+from cosim.errors import BadInput
+from cosim.evaluation import Evaluator, RunSetup
+from cosim.plant import Plant
+from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
+from cosim.shaper import Shaper, read_shaper
+from cosim.spec import Spec, check_against
+
+# An index is "satisfied by not moving" when waiting until T gives less than this fraction of
+# what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
+NO_MOVE_FRACTION = 1e-6
+# How far past T the nominal responses run (Figs. 7, 14 show the output around and after T).
+RESPONSE_SPAN = 1.5
+
+
+@dataclass
+class Evaluation:
+    """One shaper over one set of samples: the performance index at the final time and, where
+    the samples have modes, each design method's cost."""
+
+    label: str
+    role: str  # "designed", "baseline" or "given"
+    shaper: Shaper
+    stop_time: float
+    performance: np.ndarray
+    costs: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def summary(self, values: np.ndarray | None = None) -> dict[str, float]:
+        values = self.performance if values is None else values
+        q1, median, q3 = np.percentile(values, [25, 50, 75])
+        return {"max": float(np.max(values)), "mean": float(np.mean(values)),
+                "median": float(median), "q1": float(q1), "q3": float(q3),
+                "min": float(np.min(values))}
+
+
+@dataclass
+class SampleSet:
+    name: str  # "design" or "validation"
+    samples: Samples
+    models: list[SampleModel] | None  # None where the methods need no modes
+
+
+@dataclass
+class Study:
+    spec: Spec
+    sets: dict[str, SampleSet]
+    designs: dict[str, DesignResult]
+    evaluations: dict[str, dict[str, Evaluation]]  # set name -> label -> evaluation
+    responses: dict[str, np.ndarray]  # label -> trajectory at the nominal parameters
+    nominal: SampleModel | None
+    output_names: list[str]
+    input_name: str
+    elapsed: float = 0.0
+    runs: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    def shapers(self) -> dict[str, Evaluation]:
+        return self.evaluations["design"]
+
+
+class Session:
+    """An opened spec: its plant checked, samples drawn, models linearized, evaluator running."""
+
+    def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True):
+        self.spec = spec
+        self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
+        try:
+            check_against(spec, self.plant)
+            self.plant.set_parameters(spec.parameters)
+            self.need_modes = need_modes
+            self.setup = RunSetup(str(spec.fmu), spec.interface, spec.tolerance,
+                                  dict(spec.parameters), spec.initial, spec.final)
+            self.evaluator = Evaluator(self.setup, workers or spec.workers)
+        except BaseException:
+            self.plant.close()
+            raise
+        self._models: dict[tuple, SampleModel] = {}
+
+    def models(self, samples: Samples) -> list[SampleModel] | None:
+        """Each sample's modes, linearized once per parameter point and remembered."""
+        if not self.need_modes:
+            return None
+        models = []
+        for parameters in samples:
+            key = tuple(sorted(parameters.items()))
+            if key not in self._models:
+                self._models[key] = sample_model(self.plant, {**self.spec.parameters, **parameters},
+                                                 self.spec.output, self.spec.final)
+            models.append(self._models[key])
+        return models
+
+    def sample_set(self, name: str, samples: Samples) -> SampleSet:
+        return SampleSet(name, samples, self.models(samples))
+
+    def cost_model(self, models: list[SampleModel] | None) -> CostModel:
+        return CostModel(self.evaluator.names, self.spec.performance,
+                         self.spec.direct_with_energy, models)
+
+    def stop_time(self, shaper: Shaper) -> float:
+        """Read at the manoeuvre's final time T, or at a shaper's last impulse if that is later."""
+        return max(self.spec.final_time, shaper.final_time)
+
+    def evaluate(self, labelled: list[tuple[str, str, Shaper]], sample_set: SampleSet,
+                 methods: tuple[str, ...]) -> dict[str, Evaluation]:
+        shapers = [s for _, _, s in labelled]
+        stops = [self.stop_time(s) for s in shapers]
+        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops)
+        model = self.cost_model(sample_set.models)
+        performance = values[..., self.evaluator.index(self.spec.performance)]
+        costs = {m: model.costs(values, m) for m in methods
+                 if m == "direct" or sample_set.models is not None}
+        return {
+            label: Evaluation(label, role, shaper, stop, performance[c],
+                              {m: v[c] for m, v in costs.items()})
+            for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
+        }
+
+    def response(self, shaper: Shaper, parameters: dict[str, float]) -> np.ndarray:
+        self.plant.set_parameters({**self.spec.parameters, **parameters})
+        stop = RESPONSE_SPAN * self.stop_time(shaper)
+        return self.plant.run(shaper, stop_time=stop, initial=self.spec.initial,
+                              final=self.spec.final, trajectory=601).trajectory
+
+    def close(self) -> None:
+        self.evaluator.close()
+        self.plant.close()
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, Shaper]]:
+    """The unshaped step, classic shapers for the nominal plant's two lowest flexible modes
+    (convolved, Singer & Seering's multi-mode construction), and the spec's baseline files."""
+    out = [("step", "baseline", Shaper.step())]
+    if nominal is not None:
+        modes = nominal.modes
+        flexible = [i for i in np.argsort(modes.frequencies) if not modes.rigid[i]][:2]
+        pairs = [(modes.frequencies[i] / (2 * np.pi),
+                  float(np.nan_to_num(modes.damping[i], nan=0.0))) for i in flexible]
+        for name in ("zv", "zvd", "ei"):
+            shaper = classic.multi_mode(name, pairs)
+            out.append((name, "baseline", Shaper(shaper.amplitudes, shaper.times, name)))
+    for path in spec.baselines:
+        shaper = read_shaper(path)
+        out.append((path.stem, "given", shaper))
+    return out
+
+
+def design_starts(spec: Spec, filt: Filter, nominal: SampleModel | None,
+                  rng: np.random.Generator) -> list[tuple[str, Shaper]]:
+    """The optimizer's starts: classic shapers of the nominal modes fitted to the filter's
+    impulses and final time, then seeded random ones, ``spec.starts`` in all."""
+    starts = []
+    if nominal is not None:
+        for name, _, shaper in baselines(spec, nominal)[1:]:
+            if len(starts) < spec.starts // 2 and name in ("zv", "zvd", "ei"):
+                starts.append((name, filt.admissible(shaper)))
+    while len(starts) < spec.starts:
+        starts.append((f"random {len(starts) + 1}", filt.shaper(filt.random_start(rng))))
+    return starts
+
+
+def check_direct(session: Session) -> None:
+    """Refuse to minimise an index a shaper can satisfy by not moving at all."""
+    spec = session.spec
+    if "direct" not in spec.methods or spec.direct_with_energy:
+        return
+    n = spec.impulses
+    wait = Shaper([0.0] * (n - 1) + [1.0], np.linspace(0.0, spec.final_time, n))
+    nominal = [spec.nominal]
+    values = session.evaluator.final_values([wait, Shaper.step()], nominal,
+                                            [spec.final_time, spec.final_time])
+    index = values[:, 0, session.evaluator.index(spec.performance)]
+    if abs(index[0]) <= NO_MOVE_FRACTION * abs(index[1]):
+        raise BadInput(
+            f"{spec.path}: [design] methods: the performance index {spec.performance!r} is "
+            f"{index[0]:.3g} for a shaper that waits until T without moving, so minimising it "
+            "alone would not move the machine; set direct_with_energy = true in [design] to "
+            "pair it with the residual energy, or drop 'direct'"
+        )
+
+
+def run_study(spec: Spec, workers: int | None = None,
+              progress: Callable[[str], None] | None = None) -> Study:
+    """Design every method of ``spec`` and evaluate all shapers; ``progress`` is called after
+    each optimizer start with a short description."""
+    started = time.perf_counter()
+    need_modes = any(m in MODAL_METHODS for m in spec.methods)
+    with Session(spec, workers, need_modes) as session:
+        check_direct(session)
+        design = session.sample_set("design", design_samples(spec))
+        validation = session.sample_set("validation", validation_samples(spec))
+        nominal = session.models(nominal_samples(spec))[0] if need_modes else None
+        filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
+        rng = np.random.default_rng(spec.seed)
+        cost_model = session.cost_model(design.models)
+        designs = {}
+        for method in spec.methods:
+            starts = design_starts(spec, filt, nominal, rng)
+            designs[method] = minimax(
+                session.evaluator, cost_model, method, filt, list(design.samples),
+                design.samples.weights, starts, spec.max_iterations, spec.optimizer_tolerance,
+                progress=(lambda m=method: progress(m)) if progress else None,
+            )
+        labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
+        labelled += baselines(spec, nominal)
+        evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
+                       for s in (design, validation)}
+        responses = {label: session.response(shaper, spec.nominal)
+                     for label, _, shaper in labelled}
+        study = Study(spec, {"design": design, "validation": validation}, designs,
+                      evaluations, responses, nominal,
+                      output_names=[v.name for v in session.plant.outputs],
+                      input_name=session.plant.input.name)
+        study.runs = session.evaluator.runs
+    study.elapsed = time.perf_counter() - started
+    return study
+
