@@ -122,14 +122,33 @@ def build_binary(unzipdir: str | os.PathLike) -> Path:
         log, error = _run_captured(build_platform_binary, unzipdir, build_dir=build_dir,
                                    cmake_options=_flags_for(unzipdir))
     ext = {"linux": ".so", "darwin": ".dylib", "windows": ".dll"}[fmpy.system]
-    binary = unzipdir / "binaries" / fmpy.platform / (interface.modelIdentifier + ext)
+    platform = fmpy.platform if md.fmiVersion == "2.0" else fmpy.platform_tuple  # FMI 3 folders
+    binary = unzipdir / "binaries" / platform / (interface.modelIdentifier + ext)
     if error is not None or not binary.is_file():
         first = _first_error(log).replace(unzipdir.as_posix() + "/", "")
         raise BadInput(f"building the binary of {interface.modelIdentifier} failed: {first}")
     return binary
 
 
-def _stage(source_dir: Path, unzipdir: Path) -> None:
+def _common_files(source_dir: Path, common) -> list[Path]:
+    """The shared C files (.c, .h) copied into sources/: by default those of the folder
+    ``common`` beside source_dir; otherwise those of the given folders and files, in order."""
+    if common is None:
+        common = [source_dir.parent / "common"]
+    elif isinstance(common, (str, os.PathLike)):
+        common = [common]
+    files = []
+    for entry in map(Path, common):
+        if entry.is_dir():
+            files += [f for f in sorted(entry.iterdir()) if f.is_file() and f.suffix in (".c", ".h")]
+        elif entry.is_file():
+            files.append(entry)
+        elif entry != source_dir.parent / "common":
+            raise BadInput(f"cannot build {source_dir.name}: no shared source {entry}")
+    return files
+
+
+def _stage(source_dir: Path, unzipdir: Path, common=None) -> None:
     """Copy a source folder into unzipdir as an FMU tree (without binaries)."""
     if not (source_dir / "modelDescription.xml").is_file():
         raise BadInput(f"{source_dir} is not an FMU source folder: no modelDescription.xml")
@@ -138,11 +157,8 @@ def _stage(source_dir: Path, unzipdir: Path) -> None:
     shutil.copy2(source_dir / "modelDescription.xml", unzipdir / "modelDescription.xml")
     shutil.copytree(source_dir / "sources", unzipdir / "sources",
                     ignore=shutil.ignore_patterns("*~", "*.o", "__pycache__"))
-    common = source_dir.parent / "common"
-    if common.is_dir():
-        for f in sorted(common.iterdir()):
-            if f.is_file() and f.suffix in (".c", ".h"):
-                shutil.copy2(f, unzipdir / "sources" / f.name)
+    for f in _common_files(source_dir, common):
+        shutil.copy2(f, unzipdir / "sources" / f.name)
     for mo in sorted(source_dir.glob("*.mo")):
         shutil.copy2(mo, unzipdir / "sources" / mo.name)
     for extra in ("documentation", "resources"):
@@ -170,16 +186,19 @@ def _zip_dir(unzipdir: Path, fmu_path: Path) -> None:
         raise
 
 
-def build_fmu(source_dir: str | os.PathLike, fmu_path: str | os.PathLike) -> Path:
+def build_fmu(source_dir: str | os.PathLike, fmu_path: str | os.PathLike, common=None) -> Path:
     """Build the FMU described by source_dir (a folder laid out like an unzipped FMU) into
     fmu_path, with a binary for this platform.  Returns fmu_path.  Raises BadInput when the
-    folder is not an FMU source folder, cmake or a C compiler is missing, or the build fails."""
+    folder is not an FMU source folder, cmake or a C compiler is missing, or the build fails.
+
+    ``common``: the shared sources to copy into the FMU's sources/, as folders (their .c and .h
+    files) and single files; by default the folder ``common`` beside source_dir."""
     source_dir = Path(source_dir).resolve()
     fmu_path = Path(fmu_path).resolve()
     with tempfile.TemporaryDirectory(prefix="cosim-fmu-") as tmp:
         unzipdir = Path(tmp) / "fmu"
         unzipdir.mkdir()
-        _stage(source_dir, unzipdir)
+        _stage(source_dir, unzipdir, common)
         build_binary(unzipdir)
         _zip_dir(unzipdir, fmu_path)
     return fmu_path

@@ -733,12 +733,28 @@ class _Fmi2Instance(_Instance):
         return True
 
 
+def _fmi3_provides_directional_derivatives(directory: Path, interface: str) -> bool:
+    """FMI 3's providesDirectionalDerivatives of the interface element. fmpy (0.3.32) does not
+    keep it (its model description has only FMI 2's providesDirectionalDerivative, which it
+    fills for FMI 2 only), so it is read from modelDescription.xml, already parsed by fmpy."""
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        root = ElementTree.parse(directory / "modelDescription.xml").getroot()
+    except (OSError, ElementTree.ParseError):
+        return False
+    element = root.find(interface)
+    return element is not None and element.get("providesDirectionalDerivatives") in ("true", "1")
+
+
 class _Fmi3Instance(_Instance):
     def _create(self, directory: Path) -> None:
         from fmpy.fmi3 import FMU3Model, FMU3Slave
 
         element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
-        self.provides_directional_derivative = bool(element.providesDirectionalDerivatives)
+        self.provides_directional_derivative = _fmi3_provides_directional_derivatives(
+            directory, self.interface
+        )
         cls = FMU3Slave if self.interface == "CoSimulation" else FMU3Model
         self.fmu = cls(
             guid=self.md.guid,
