@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import io
+import warnings
 
 import matplotlib
+import matplotlib.colors
 
 matplotlib.use("Agg")  # cosim draws to files; it never needs a screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import scipy.optimize  # noqa: E402
 
 
 def trajectory_figure(trajectory: np.ndarray, input_name: str, outputs: list[str], title: str):
@@ -36,3 +39,386 @@ def png_bytes(figure) -> bytes:
     figure.savefig(buffer, format="png", dpi=110)
     plt.close(figure)
     return buffer.getvalue()
+
+
+# ---------------------------------------------------------------------------------------------
+# The report's figures (Kumar & Singh 2010, Figs. 4-9 and 11-15), drawn from a cosim.study.Study.
+
+# Designed methods get strong colours; baselines (the step, classic shapers) muted greys with
+# dashes; given shapers (the paper's tables) a pale version of their method's colour, dotted.
+METHOD_COLOURS = {"energy": "#1f4e9c", "modal": "#d62728", "observability": "#2a9d2a",
+                  "direct": "#8e44ad"}
+EXTRA_COLOURS = ["#e67e00", "#00a6a6", "#c2185b", "#6d4c41"]
+BASELINE_STYLES = {"step": ("#222222", (0, (6, 3))), "zv": ("#8a8a8a", (0, (4, 2, 1, 2))),
+                   "zvd": ("#a89f91", (0, (2, 2))), "ei": ("#7f9aa8", (0, (6, 2, 1, 2, 1, 2)))}
+MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*", "<", ">", "h", "p"]
+
+# Start points for the filter-zero search per expected zero spacing 2 pi / span (see
+# filter_zeros), and the relative margin by which the start grid overhangs the search box.
+STARTS_PER_SPACING = 6
+START_OVERHANG = 0.1
+
+
+def _lighter(colour: str, amount: float = 0.5) -> tuple[float, float, float]:
+    rgb = np.array(matplotlib.colors.to_rgb(colour))
+    return tuple(rgb + (1.0 - rgb) * amount)
+
+
+def css_colour(colour) -> str:
+    """A matplotlib colour (name, hex or RGB tuple) as a CSS hex colour."""
+    return matplotlib.colors.to_hex(colour)
+
+
+def shaper_styles(study) -> dict[str, dict]:
+    """Line colour, dash and marker per shaper label, the same in every figure."""
+    styles, extra = {}, iter(EXTRA_COLOURS * 4)
+    for k, (label, evaluation) in enumerate(study.shapers().items()):
+        marker = MARKERS[k % len(MARKERS)]
+        if evaluation.role == "designed":
+            colour = METHOD_COLOURS.get(label) or next(extra)
+            styles[label] = {"color": colour, "linestyle": "-", "linewidth": 2.0, "marker": marker}
+        elif evaluation.role == "baseline":
+            colour, dash = BASELINE_STYLES.get(label, ("#999999", (0, (3, 2))))
+            styles[label] = {"color": colour, "linestyle": dash, "linewidth": 1.3,
+                             "marker": marker}
+        else:
+            method = next((m for m in METHOD_COLOURS if m in label.lower()), None)
+            colour = _lighter(METHOD_COLOURS[method]) if method else _lighter(next(extra), 0.3)
+            styles[label] = {"color": colour, "linestyle": (0, (1, 1.5)), "linewidth": 1.8,
+                             "marker": marker}
+    return styles
+
+
+def display_name(label: str, role: str) -> str:
+    if role == "designed":
+        return f"{label} (designed)"
+    if label == "step":
+        return "unshaped step"
+    if role == "baseline":
+        return f"{label.upper()} (nominal modes)"
+    return label
+
+
+def _line(style: dict) -> dict:
+    return {k: style[k] for k in ("color", "linestyle", "linewidth")}
+
+
+def _needs_log(values: np.ndarray, spread: float = 30.0) -> bool:
+    positive = np.asarray(values)[np.asarray(values) > 0]
+    return positive.size > 1 and positive.max() > spread * positive.min()
+
+
+def _validation(study):
+    return study.sets.get("validation") or study.sets["design"]
+
+
+def performance_figure(study):
+    """The performance index over the uncertain parameter for every shaper (Figs. 4, 11):
+    validation set as lines, design samples as markers, each mean as a horizontal line of the
+    shaper's colour. With two or more uncertain parameters, one map per shaper over the first
+    two instead."""
+    if len(study.spec.uncertain) >= 2:
+        return _performance_maps(study)
+    styles = shaper_styles(study)
+    validation = study.evaluations["validation"]
+    design = study.evaluations["design"]
+    x_val = study.sets["validation"].samples.values[:, 0]
+    x_des = study.sets["design"].samples.values[:, 0]
+    order = np.argsort(x_val)
+    figure, axis = plt.subplots(figsize=(9, 5.2))
+    everything = []
+    for label, evaluation in validation.items():
+        style = styles[label]
+        y = evaluation.performance
+        everything.append(y)
+        axis.plot(x_val[order], y[order], **_line(style),
+                  label=display_name(label, evaluation.role))
+        axis.plot(x_des, design[label].performance, linestyle="none", marker=style["marker"],
+                  color=style["color"], markersize=5, markeredgecolor="white",
+                  markeredgewidth=0.5)
+        axis.axhline(np.mean(y), color=style["color"], linewidth=0.9, alpha=0.8,
+                     linestyle=style["linestyle"])
+    if _needs_log(np.concatenate(everything)):
+        axis.set_yscale("log")
+    parameter = study.spec.uncertain[0]
+    axis.set_xlabel(parameter.name)
+    axis.set_ylabel(f"{study.spec.performance} at the final time")
+    axis.set_title(f"{study.spec.performance} over {parameter.name} "
+                   "(lines: validation set, markers: design samples, horizontal: means)",
+                   fontsize=10)
+    axis.grid(True, which="both", alpha=0.25)
+    axis.legend(fontsize=8, ncol=2, loc="best")
+    figure.tight_layout()
+    return figure
+
+
+def _performance_maps(study):
+    validation = study.evaluations["validation"]
+    first, second = study.spec.uncertain[:2]
+    points = study.sets["validation"].samples.values[:, :2]
+    design_points = study.sets["design"].samples.values[:, :2]
+    labels = list(validation)
+    columns = min(4, len(labels))
+    rows = -(-len(labels) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(3.2 * columns + 1.2, 2.9 * rows + 0.6),
+                                squeeze=False, sharex=True, sharey=True)
+    values = np.concatenate([validation[label].performance for label in labels])
+    if _needs_log(values):
+        positive = values[values > 0]
+        norm = matplotlib.colors.LogNorm(positive.min(), positive.max())
+    else:
+        norm = matplotlib.colors.Normalize(values.min(), values.max())
+    image = None
+    for axis, label in zip(axes.flat, labels):
+        evaluation = validation[label]
+        y = np.clip(evaluation.performance, norm.vmin, None)
+        image = axis.tripcolor(points[:, 0], points[:, 1], y, norm=norm, shading="gouraud",
+                               cmap="viridis")
+        axis.plot(design_points[:, 0], design_points[:, 1], "x", color="white", markersize=4)
+        axis.set_title(f"{display_name(label, evaluation.role)}\nmax {np.max(y):.3g}, "
+                       f"mean {np.mean(y):.3g}", fontsize=8)
+    for axis in axes.flat[len(labels):]:
+        axis.set_visible(False)
+    for axis in axes[-1]:
+        axis.set_xlabel(first.name)
+    for axis in axes[:, 0]:
+        axis.set_ylabel(second.name)
+    figure.colorbar(image, ax=axes, shrink=0.9, label=study.spec.performance)
+    return figure
+
+
+def performance_box_figure(study):
+    """Box plots of the performance index over the validation set, one per shaper (Figs. 5,
+    12); the whiskers reach the extremes, as in the paper."""
+    styles = shaper_styles(study)
+    validation = study.evaluations["validation"]
+    labels = list(validation)
+    data = [validation[label].performance for label in labels]
+    figure, axis = plt.subplots(figsize=(max(6.0, 0.9 * len(labels) + 2), 4.8))
+    boxes = axis.boxplot(data, whis=(0, 100), patch_artist=True, widths=0.6,
+                         medianprops={"color": "black"})
+    for patch, label in zip(boxes["boxes"], labels):
+        patch.set_facecolor(_lighter(styles[label]["color"], 0.55))
+        patch.set_edgecolor(styles[label]["color"])
+        patch.set_linewidth(1.5)
+    axis.set_xticks(range(1, len(labels) + 1),
+                    [display_name(label, validation[label].role).replace(" (", "\n(")
+                     for label in labels], fontsize=8)
+    if _needs_log(np.concatenate(data)):
+        axis.set_yscale("log")
+    axis.set_ylabel(f"{study.spec.performance} at the final time")
+    axis.set_title(f"{study.spec.performance} over the validation set "
+                   f"({len(study.sets['validation'].samples)} samples)", fontsize=10)
+    axis.grid(True, axis="y", which="both", alpha=0.25)
+    figure.tight_layout()
+    return figure
+
+
+def _groups(study) -> list[tuple[str, list[str]]]:
+    shapers = study.shapers()
+    groups = [("designed", [k for k, e in shapers.items() if e.role == "designed"]),
+              ("given", [k for k, e in shapers.items() if e.role == "given"]),
+              ("step and classic baselines",
+               [k for k, e in shapers.items() if e.role == "baseline"])]
+    return [(name, labels) for name, labels in groups if labels]
+
+
+def reference_figure(study):
+    """The shaped reference (staircase) of every shaper from 0 past T (Figs. 6, 13), one panel
+    per group of shapers."""
+    styles = shaper_styles(study)
+    shapers = study.shapers()
+    spec = study.spec
+    groups = _groups(study)
+    end = 1.04 * max([spec.final_time] + [e.stop_time for e in shapers.values()])
+    figure, axes = plt.subplots(len(groups), 1, figsize=(9, 2.6 * len(groups) + 0.6),
+                                sharex=True, squeeze=False)
+    for axis, (group, labels) in zip(axes[:, 0], groups):
+        for label in labels:
+            shaper = shapers[label].shaper
+            t = np.concatenate([[-0.02 * end], shaper.times, [end]])
+            axis.step(t, shaper.reference(t, spec.initial, spec.final), where="post",
+                      **_line(styles[label]), label=display_name(label, shapers[label].role))
+        axis.axvline(spec.final_time, color="black", linewidth=0.8, alpha=0.6)
+        axis.set_ylabel(study.input_name)
+        axis.set_title(group, fontsize=9, loc="left")
+        axis.grid(True, alpha=0.25)
+        axis.legend(fontsize=8, loc="lower right")
+    axes[-1, 0].set_xlabel(f"time [s]  (vertical line: T = {spec.final_time:g} s)")
+    figure.tight_layout()
+    return figure
+
+
+def response_figure(study):
+    """The output of interest at the nominal parameters for every shaper (Figs. 7, 14): the
+    whole run, and a zoom on the time after 0.8 T (its y range set by the shaped runs, so the
+    unshaped step may leave it)."""
+    styles = shaper_styles(study)
+    shapers = study.shapers()
+    spec = study.spec
+    output = spec.output
+    T = spec.final_time
+    figure, (whole, zoom) = plt.subplots(1, 2, figsize=(11, 4.6),
+                                         gridspec_kw={"width_ratios": [3, 2]})
+    low, high = np.inf, -np.inf
+    for label, trajectory in study.responses.items():
+        style = _line(styles[label])
+        name = display_name(label, shapers[label].role)
+        time, y = trajectory["time"], trajectory[output]
+        whole.plot(time, y, **style, label=name)
+        zoom.plot(time, y, **style)
+        window = time >= 0.8 * T
+        if label != "step" and window.any():
+            low, high = min(low, y[window].min()), max(high, y[window].max())
+    end = max(trajectory["time"][-1] for trajectory in study.responses.values())
+    for axis in (whole, zoom):
+        axis.axvline(T, color="black", linewidth=0.8, alpha=0.6)
+        axis.grid(True, alpha=0.25)
+        axis.set_xlabel("time [s]")
+    zoom.set_xlim(0.8 * T, end)
+    if np.isfinite(low):
+        pad = 0.1 * max(high - low, 1e-9 * max(1.0, abs(high)))
+        zoom.set_ylim(low - pad, high + pad)
+    whole.set_ylabel(output)
+    parameters = ", ".join(f"{k} = {v:g}" for k, v in spec.nominal.items())
+    whole.set_title(f"{output} at the nominal plant ({parameters}); vertical line: T",
+                    fontsize=10)
+    zoom.set_title("near and after T", fontsize=10)
+    whole.legend(fontsize=8, ncol=2)
+    figure.tight_layout()
+    return figure
+
+
+def modal_weights_figure(study):
+    """Box plots of the modal weights over the validation samples (Figs. 8, 15): alpha_i of
+    Eq. 27 and gamma_i^2 of Eq. 30, per mode (lowest frequency first)."""
+    models = _validation(study).models
+    if not models:
+        raise ValueError("the study has no modes (no modal method was designed)")
+    nominal = study.nominal.modes.frequencies if study.nominal is not None else None
+    figure, axes = plt.subplots(1, 2, figsize=(10, 4.4), sharey=True)
+    panels = [("modal", "alpha_i (Eq. 27)"), ("observability", "gamma_i^2 (Eq. 30)")]
+    for axis, (method, title) in zip(axes, panels):
+        weights = np.array([m.modes.weights[method] for m in models])
+        boxes = axis.boxplot(list(weights.T), whis=(0, 100), patch_artist=True, widths=0.55,
+                             medianprops={"color": "black"})
+        for patch in boxes["boxes"]:
+            patch.set_facecolor(_lighter(METHOD_COLOURS[method], 0.55))
+            patch.set_edgecolor(METHOD_COLOURS[method])
+        names = [f"mode {i + 1}" + (f"\n{nominal[i]:.3g} rad/s" if nominal is not None else "")
+                 for i in range(weights.shape[1])]
+        axis.set_xticks(range(1, weights.shape[1] + 1), names, fontsize=8)
+        axis.set_title(title, fontsize=10)
+        axis.grid(True, axis="y", which="both", alpha=0.25)
+        if _needs_log(weights):
+            axis.set_yscale("log")
+    axes[0].set_ylabel(f"weight over {len(models)} samples")
+    figure.tight_layout()
+    return figure
+
+
+def filter_zeros(amplitudes, times, real_range: tuple[float, float],
+                 imag_range: tuple[float, float]) -> np.ndarray:
+    """The zeros of the time-delay filter G(s) = sum_i A_i exp(-s t_i) (Eq. 16) inside the box
+    ``real_range`` x ``imag_range`` of the s plane, sorted by imaginary part.
+
+    G is an exponential polynomial: its zeros lie in a vertical strip and, far up the strip,
+    about span / (2 pi) of them per unit of imaginary part (span = t_max - t_min). So Newton's
+    method (scipy.optimize.newton, vectorised) starts from a grid over the box, a little larger
+    than it, with ``STARTS_PER_SPACING`` points per expected spacing 2 pi / span in both
+    directions; the limits that land in the box with |G| small are kept, one of each cluster.
+    A multiple zero (a ZVD's double zero) converges only linearly, so it is found to about
+    1e-8 rather than to rounding."""
+    a = np.asarray(amplitudes, dtype=float)
+    t = np.asarray(times, dtype=float)
+    keep = a != 0.0
+    a, t = a[keep], t[keep] - np.min(t[keep])  # exp(s t_0) G(s) has G's zeros
+    span = float(np.max(t)) if t.size else 0.0
+    if span == 0.0:
+        return np.empty(0, dtype=complex)  # a single impulse (or coincident ones): no zeros
+    a = a / np.abs(a).sum()
+    (re_low, re_high), (im_low, im_high) = sorted(real_range), sorted(imag_range)
+    spacing = 2.0 * np.pi / span
+
+    def grid(low, high):
+        overhang = START_OVERHANG * (high - low) + 0.5 * spacing / STARTS_PER_SPACING
+        count = int(np.clip(np.ceil((high - low + 2 * overhang) / spacing * STARTS_PER_SPACING),
+                            2, 4000)) + 1
+        return np.linspace(low - overhang, high + overhang, count)
+
+    re, im = np.meshgrid(grid(re_low, re_high), grid(im_low, im_high))
+    starts = (re + 1j * im).ravel()
+
+    def g(s):
+        return np.exp(-np.multiply.outer(s, t)) @ a
+
+    def dg(s):
+        return np.exp(-np.multiply.outer(s, t)) @ (-a * t)
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        result = scipy.optimize.newton(g, starts, fprime=dg, tol=1e-14, maxiter=60,
+                                       full_output=True)
+        roots = np.asarray(result.root)
+        residual = np.abs(g(roots))
+        scale = np.abs(np.exp(-np.multiply.outer(roots, t))) @ np.abs(a)
+    small = np.isfinite(residual) & (residual <= 1e-9 * scale)
+    margin = 1e-9 * (1.0 + max(abs(re_low), abs(re_high), abs(im_low), abs(im_high)))
+    inside = ((roots.real >= re_low - margin) & (roots.real <= re_high + margin)
+              & (roots.imag >= im_low - margin) & (roots.imag <= im_high + margin))
+    candidates = roots[small & inside]
+    candidates = candidates[np.argsort(residual[small & inside])]
+    zeros: list[complex] = []
+    for s in candidates:  # best first, so each cluster is represented by its most exact member
+        if all(abs(s - z) > 1e-5 * spacing for z in zeros):
+            zeros.append(complex(s))
+    zeros = np.array(zeros, dtype=complex)
+    return zeros[np.lexsort((zeros.real, zeros.imag))] if zeros.size else zeros
+
+
+def pole_box(poles: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The s-plane region of Fig. 9: the poles' real parts, widened on each side by a quarter of
+    the height (lightly damped poles sit almost on a line), times imaginary parts from 0 to 1.3
+    times the largest pole frequency (zeros come in conjugate pairs; the upper half shows all)."""
+    poles = np.asarray(poles).ravel()
+    height = 1.3 * float(np.max(np.abs(poles)))
+    margin = 0.25 * height
+    return ((float(poles.real.min()) - margin, float(max(poles.real.max(), 0.0)) + margin),
+            (0.0, height))
+
+
+def zeros_figure(study):
+    """The zeros of each time-delay filter against the root locus of the plant's poles over the
+    validation samples (Fig. 9), one panel per group of shapers, upper half plane."""
+    models = _validation(study).models
+    if not models:
+        raise ValueError("the study has no linear models (no modal method was designed)")
+    styles = shaper_styles(study)
+    shapers = study.shapers()
+    poles = np.concatenate([m.poles for m in models])
+    real_range, imag_range = pole_box(poles)
+    groups = _groups(study)
+    figure, axes = plt.subplots(1, len(groups), figsize=(4.4 * len(groups) + 0.8, 5.2),
+                                sharey=True, squeeze=False)
+    for axis, (group, labels) in zip(axes[0], groups):
+        upper = poles[poles.imag >= 0]
+        axis.plot(upper.real, upper.imag, ".", color="black", markersize=3,
+                  label="poles over the samples")
+        for label in labels:
+            shaper = shapers[label].shaper
+            zeros = filter_zeros(shaper.amplitudes, shaper.times, real_range, imag_range)
+            style = styles[label]
+            axis.plot(zeros.real, zeros.imag, linestyle="none", marker=style["marker"],
+                      markerfacecolor="none", markeredgecolor=style["color"], markersize=7,
+                      markeredgewidth=1.5,
+                      label=f"{display_name(label, shapers[label].role)}: {zeros.size}")
+        axis.axvline(0.0, color="grey", linewidth=0.6)
+        axis.set_xlim(real_range)
+        axis.set_ylim(imag_range[0] - 0.02 * imag_range[1], imag_range[1])
+        axis.set_title(group, fontsize=9)
+        axis.set_xlabel("Re s [1/s]")
+        axis.grid(True, alpha=0.25)
+        axis.legend(fontsize=7, loc="upper left")
+    axes[0, 0].set_ylabel("Im s [rad/s]")
+    figure.tight_layout()
+    return figure

@@ -1,0 +1,347 @@
+"""The study as an HTML page with its figures beside it (issue 4 item 5): what was designed and
+how much better it does, the paper's kinds of figure (Kumar & Singh 2010, Figs. 4-9, 11-15),
+the shaper parameters (Tables 1, 3) and how the design went. Plain HTML with inline CSS; the
+page needs no network and no JavaScript. A thin shell over cosim.study and cosim.figures.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from cosim import figures
+from cosim.files import write_atomically
+
+FIGURE_FOLDER = "figures"
+
+CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto;
+       max-width: 1150px; padding: 0 1em; color: #1d1d1d; line-height: 1.45; }
+h1 { font-size: 1.6em; margin-bottom: 0.2em; }
+h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+.sub { color: #555; margin-top: 0; }
+table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.88em; }
+th, td { border: 1px solid #d0d0d0; padding: 0.25em 0.55em; text-align: right; }
+th { background: #f1f3f5; }
+td.name, th.name { text-align: left; }
+td.best { background: #d9f2d9; font-weight: bold; }
+.wide { overflow-x: auto; }
+figure { margin: 1.5em 0; }
+figure img { max-width: 100%; border: 1px solid #e3e3e3; }
+figcaption { font-size: 0.9em; color: #333; margin-top: 0.3em; }
+.swatch { display: inline-block; width: 0.9em; height: 0.9em; border-radius: 2px;
+          margin-right: 0.35em; vertical-align: -0.1em; }
+ul.summary li { margin: 0.25em 0; }
+.ok { color: #1b7a1b; } .no { color: #b03a00; }
+"""
+
+
+def write_report(study, out_dir) -> Path:
+    """Write ``out_dir/report.html`` and its figures as ``out_dir/figures/*.png`` (each file
+    whole or not at all); returns the page's path."""
+    out_dir = Path(out_dir)
+    (out_dir / FIGURE_FOLDER).mkdir(parents=True, exist_ok=True)
+    shown = []
+    for name, draw, caption in _figure_list(study):
+        path = out_dir / FIGURE_FOLDER / f"{name}.png"
+        write_atomically(path, figures.png_bytes(draw(study)))
+        shown.append((f"{FIGURE_FOLDER}/{name}.png", caption))
+    page = out_dir / "report.html"
+    write_atomically(page, render(study, shown))
+    return page
+
+
+def _figure_list(study) -> list[tuple[str, Callable, str]]:
+    spec = study.spec
+    F, T = spec.performance, spec.final_time
+    n_val = len(study.sets["validation"].samples)
+    n_des = len(study.sets["design"].samples)
+    two = len(spec.uncertain) >= 2
+    over = " and ".join(p.name for p in spec.uncertain[:2])
+    items = [
+        ("performance", figures.performance_figure,
+         (f"The performance index {F} at the final time over {over} for every shaper "
+          f"(paper: Figs. 4 and 11). " +
+          (f"One map per shaper over the {n_val} validation samples; crosses mark the {n_des} "
+           "design samples." if two else
+           f"Lines: the {n_val} validation samples; markers: the {n_des} design samples; "
+           "horizontal lines of the same colour and dash: each shaper's mean over the "
+           "validation set."))),
+        ("performance_box", figures.performance_box_figure,
+         (f"Box plots of {F} over the validation set (paper: Figs. 5 and 12): box from the "
+          "lower to the upper quartile, black line at the median, whiskers to the minimum and "
+          "maximum.")),
+        ("references", figures.reference_figure,
+         (f"The shaped reference profiles, staircases from the initial to the final reference "
+          f"(paper: Figs. 6 and 13); the vertical line marks T = {T:g} s. The classic "
+          "baselines are built for the nominal plant's modes and may end after T.")),
+        ("response", figures.response_figure,
+         (f"The output of interest {spec.output} at the nominal parameters "
+          f"({_nominal_text(spec)}) for every shaper, the whole run and a zoom after 0.8 T "
+          f"(paper: Figs. 7 and 14); the vertical line marks T = {T:g} s. The zoom's range is "
+          "set by the shaped runs, so the unshaped step may leave it.")),
+    ]
+    if study.sets["validation"].models or study.sets["design"].models:
+        count = len(study.sets["validation"].models or study.sets["design"].models)
+        items += [
+            ("modal_weights", figures.modal_weights_figure,
+             (f"Box plots of the modal weights over {count} samples (paper: Figs. 8 and 15): "
+              "alpha_i of Eq. 27 (modal displacement) and gamma_i^2 of Eq. 30 (observability), "
+              "modes by increasing frequency, labelled with the nominal frequencies. Whiskers "
+              "to the extremes.")),
+            ("zeros", figures.zeros_figure,
+             ("Zeros of each time-delay filter, the roots of sum_i A_i exp(-s t_i) = 0 (Eq. 16), "
+              f"against the root locus of the plant's poles over the {count} samples (dots) "
+              "(paper: Fig. 9). Upper half plane (zeros and poles come in conjugate pairs). "
+              "The zeros are found by Newton's method from a grid of starting points over the "
+              "box shown (the poles' real parts widened by a quarter of the height, imaginary "
+              "parts to 1.3 times the largest pole frequency), several per expected zero "
+              "spacing 2 pi / (t_last - t_first), deduplicated; the legend counts the zeros "
+              "found in the box.")),
+        ]
+    return items
+
+
+def _nominal_text(spec) -> str:
+    return ", ".join(f"{name} = {value:g}" for name, value in spec.nominal.items())
+
+
+def _e(value) -> str:
+    return html.escape(str(value))
+
+
+def _number(value: float, digits: int = 4) -> str:
+    if value is None or not math.isfinite(value):
+        return "&ndash;"
+    return _e(f"{value:.{digits}g}")
+
+
+def render(study, shown: list[tuple[str, str]]) -> str:
+    """The page's HTML, given the figures' relative paths and captions."""
+    spec = study.spec
+    title = f"cosim report: {spec.name}"
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{_e(title)}</title>",
+        f"<style>{CSS}</style></head><body>",
+        f"<h1>{_e(title)}</h1>",
+        f'<p class="sub">FMU <code>{_e(spec.fmu.name)}</code> ({_e(spec.fmu)}); spec '
+        f"<code>{_e(spec.path)}</code>. Minimax time-delay filters after Kumar &amp; Singh "
+        "(2010).</p>",
+        _summary(study),
+        "<h2>Figures</h2>",
+    ]
+    for number, (source, caption) in enumerate(shown, start=1):
+        parts.append(f'<figure><img src="{_e(source)}" alt="{_e(caption[:120])}">'
+                     f"<figcaption><b>Figure {number}.</b> {_e(caption)}</figcaption></figure>")
+    parts += [_shaper_table(study), _cost_table(study), _design_details(study),
+              _run_details(study), "</body></html>"]
+    return "\n".join(parts)
+
+
+def _best(flag: bool) -> str:
+    return ' class="best"' if flag else ""
+
+
+def _ends_after_T(study, evaluation) -> bool:
+    return evaluation.shaper.final_time > study.spec.final_time * (1 + 1e-12)
+
+
+def _summary(study) -> str:
+    spec = study.spec
+    F, T = spec.performance, spec.final_time
+    validation = study.evaluations["validation"]
+    design = study.evaluations["design"]
+    styles = figures.shaper_styles(study)
+    worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
+    mean = {label: float(np.mean(e.performance)) for label, e in validation.items()}
+    fair = [label for label, e in validation.items() if not _ends_after_T(study, e)] or \
+        list(validation)
+    best_worst = min(fair, key=worst.get)
+    best_mean = min(fair, key=mean.get)
+    designed = [label for label, e in validation.items() if e.role == "designed"]
+    parameters = "; ".join(f"{p.name} in [{p.low:g}, {p.high:g}] (nominal {p.nominal:g})"
+                           for p in spec.uncertain)
+
+    lines = [
+        "<h2>What was designed and why it is better</h2>",
+        f"<p>{len(designed)} minimax time-delay filter{'s' if len(designed) != 1 else ''} "
+        f"({_e(', '.join(designed))}) of {spec.impulses} impulses for a move of "
+        f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g} in T = {T:g} s, each "
+        "minimising its method's worst cost over the design samples (Eq. 18), robust over "
+        f"{_e(parameters)}. Every shaper is judged by the performance index {_e(F)} read at "
+        f"the final time, on a validation set of {len(study.sets['validation'].samples)} "
+        f"samples ({spec.validation_factor} times finer than the "
+        f"{len(study.sets['design'].samples)} design samples).</p>",
+        '<ul class="summary">',
+    ]
+    references = [(name, worst[name]) for name in ("energy", "step")
+                  if name in worst and worst[name] > 0]
+    for label in designed:
+        comparisons = [f"{ref_worst / worst[label]:.3g} times lower than the "
+                       f"{'energy shaper' if name == 'energy' else 'unshaped step'}"
+                       for name, ref_worst in references if name != label and worst[label] > 0]
+        lines.append(
+            f"<li><b>{_e(label)}</b>: worst-case {_e(F)} {_number(worst[label])}, mean "
+            f"{_number(mean[label])}" + (f"; worst case {_e(', '.join(comparisons))}"
+                                          if comparisons else "") + ".</li>")
+    lines.append(f"<li>Lowest worst case among shapers that end by T: <b>{_e(best_worst)}</b> "
+                 f"({_number(worst[best_worst])}); lowest mean: <b>{_e(best_mean)}</b> "
+                 f"({_number(mean[best_mean])}).</li>")
+    late = [label for label, e in validation.items() if _ends_after_T(study, e)]
+    if late:
+        lines.append(f"<li>{_e(', '.join(late))} end{'s' if len(late) == 1 else ''} after T "
+                     "(classic shapers take as long as their modes need) and are read at their "
+                     "own last impulse, marked &dagger; below; they are not ranked.</li>")
+    lines.append("</ul>")
+
+    lines += ['<div class="wide"><table id="summary-table"><tr>'
+              '<th class="name">shaper</th><th>role</th><th>impulses</th><th>last impulse [s]</th>'
+              f"<th>worst {_e(F)}<br>validation</th><th>mean {_e(F)}<br>validation</th>"
+              f"<th>worst {_e(F)}<br>design samples</th>"
+              "<th>worst vs energy<br>(energy / this)</th><th>worst vs step<br>(step / this)</th>"
+              "</tr>"]
+    for label, evaluation in validation.items():
+        colour = figures.css_colour(styles[label]["color"])
+        dagger = " &dagger;" if label in late else ""
+        ratios = []
+        for name in ("energy", "step"):
+            if evaluation.role == "designed" and name in worst and label != name \
+                    and worst[label] > 0:
+                ratios.append(f"<td>{worst[name] / worst[label]:.3g}</td>")
+            else:
+                ratios.append("<td>&ndash;</td>")
+        lines.append(
+            f'<tr><td class="name"><span class="swatch" style="background:{colour}"></span>'
+            f"{_e(label)}{dagger}</td><td>{_e(evaluation.role)}</td>"
+            f"<td>{len(evaluation.shaper.times)}</td>"
+            f"<td>{evaluation.shaper.final_time:.3f}</td>"
+            f"<td{_best(label == best_worst)}>{_number(worst[label])}</td>"
+            f"<td{_best(label == best_mean)}>{_number(mean[label])}</td>"
+            f"<td>{_number(float(np.max(design[label].performance)))}</td>"
+            + "".join(ratios) + "</tr>")
+    lines.append("</table></div>")
+    return "\n".join(lines)
+
+
+def _shaper_table(study) -> str:
+    """Amplitudes and times per impulse, one pair of columns per shaper (Tables 1, 3)."""
+    shapers = study.shapers()
+    rows = max(len(e.shaper.times) for e in shapers.values())
+    head = "".join(f'<th colspan="2">{_e(label)}</th>' for label in shapers)
+    sub = "".join("<th>A_i</th><th>t_i [s]</th>" for _ in shapers)
+    lines = ["<h2>Shaper parameters</h2>",
+             "<p>Amplitude A_i and time t_i of each impulse (paper: Tables 1 and 3); the last "
+             "row is the sum of the amplitudes, G(0).</p>",
+             '<div class="wide"><table id="shaper-table">',
+             f'<tr><th class="name">impulse</th>{head}</tr>',
+             f'<tr><th class="name"></th>{sub}</tr>']
+    for i in range(rows):
+        cells = []
+        for evaluation in shapers.values():
+            shaper = evaluation.shaper
+            if i < len(shaper.times):
+                cells.append(f"<td>{amplitude_text(shaper.amplitudes[i])}</td>"
+                             f"<td>{shaper.times[i]:.3f}</td>")
+            else:
+                cells.append("<td></td><td></td>")
+        lines.append(f'<tr><td class="name">{i}</td>{"".join(cells)}</tr>')
+    sums = "".join(f"<td>{amplitude_text(e.shaper.gain)}</td><td></td>" for e in shapers.values())
+    lines.append(f'<tr><td class="name">sum</td>{sums}</tr></table></div>')
+    return "\n".join(lines)
+
+
+def amplitude_text(value: float) -> str:
+    """How the shaper table writes an amplitude."""
+    return f"{value:.4f}"
+
+
+def _cost_table(study) -> str:
+    """Each design method's worst cost for every shaper, on both sets."""
+    methods = [m for m in study.spec.methods
+               if all(m in e.costs for s in study.evaluations.values() for e in s.values())]
+    if not methods:
+        return ""
+    validation, design = study.evaluations["validation"], study.evaluations["design"]
+    head = "".join(f"<th>{_e(m)}<br>design</th><th>{_e(m)}<br>validation</th>" for m in methods)
+    lines = ["<h2>Worst design cost of each method</h2>",
+             "<p>max over the samples of each method's cost (Eqs. 17, 28, 31; direct: the "
+             "performance index) for every shaper; lowest per column among shapers that end by "
+             "T highlighted.</p>",
+             f'<div class="wide"><table id="cost-table"><tr><th class="name">shaper</th>{head}'
+             "</tr>"]
+    fair = [label for label, e in validation.items() if not _ends_after_T(study, e)] or \
+        list(validation)
+    best = {}
+    for m in methods:
+        for name, evaluations in (("design", design), ("validation", validation)):
+            best[m, name] = min(fair, key=lambda label: np.max(evaluations[label].costs[m]))
+    for label in validation:
+        cells = []
+        for m in methods:
+            for name, evaluations in (("design", design), ("validation", validation)):
+                value = float(np.max(evaluations[label].costs[m]))
+                cells.append(f"<td{_best(best[m, name] == label)}>{_number(value)}</td>")
+        lines.append(f'<tr><td class="name">{_e(label)}</td>{"".join(cells)}</tr>')
+    lines.append("</table></div>")
+    return "\n".join(lines)
+
+
+def _design_details(study) -> str:
+    lines = ["<h2>Design details</h2>",
+             '<div class="wide"><table id="design-table"><tr><th class="name">method</th>'
+             "<th>worst design cost</th><th>converged</th><th class=\"name\">optimizer "
+             "message</th><th>starts</th><th>candidates</th><th>co-simulations</th>"
+             '<th class="name">starts: worst cost (converged)</th></tr>']
+    for method, result in study.designs.items():
+        state = ('<span class="ok">yes</span>' if result.success
+                 else '<span class="no">no</span>')
+        starts = "; ".join(f"{s.start}: {s.worst:.4g} ({'yes' if s.success else 'no'}, "
+                           f"{s.nit} it.)" for s in result.starts)
+        lines.append(f'<tr><td class="name">{_e(method)}</td><td>{_number(result.worst)}</td>'
+                     f'<td>{state}</td><td class="name">{_e(result.message)}</td>'
+                     f"<td>{len(result.starts)}</td><td>{result.nfev}</td><td>{result.runs}</td>"
+                     f'<td class="name">{_e(starts)}</td></tr>')
+    lines.append("</table></div>")
+    return "\n".join(lines)
+
+
+def _run_details(study) -> str:
+    spec = study.spec
+    fixed = ", ".join(f"{k} = {v:g}" for k, v in spec.parameters.items()) or "none"
+    rows = [
+        ("FMU", str(spec.fmu)),
+        ("input / output of interest / performance index",
+         f"{study.input_name} / {spec.output} / {spec.performance}"),
+        ("fixed parameters", fixed),
+        ("uncertain parameters", "; ".join(
+            f"{p.name} in [{p.low:g}, {p.high:g}], nominal {p.nominal:g}, {p.distribution}"
+            for p in spec.uncertain)),
+        ("sampling", f"{spec.sampling}: {len(study.sets['design'].samples)} design samples, "
+                     f"{len(study.sets['validation'].samples)} validation samples"),
+        ("filter", f"{spec.impulses} impulses in [0, {spec.final_time:g}] s, amplitudes in "
+                   f"[{spec.amplitude_bounds[0]:g}, {spec.amplitude_bounds[1]:g}], minimum "
+                   f"spacing {spec.min_spacing:g} s"),
+        ("optimizer", f"{spec.starts} starts, seed {spec.seed}, tolerance "
+                      f"{spec.optimizer_tolerance:g}, at most {spec.max_iterations} iterations"),
+        ("co-simulations", f"{study.runs}"),
+        ("elapsed", f"{study.elapsed:.1f} s"),
+    ]
+    lines = ["<h2>Run</h2>", '<table id="run-table">']
+    lines += [f'<tr><th class="name">{_e(k)}</th><td class="name">{_e(v)}</td></tr>'
+              for k, v in rows]
+    lines.append("</table>")
+    notes = list(study.notes)
+    if study.nominal is not None:
+        notes += [f"nominal modes: {note}" for note in study.nominal.modes.notes]
+    lines.append("<h2>Notes</h2>")
+    if notes:
+        lines.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
+    else:
+        lines.append("<p>None.</p>")
+    return "\n".join(lines)

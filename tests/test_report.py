@@ -1,0 +1,208 @@
+"""The HTML report (cosim.report) of a real, small study, opened in headless Chromium; and the
+filter-zero finder of cosim.figures against the closed-form zeros of two-impulse shapers."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import struct
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.figures import filter_zeros
+from cosim.report import FIGURE_FOLDER, amplitude_text, write_report
+from cosim.spec import load_spec
+from cosim.study import run_study
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = Path("/usr/bin/chromium")
+FIGURES = ["performance", "performance_box", "references", "response", "modal_weights", "zeros"]
+
+
+def small_spec(folder: Path) -> Path:
+    """specs/oscillator.toml shrunk to a few seconds: 3 design samples, a validation set twice
+    as fine, one start of three iterations, three methods, no given baselines."""
+    text = (ROOT / "specs" / "oscillator.toml").read_text(encoding="utf-8")
+    replacements = [
+        (r'fmu = ".*"', f'fmu = "{(ROOT / "fmus" / "ThreeMassOscillator.fmu").as_posix()}"'),
+        (r"samples = \d+", "samples = 3"),
+        (r"validation_factor = \d+", "validation_factor = 2"),
+        (r"starts = \d+", "starts = 1"),
+        (r"max_iterations = \d+", "max_iterations = 3"),
+        (r"workers = \d+", "workers = 1"),
+        (r"methods = \[.*\]", 'methods = ["energy", "modal", "direct"]'),
+        (r"baselines = \[.*\]\n", ""),
+    ]
+    for pattern, replacement in replacements:
+        text, count = re.subn(pattern, replacement, text)
+        assert count == 1, pattern
+    path = folder / "small.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    return run_study(load_spec(small_spec(tmp_path_factory.mktemp("spec"))), workers=1)
+
+
+@pytest.fixture(scope="module")
+def report(study, tmp_path_factory):
+    return write_report(study, tmp_path_factory.mktemp("out") / "report")
+
+
+class _Page(HTMLParser):
+    """The image sources and the text of each table (by id) of a page."""
+
+    def __init__(self):
+        super().__init__()
+        self.images: list[str] = []
+        self.tables: dict[str, str] = {}
+        self._table: str | None = None
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "img":
+            self.images.append(attrs["src"])
+        if tag == "table" and attrs.get("id"):
+            self._table = attrs["id"]
+            self.tables[self._table] = ""
+
+    def handle_endtag(self, tag):
+        if tag == "table":
+            self._table = None
+
+    def handle_data(self, data):
+        if self._table:
+            self.tables[self._table] += data + " "
+
+
+def parse(path: Path) -> _Page:
+    page = _Page()
+    page.feed(path.read_text(encoding="utf-8"))
+    return page
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", path
+    return struct.unpack(">II", data[16:24])
+
+
+def test_every_figure_is_a_png_of_sensible_size(report):
+    for name in FIGURES:
+        path = report.parent / FIGURE_FOLDER / f"{name}.png"
+        width, height = png_size(path)
+        assert 500 <= width <= 2500 and 300 <= height <= 2500, (name, width, height)
+        assert path.stat().st_size > 10_000, name  # a drawn figure, not an empty canvas
+
+
+def test_the_page_references_every_figure_and_nothing_missing(report):
+    page = parse(report)
+    assert sorted(page.images) == sorted(f"{FIGURE_FOLDER}/{name}.png" for name in FIGURES)
+    for source in page.images:
+        assert (report.parent / source).is_file(), source
+    text = report.read_text(encoding="utf-8")
+    for figure in ("Figs. 4 and 11", "Figs. 5 and 12", "Figs. 6 and 13", "Figs. 7 and 14",
+                   "Figs. 8 and 15", "Fig. 9"):
+        assert figure in text
+    assert "<script" not in text and "http" not in text  # readable offline, no JavaScript
+
+
+def test_the_shaper_table_lists_every_shaper(study, report):
+    table = parse(report).tables["shaper-table"]
+    cells = table.split()
+    for label, evaluation in study.shapers().items():
+        assert label in cells
+        for amplitude in evaluation.shaper.amplitudes:
+            assert amplitude_text(amplitude) in cells, (label, amplitude)
+    assert {"energy", "modal", "direct", "step", "zv", "zvd", "ei"} <= set(study.shapers())
+
+
+def test_the_summary_states_worst_cases_and_ratios(study, report):
+    table = parse(report).tables["summary-table"]
+    validation = study.evaluations["validation"]
+    worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
+    for label in worst:
+        assert f"{worst[label]:.4g}" in table
+    assert f"{worst['energy'] / worst['modal']:.3g}" in table
+    assert f"{worst['step'] / worst['modal']:.3g}" in table
+    design = parse(report).tables["design-table"]
+    for method, result in study.designs.items():
+        assert method in design and result.message in design
+
+
+def _chromium_or_skip() -> Path:
+    if CHROMIUM.exists():
+        return CHROMIUM
+    if os.environ.get("CI"):
+        pytest.fail(f"{CHROMIUM} is missing (apt-get install -y chromium)")
+    pytest.skip(f"{CHROMIUM} is missing")
+
+
+def test_every_image_loads_in_headless_chromium(report, tmp_path):
+    chromium = _chromium_or_skip()
+    # a copy beside the report (same relative figure paths) that puts the count of images
+    # decoded with a nonzero size into its title once everything has loaded
+    probe = report.parent / "probe.html"
+    script = ("<script>window.addEventListener('load', function () {"
+              "var all = document.images, ok = 0;"
+              "for (var i = 0; i < all.length; i++) { if (all[i].complete && "
+              "all[i].naturalWidth > 0) { ok++; } }"
+              "document.title = 'loaded ' + ok + ' of ' + all.length; });</script>")
+    probe.write_text(report.read_text(encoding="utf-8").replace("</body>", script + "</body>"),
+                     encoding="utf-8")
+    command = [str(chromium), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+               "--no-first-run", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync",
+               f"--user-data-dir={tmp_path / 'profile'}", "--allow-file-access-from-files",
+               "--virtual-time-budget=10000", "--dump-dom", probe.as_uri()]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    title = re.search(r"<title>(.*?)</title>", result.stdout)
+    assert title, result.stdout[:2000]
+    assert title.group(1) == f"loaded {len(FIGURES)} of {len(FIGURES)}"
+    shutil.rmtree(tmp_path / "profile", ignore_errors=True)
+
+
+def zv(omega: float, zeta: float) -> tuple[list[float], list[float], float]:
+    """The ZV shaper: amplitudes 1/(1+K), K/(1+K) at 0 and half the damped period Td."""
+    omega_d = omega * np.sqrt(1 - zeta**2)
+    K = np.exp(-zeta * np.pi / np.sqrt(1 - zeta**2))
+    return [1 / (1 + K), K / (1 + K)], [0.0, np.pi / omega_d], omega_d
+
+
+@pytest.mark.parametrize("omega, zeta", [(1.0, 0.0), (2.0, 0.1), (0.45, 0.02), (5.0, 0.5)])
+def test_zv_zeros_are_the_damped_poles_and_their_aliases(omega, zeta):
+    amplitudes, times, omega_d = zv(omega, zeta)
+    # exp(-s Td/2) = -1/K: s = -zeta omega + i omega_d (2k + 1), every 2 pi / (Td/2) = 2 omega_d
+    height = 7.5 * omega_d
+    zeros = filter_zeros(amplitudes, times, (-2 * omega, omega), (-height, height))
+    k = np.arange(-4, 4)
+    expected = -zeta * omega + 1j * omega_d * (2 * k + 1)
+    assert zeros.size == expected.size
+    np.testing.assert_allclose(zeros, expected, rtol=0, atol=1e-8)  # both by imaginary part
+
+
+@pytest.mark.parametrize("t1", [0.5, 2.0, 12.0])
+def test_equal_two_impulse_zeros_lie_on_the_imaginary_axis(t1):
+    # 1/2 + 1/2 exp(-s t1) = 0: s = i pi (2k + 1) / t1
+    top = 10.0 * np.pi / t1
+    zeros = filter_zeros([0.5, 0.5], [0.0, t1], (-1.0, 1.0), (0.0, top))
+    expected = 1j * np.pi * (2 * np.arange(5) + 1) / t1
+    assert zeros.size == expected.size
+    np.testing.assert_allclose(zeros, expected, rtol=0, atol=1e-8)
+
+
+def test_zeros_of_a_delayed_filter_and_of_a_single_impulse():
+    # delaying every impulse multiplies G by exp(-s d): the same zeros
+    amplitudes, times, _ = zv(1.5, 0.05)
+    box = ((-1.0, 1.0), (0.0, 8.0))
+    np.testing.assert_allclose(filter_zeros(amplitudes, np.add(times, 3.0), *box),
+                               filter_zeros(amplitudes, times, *box), rtol=0, atol=1e-8)
+    assert filter_zeros([1.0], [0.0], *box).size == 0
