@@ -645,7 +645,31 @@ class _Instance:
         self.log.append(f"[{label}] {text}")
 
 
+# fmpy's logger proxy (it formats the variadic message in C) keeps ONE process-wide Python
+# logger, whichever was registered last: so cosim registers one logger that lives as long as the
+# process and routes each message to its instance by the componentEnvironment the FMU passes back.
+_FMI2_INSTANCES: dict[int, _Instance] = {}
+_FMI2_LOGGER = None
+
+
+def _fmi2_logger(logger_type):
+    global _FMI2_LOGGER
+    if _FMI2_LOGGER is None:
+
+        def route(environment, name, status, category, message):
+            instance = _FMI2_INSTANCES.get(environment or 0)
+            if instance is not None:
+                instance._logger_message(status, category, message)
+
+        _FMI2_LOGGER = logger_type(route)
+    return _FMI2_LOGGER
+
+
 class _Fmi2Instance(_Instance):
+    def discard(self) -> None:
+        super().discard()
+        _FMI2_INSTANCES.pop(getattr(self, "_log_key", None), None)
+
     def _create(self, directory: Path) -> None:
         from fmpy.fmi2 import (
             FMU2Model,
@@ -668,9 +692,10 @@ class _Fmi2Instance(_Instance):
             instanceName="cosim",
         )
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(
-            lambda env, name, status, category, message: self._logger_message(status, category, message)
-        )
+        self._log_key = id(self)
+        _FMI2_INSTANCES[self._log_key] = self
+        callbacks.componentEnvironment = self._log_key
+        callbacks.logger = _fmi2_logger(fmi2CallbackLoggerTYPE)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(callbacks))

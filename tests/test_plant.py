@@ -280,3 +280,24 @@ def test_fmu_error_mid_run_is_a_simulation_failure(monkeypatch):
             plant.run(TABLE1_MODAL)
         monkeypatch.setattr(instance_class, "_do_step", original)
         assert plant.run(TABLE1_MODAL).time == 12.0
+
+
+def test_log_lines_reach_the_plant_whose_fmu_wrote_them():
+    """fmpy's logger proxy is process-wide; each plant must still get its own FMU's lines, and
+    closing one plant must not break another's logging."""
+    first, second = Plant(OSCILLATOR), Plant(OSCILLATOR)
+    try:
+        first.set_parameters({"m3": 0.0})
+        second.set_parameters({"m2": 0.0})
+        with pytest.raises(BadInput, match=r"mass m3 = 0") as caught:
+            first.run(TABLE1_MODAL)
+        assert "m2" not in str(caught.value)
+        with pytest.raises(BadInput, match=r"mass m2 = 0") as caught:
+            second.run(TABLE1_MODAL)
+        assert "m3" not in str(caught.value)
+        second.close()
+        with pytest.raises(BadInput, match=r"mass m3 = 0"):
+            first.run(TABLE1_MODAL)
+    finally:
+        first.close()
+        second.close()
