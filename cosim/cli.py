@@ -135,9 +135,12 @@ def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_fil
             click.echo(f"wrote {plot_path}")
 
 
+from cosim.cli_design import design_command, evaluate_command  # noqa: E402
 from cosim.cli_linear import linearize_command, modes_command  # noqa: E402
 from cosim.cli_shaper import shaper_command  # noqa: E402
 
+main.add_command(design_command)
+main.add_command(evaluate_command)
 main.add_command(linearize_command)
 main.add_command(modes_command)
 main.add_command(shaper_command)

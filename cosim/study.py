@@ -153,10 +153,7 @@ def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, S
     (convolved, Singer & Seering's multi-mode construction), and the spec's baseline files."""
     out = [("step", "baseline", Shaper.step())]
     if nominal is not None:
-        modes = nominal.modes
-        flexible = [i for i in np.argsort(modes.frequencies) if not modes.rigid[i]][:2]
-        pairs = [(modes.frequencies[i] / (2 * np.pi),
-                  float(np.nan_to_num(modes.damping[i], nan=0.0))) for i in flexible]
+        pairs = _flexible_modes(nominal)[:2]
         for name in ("zv", "zvd", "ei"):
             shaper = classic.multi_mode(name, pairs)
             out.append((name, "baseline", Shaper(shaper.amplitudes, shaper.times, name)))
@@ -166,15 +163,41 @@ def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, S
     return out
 
 
+def _flexible_modes(nominal: SampleModel) -> list[tuple[float, float]]:
+    """(frequency [Hz], damping) of the nominal plant's flexible modes, lowest first."""
+    modes = nominal.modes
+    return [(modes.frequencies[i] / (2 * np.pi), float(np.nan_to_num(modes.damping[i], nan=0.0)))
+            for i in np.argsort(modes.frequencies) if not modes.rigid[i]]
+
+
+def classic_starts(filt: Filter, nominal: SampleModel) -> list[tuple[str, Shaper]]:
+    """Convolutions of ZV and ZVD shapers over the nominal modes that fit the filter as they are
+    (no more impulses, no longer than T): the structure a minimax design often refines, such as
+    ZVD on the second mode convolved with ZV on the first. Those covering the lowest modes come
+    first, then those with more ZVD factors."""
+    modes = _flexible_modes(nominal)[:3]
+    found = []
+    for mask in range(1, 3 ** len(modes)):
+        kinds = [(mask // 3**i) % 3 for i in range(len(modes))]  # 0: skip, 1: zv, 2: zvd
+        shaper, names = Shaper.step(), []
+        for (frequency, damping), kind in zip(modes, kinds):
+            if kind:
+                factor = classic.zv(frequency, damping) if kind == 1 else classic.zvd(frequency, damping)
+                shaper = classic.convolve(shaper, factor)
+                names.append(f"{'zv' if kind == 1 else 'zvd'}{modes.index((frequency, damping)) + 1}")
+        if len(shaper.times) <= filt.impulses and shaper.final_time <= filt.final_time:
+            coverage = sum(1.0 / (i + 1) for i, k in enumerate(kinds) if k)  # low modes first
+            rank = (-coverage, -kinds.count(2), shaper.final_time)
+            found.append((rank, "*".join(names), shaper))
+    found.sort(key=lambda item: item[0])
+    return [(name, filt.admissible(shaper)) for _, name, shaper in found]
+
+
 def design_starts(spec: Spec, filt: Filter, nominal: SampleModel | None,
                   rng: np.random.Generator) -> list[tuple[str, Shaper]]:
-    """The optimizer's starts: classic shapers of the nominal modes fitted to the filter's
-    impulses and final time, then seeded random ones, ``spec.starts`` in all."""
-    starts = []
-    if nominal is not None:
-        for name, _, shaper in baselines(spec, nominal)[1:]:
-            if len(starts) < spec.starts // 2 and name in ("zv", "zvd", "ei"):
-                starts.append((name, filt.admissible(shaper)))
+    """The optimizer's starts: up to half of ``spec.starts`` classic shapers of the nominal modes
+    that fit the filter, the rest seeded random ones."""
+    starts = classic_starts(filt, nominal)[: spec.starts // 2] if nominal is not None else []
     while len(starts) < spec.starts:
         starts.append((f"random {len(starts) + 1}", filt.shaper(filt.random_start(rng))))
     return starts

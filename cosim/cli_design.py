@@ -1,0 +1,213 @@
+"""``cosim design`` and ``cosim evaluate``: thin shells over cosim.study."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import click
+import numpy as np
+
+from cosim.errors import BadInput
+from cosim.files import write_atomically
+
+RESULTS_FILE = "results.json"
+
+
+def _jsonable(value):
+    if isinstance(value, np.ndarray):
+        return [_jsonable(v) for v in value.tolist()]
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _check_out_dir(out: Path, spec, force: bool) -> None:
+    """An existing --out folder is reused only for the same spec, or with --force."""
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: exists and is not a folder")
+    results = out / RESULTS_FILE
+    if out.is_dir() and results.is_file() and not force:
+        try:
+            previous = json.loads(results.read_text()).get("spec")
+        except (OSError, ValueError):
+            previous = None
+        if previous != str(spec.path.resolve()):
+            raise BadInput(f"--out {out} holds the results of another spec ({previous}); choose "
+                           "another folder or pass --force to overwrite them")
+    if not out.parent.is_dir():
+        raise BadInput(f"--out {out}: the folder {out.parent} does not exist")
+
+
+def _sample_rows(evaluation, sample_set, with_costs: bool) -> list[dict]:
+    rows = []
+    for j, parameters in enumerate(sample_set.samples):
+        row = {"parameters": parameters, "performance": float(evaluation.performance[j])}
+        if with_costs:
+            row["costs"] = {m: float(c[j]) for m, c in evaluation.costs.items()}
+        rows.append(row)
+    return rows
+
+
+def results_document(study) -> dict:
+    """The machine-readable results of a design: every shaper on both sample sets."""
+    shapers = []
+    for label, evaluation in study.evaluations["design"].items():
+        entry = {
+            "label": label,
+            "role": evaluation.role,
+            "method": evaluation.shaper.method,
+            "amplitudes": list(evaluation.shaper.amplitudes),
+            "times": list(evaluation.shaper.times),
+            "stop_time": evaluation.stop_time,
+        }
+        for set_name in ("design", "validation"):
+            e = study.evaluations[set_name][label]
+            entry[set_name] = {
+                "performance": e.summary(),
+                "costs": {m: e.summary(c) for m, c in e.costs.items()},
+                "samples": _sample_rows(e, study.sets[set_name], True),
+            }
+        shapers.append(entry)
+    designs = {
+        method: {
+            "worst_cost": d.worst,
+            "success": d.success,
+            "message": d.message,
+            "co_simulations": d.runs,
+            "starts": [{"start": s.start, "worst_cost": s.worst, "success": s.success,
+                        "message": s.message, "iterations": s.nit} for s in d.starts],
+        }
+        for method, d in study.designs.items()
+    }
+    spec = study.spec
+    return _jsonable({
+        "spec": str(spec.path.resolve()),
+        "fmu": str(spec.fmu),
+        "performance": spec.performance,
+        "output": spec.output,
+        "final_time": spec.final_time,
+        "uncertain": [{"name": p.name, "range": [p.low, p.high], "nominal": p.nominal}
+                      for p in spec.uncertain],
+        "samples": {name: len(s.samples) for name, s in study.sets.items()},
+        "designs": designs,
+        "shapers": shapers,
+        "elapsed_seconds": study.elapsed,
+        "co_simulations": study.runs,
+        "notes": study.notes,
+    })
+
+
+@click.command("design")
+@click.argument("spec_file", metavar="SPEC.toml")
+@click.option("--out", "out_dir", metavar="DIR", help="Where to write the shapers, results and "
+              "report (default: out/<spec name>).")
+@click.option("--workers", type=click.IntRange(1, 256), help="Worker processes (default: the "
+              "spec's [execution] workers, 2).")
+@click.option("--force", is_flag=True, help="Overwrite an --out folder that holds another spec's "
+              "results.")
+def design_command(spec_file, out_dir, workers, force):
+    """The minimax designs SPEC.toml asks for, their evaluation and report."""
+    from tqdm import tqdm
+
+    from cosim.shaper import write_shaper
+    from cosim.spec import load_spec
+    from cosim.study import run_study
+
+    spec = load_spec(spec_file)
+    out = Path(out_dir) if out_dir else Path("out") / spec.name
+    _check_out_dir(out, spec, force)
+    total = len(spec.methods) * spec.starts
+    with tqdm(total=total, desc=f"designing {spec.name}", unit="start", leave=True,
+              dynamic_ncols=True) as bar:
+        def progress(method):
+            bar.set_postfix_str(method)
+            bar.update()
+
+        study = run_study(spec, workers=workers, progress=progress)
+    out.mkdir(parents=True, exist_ok=True)
+    document = results_document(study)
+    for method, result in study.designs.items():
+        validation = study.evaluations["validation"][method]
+        write_shaper(result.shaper, out / f"shaper-{method}.toml",
+                     design={"spec": str(spec.path.resolve()), "fmu": str(spec.fmu),
+                             "final_time": spec.final_time, "worst_cost": result.worst,
+                             "converged": result.success, "message": result.message},
+                     performance={"index": spec.performance,
+                                  "validation_max": float(validation.performance.max()),
+                                  "validation_mean": float(validation.performance.mean())})
+    write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
+    from cosim.report import write_report
+
+    report = write_report(study, out)
+    click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
+               f"({study.runs} co-simulations)")
+    header = f"  {'shaper':<24} {'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}"
+    click.echo(header + "   (validation samples)")
+    for label, evaluation in study.evaluations["validation"].items():
+        s = evaluation.summary()
+        click.echo(f"  {label:<24} {s['max']:>12.5g} {s['mean']:>12.5g}")
+    click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
+
+
+@click.command("evaluate")
+@click.argument("spec_file", metavar="SPEC.toml")
+@click.argument("shaper_files", metavar="SHAPER.toml...", nargs=-1, required=True)
+@click.option("--samples", "count", type=int, help="Evaluate on N samples spread over the "
+              "uncertainty instead of the spec's own.")
+@click.option("--costs", is_flag=True, help="Add each design method's cost at every sample "
+              "(linearizes every sample).")
+@click.option("--json", "as_json", is_flag=True, help="Print the contract's JSON object.")
+@click.option("--workers", type=click.IntRange(1, 256), help="Worker processes.")
+def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers):
+    """Performance of the given shapers over SPEC.toml's uncertainty."""
+    from cosim.costs import MODAL_METHODS
+    from cosim.sampling import design_samples, validation_samples
+    from cosim.shaper import read_shaper
+    from cosim.spec import load_spec
+    from cosim.study import Session
+
+    spec = load_spec(spec_file)
+    shapers = [read_shaper(path) for path in shaper_files]
+    if count is not None and count < (2 if spec.sampling == "grid" else 1):
+        raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
+    methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
+    with Session(spec, workers, need_modes=costs) as session:
+        samples = design_samples(spec) if count is None else validation_samples(spec, count)
+        sample_set = session.sample_set("evaluate", samples)
+        labelled = [(path, "given", shaper) for path, shaper in zip(shaper_files, shapers)]
+        # two files may hold the same label; evaluate them in order regardless
+        evaluations = [session.evaluate([item], sample_set, methods)[item[0]] for item in labelled]
+    document = {"shapers": []}
+    for path, evaluation in zip(shaper_files, evaluations):
+        document["shapers"].append({
+            "file": str(path),
+            "method": evaluation.shaper.method,
+            "performance_max": float(evaluation.performance.max()),
+            "performance_mean": float(evaluation.performance.mean()),
+            "samples": _sample_rows(evaluation, sample_set, costs),
+        })
+    if as_json:
+        click.echo(json.dumps(_jsonable(document), indent=1))
+        return
+    names = ", ".join(samples.names)
+    click.echo(f"{spec.performance} at the final time over {len(samples)} samples of {names}")
+    click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")
+    for path, evaluation in zip(shaper_files, evaluations):
+        s = evaluation.summary()
+        click.echo(f"  {Path(path).name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
+                   f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
+        for method, values in evaluation.costs.items():
+            c = evaluation.summary(values)
+            click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "
+                       f"{c['median']:>10.5g} {c['q1']:>10.5g} {c['q3']:>10.5g}")
