@@ -55,8 +55,11 @@ MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*", "<", ">", "h", "p"]
 
 # Start points for the filter-zero search per expected zero spacing 2 pi / span (see
 # filter_zeros), and the relative margin by which the start grid overhangs the search box.
-STARTS_PER_SPACING = 6
+STARTS_PER_SPACING = 3
 START_OVERHANG = 0.1
+# Newton's limits closer than this fraction of the spacing are one zero: a double zero (a ZVD's)
+# converges only linearly and its limits scatter by ~1e-5 of the spacing.
+SAME_ZERO = 1e-3
 
 
 def _lighter(colour: str, amount: float = 0.5) -> tuple[float, float, float]:
@@ -125,7 +128,7 @@ def performance_figure(study):
     x_val = study.sets["validation"].samples.values[:, 0]
     x_des = study.sets["design"].samples.values[:, 0]
     order = np.argsort(x_val)
-    figure, axis = plt.subplots(figsize=(9, 5.2))
+    figure, axis = plt.subplots(figsize=(10.5, 5.2), layout="constrained")
     everything = []
     for label, evaluation in validation.items():
         style = styles[label]
@@ -147,8 +150,7 @@ def performance_figure(study):
                    "(lines: validation set, markers: design samples, horizontal: means)",
                    fontsize=10)
     axis.grid(True, which="both", alpha=0.25)
-    axis.legend(fontsize=8, ncol=2, loc="best")
-    figure.tight_layout()
+    axis.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return figure
 
 
@@ -160,12 +162,15 @@ def _performance_maps(study):
     labels = list(validation)
     columns = min(4, len(labels))
     rows = -(-len(labels) // columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(3.2 * columns + 1.2, 2.9 * rows + 0.6),
-                                squeeze=False, sharex=True, sharey=True)
+    figure, axes = plt.subplots(rows, columns, figsize=(3.1 * columns + 1.4, 2.8 * rows + 0.4),
+                                squeeze=False, sharex=True, sharey=True, layout="constrained")
     values = np.concatenate([validation[label].performance for label in labels])
     if _needs_log(values):
         positive = values[values > 0]
-        norm = matplotlib.colors.LogNorm(positive.min(), positive.max())
+        # six decades are plenty to tell shapers apart; a classic shaper's exact zero would
+        # otherwise stretch the scale over ten
+        norm = matplotlib.colors.LogNorm(max(positive.min(), 1e-6 * positive.max()),
+                                         positive.max())
     else:
         norm = matplotlib.colors.Normalize(values.min(), values.max())
     image = None
@@ -183,7 +188,7 @@ def _performance_maps(study):
         axis.set_xlabel(first.name)
     for axis in axes[:, 0]:
         axis.set_ylabel(second.name)
-    figure.colorbar(image, ax=axes, shrink=0.9, label=study.spec.performance)
+    figure.colorbar(image, ax=axes, shrink=0.8, label=study.spec.performance)
     return figure
 
 
@@ -258,7 +263,7 @@ def response_figure(study):
     spec = study.spec
     output = spec.output
     T = spec.final_time
-    figure, (whole, zoom) = plt.subplots(1, 2, figsize=(11, 4.6),
+    figure, (whole, zoom) = plt.subplots(1, 2, figsize=(11, 5.4), layout="constrained",
                                          gridspec_kw={"width_ratios": [3, 2]})
     low, high = np.inf, -np.inf
     for label, trajectory in study.responses.items():
@@ -284,8 +289,8 @@ def response_figure(study):
     whole.set_title(f"{output} at the nominal plant ({parameters}); vertical line: T",
                     fontsize=10)
     zoom.set_title("near and after T", fontsize=10)
-    whole.legend(fontsize=8, ncol=2)
-    figure.tight_layout()
+    figure.legend(*whole.get_legend_handles_labels(), loc="outside lower center", ncol=4,
+                  fontsize=8)
     return figure
 
 
@@ -327,8 +332,9 @@ def filter_zeros(amplitudes, times, real_range: tuple[float, float],
     method (scipy.optimize.newton, vectorised) starts from a grid over the box, a little larger
     than it, with ``STARTS_PER_SPACING`` points per expected spacing 2 pi / span in both
     directions; the limits that land in the box with |G| small are kept, one of each cluster.
-    A multiple zero (a ZVD's double zero) converges only linearly, so it is found to about
-    1e-8 rather than to rounding."""
+    A simple zero is found to rounding; a multiple zero (a ZVD's double zero) converges only
+    linearly and is found to about 1e-5 of the spacing, and limits closer than ``SAME_ZERO``
+    spacings count as one zero."""
     a = np.asarray(amplitudes, dtype=float)
     t = np.asarray(times, dtype=float)
     keep = a != 0.0
@@ -368,11 +374,10 @@ def filter_zeros(amplitudes, times, real_range: tuple[float, float],
               & (roots.imag >= im_low - margin) & (roots.imag <= im_high + margin))
     candidates = roots[small & inside]
     candidates = candidates[np.argsort(residual[small & inside])]
-    zeros: list[complex] = []
+    zeros = np.empty(0, dtype=complex)
     for s in candidates:  # best first, so each cluster is represented by its most exact member
-        if all(abs(s - z) > 1e-5 * spacing for z in zeros):
-            zeros.append(complex(s))
-    zeros = np.array(zeros, dtype=complex)
+        if not np.any(np.abs(zeros - s) <= SAME_ZERO * spacing):
+            zeros = np.append(zeros, s)
     return zeros[np.lexsort((zeros.real, zeros.imag))] if zeros.size else zeros
 
 

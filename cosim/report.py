@@ -26,7 +26,8 @@ h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #ccc; padding-
 .sub { color: #555; margin-top: 0; }
 table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.88em; }
 th, td { border: 1px solid #d0d0d0; padding: 0.25em 0.55em; text-align: right; }
-th { background: #f1f3f5; }
+th { background: #f1f3f5; white-space: nowrap; }
+td { white-space: nowrap; }
 td.name, th.name { text-align: left; }
 td.best { background: #d9f2d9; font-weight: bold; }
 .wide { overflow-x: auto; }
@@ -230,29 +231,27 @@ def _summary(study) -> str:
 
 
 def _shaper_table(study) -> str:
-    """Amplitudes and times per impulse, one pair of columns per shaper (Tables 1, 3)."""
+    """Amplitude and time of each impulse, one column per shaper (Tables 1, 3)."""
     shapers = study.shapers()
     rows = max(len(e.shaper.times) for e in shapers.values())
-    head = "".join(f'<th colspan="2">{_e(label)}</th>' for label in shapers)
-    sub = "".join("<th>A_i</th><th>t_i [s]</th>" for _ in shapers)
+    head = "".join(f"<th>{_e(label)}</th>" for label in shapers)
     lines = ["<h2>Shaper parameters</h2>",
-             "<p>Amplitude A_i and time t_i of each impulse (paper: Tables 1 and 3); the last "
-             "row is the sum of the amplitudes, G(0).</p>",
+             "<p>A_i, t_i [s] of each impulse (paper: Tables 1 and 3); the last row is the sum "
+             "of the amplitudes, G(0).</p>",
              '<div class="wide"><table id="shaper-table">',
-             f'<tr><th class="name">impulse</th>{head}</tr>',
-             f'<tr><th class="name"></th>{sub}</tr>']
+             f'<tr><th class="name">A_i, t_i</th>{head}</tr>']
     for i in range(rows):
         cells = []
         for evaluation in shapers.values():
             shaper = evaluation.shaper
             if i < len(shaper.times):
-                cells.append(f"<td>{amplitude_text(shaper.amplitudes[i])}</td>"
-                             f"<td>{shaper.times[i]:.3f}</td>")
+                cells.append(f"<td>{amplitude_text(shaper.amplitudes[i])}, "
+                             f"{shaper.times[i]:.3f}</td>")
             else:
-                cells.append("<td></td><td></td>")
-        lines.append(f'<tr><td class="name">{i}</td>{"".join(cells)}</tr>')
-    sums = "".join(f"<td>{amplitude_text(e.shaper.gain)}</td><td></td>" for e in shapers.values())
-    lines.append(f'<tr><td class="name">sum</td>{sums}</tr></table></div>')
+                cells.append("<td></td>")
+        lines.append(f'<tr><td class="name">A_{i}, t_{i}</td>{"".join(cells)}</tr>')
+    sums = "".join(f"<td>{amplitude_text(e.shaper.gain)}</td>" for e in shapers.values())
+    lines.append(f'<tr><td class="name">sum A_i</td>{sums}</tr></table></div>')
     return "\n".join(lines)
 
 

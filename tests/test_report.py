@@ -116,11 +116,11 @@ def test_the_page_references_every_figure_and_nothing_missing(report):
 
 def test_the_shaper_table_lists_every_shaper(study, report):
     table = parse(report).tables["shaper-table"]
-    cells = table.split()
+    words = table.replace(",", " ").split()
     for label, evaluation in study.shapers().items():
-        assert label in cells
-        for amplitude in evaluation.shaper.amplitudes:
-            assert amplitude_text(amplitude) in cells, (label, amplitude)
+        assert label in words
+        for amplitude, time in zip(evaluation.shaper.amplitudes, evaluation.shaper.times):
+            assert f"{amplitude_text(amplitude)}, {time:.3f}" in table, (label, amplitude)
     assert {"energy", "modal", "direct", "step", "zv", "zvd", "ei"} <= set(study.shapers())
 
 
@@ -206,3 +206,25 @@ def test_zeros_of_a_delayed_filter_and_of_a_single_impulse():
     np.testing.assert_allclose(filter_zeros(amplitudes, np.add(times, 3.0), *box),
                                filter_zeros(amplitudes, times, *box), rtol=0, atol=1e-8)
     assert filter_zeros([1.0], [0.0], *box).size == 0
+
+
+def test_no_zero_is_missed_up_the_strip():
+    # the count against the argument principle round the rectangle, and each zero a zero
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        n = int(rng.integers(3, 8))
+        amplitudes = rng.dirichlet(np.ones(n))
+        times = np.concatenate([[0.0], np.sort(rng.uniform(0.5, 9.5, n - 2)), [10.0]])
+        # every zero lies where neither end term outweighs all the others: for Re s > 0,
+        # A_0 <= (1 - A_0) exp(-Re s t_1); for Re s < 0, A_n <= (1 - A_n) exp(Re s (T - t_n-1))
+        right = max(0.0, np.log((1 - amplitudes[0]) / amplitudes[0]) / times[1])
+        left = min(0.0, -np.log((1 - amplitudes[-1]) / amplitudes[-1]) / (times[-1] - times[-2]))
+        height = 30.0
+        zeros = filter_zeros(amplitudes, times, (left - 0.5, right + 0.5), (0.0, height))
+        terms = np.exp(-np.multiply.outer(zeros, times)) * amplitudes
+        assert np.all(np.abs(terms.sum(axis=1)) <= 1e-13 * np.abs(terms).sum(axis=1))
+        m = 50_000  # points per side; G turns by at most T = 10 rad per unit up the sides
+        x, y = np.linspace(left - 0.5, right + 0.5, m), np.linspace(0.0, height, m)
+        contour = np.concatenate([x, x[-1] + 1j * y, x[::-1] + 1j * height, x[0] + 1j * y[::-1]])
+        phase = np.unwrap(np.angle(np.exp(-np.multiply.outer(contour, times)) @ amplitudes))
+        assert zeros.size == round((phase[-1] - phase[0]) / (2 * np.pi))
