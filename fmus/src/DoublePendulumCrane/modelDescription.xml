@@ -33,51 +33,51 @@
   <ModelVariables>
     <!-- 1 --><ScalarVariable name="m" valueReference="0" causality="parameter" variability="fixed"
       description="trolley mass">
-      <Real unit="kg" start="8.0"/>
+      <Real min="0" unit="kg" start="8.0"/>
     </ScalarVariable>
     <!-- 2 --><ScalarVariable name="m1" valueReference="1" causality="parameter" variability="fixed"
       description="mass of link 1">
-      <Real unit="kg" start="0.5"/>
+      <Real min="0" unit="kg" start="0.5"/>
     </ScalarVariable>
     <!-- 3 --><ScalarVariable name="m2" valueReference="2" causality="parameter" variability="fixed"
       description="payload mass">
-      <Real unit="kg" start="6.0"/>
+      <Real min="0" unit="kg" start="6.0"/>
     </ScalarVariable>
     <!-- 4 --><ScalarVariable name="l2" valueReference="3" causality="parameter" variability="fixed"
       description="distance from the payload pivot to the payload centre of mass">
-      <Real unit="m" start="0.3"/>
+      <Real min="0" unit="m" start="0.3"/>
     </ScalarVariable>
     <!-- 5 --><ScalarVariable name="ratio" valueReference="4" causality="parameter" variability="fixed"
       description="length ratio l1/l2">
-      <Real unit="1" start="5.0"/>
+      <Real min="0" unit="1" start="5.0"/>
     </ScalarVariable>
     <!-- 6 --><ScalarVariable name="l1c" valueReference="5" causality="parameter" variability="fixed"
       description="distance from the centre of mass of link 1 to the payload pivot">
-      <Real unit="m" start="0.1"/>
+      <Real min="0" unit="m" start="0.1"/>
     </ScalarVariable>
     <!-- 7 --><ScalarVariable name="I1" valueReference="6" causality="parameter" variability="fixed"
       description="moment of inertia of link 1 about its centre of mass">
-      <Real unit="kg.m2" start="0.0008"/>
+      <Real min="0" unit="kg.m2" start="0.0008"/>
     </ScalarVariable>
     <!-- 8 --><ScalarVariable name="I2" valueReference="7" causality="parameter" variability="fixed"
       description="moment of inertia of the payload about its centre of mass">
-      <Real unit="kg.m2" start="0.06"/>
+      <Real min="0" unit="kg.m2" start="0.06"/>
     </ScalarVariable>
     <!-- 9 --><ScalarVariable name="a" valueReference="8" causality="parameter" variability="fixed"
       description="viscous friction coefficient of the trolley">
-      <Real unit="N.s/m" start="1.0"/>
+      <Real min="0" unit="N.s/m" start="1.0"/>
     </ScalarVariable>
     <!-- 10 --><ScalarVariable name="g" valueReference="9" causality="parameter" variability="fixed"
       description="gravitational acceleration">
-      <Real unit="m/s2" start="9.81"/>
+      <Real min="0" unit="m/s2" start="9.81"/>
     </ScalarVariable>
     <!-- 11 --><ScalarVariable name="kp" valueReference="10" causality="parameter" variability="tunable"
       description="proportional gain of the PD controller on the trolley">
-      <Real unit="N/m" start="10.0"/>
+      <Real min="0" unit="N/m" start="10.0"/>
     </ScalarVariable>
     <!-- 12 --><ScalarVariable name="kd" valueReference="11" causality="parameter" variability="tunable"
       description="derivative gain of the PD controller on the trolley">
-      <Real unit="N.s/m" start="1.0"/>
+      <Real min="0" unit="N.s/m" start="1.0"/>
     </ScalarVariable>
     <!-- 13 --><ScalarVariable name="l1" valueReference="12" causality="calculatedParameter" variability="fixed" initial="calculated"
       description="distance from the trolley pivot to the centre of mass of link 1, l1 = ratio*l2">

@@ -29,27 +29,27 @@
   <ModelVariables>
     <!-- 1 --><ScalarVariable name="m1" valueReference="0" causality="parameter" variability="fixed"
       description="mass 1 (actuated)">
-      <Real unit="kg" start="1.0"/>
+      <Real min="0" unit="kg" start="1.0"/>
     </ScalarVariable>
     <!-- 2 --><ScalarVariable name="m2" valueReference="1" causality="parameter" variability="fixed"
       description="mass 2">
-      <Real unit="kg" start="1.0"/>
+      <Real min="0" unit="kg" start="1.0"/>
     </ScalarVariable>
     <!-- 3 --><ScalarVariable name="m3" valueReference="2" causality="parameter" variability="fixed"
       description="mass 3 (output)">
-      <Real unit="kg" start="1.0"/>
+      <Real min="0" unit="kg" start="1.0"/>
     </ScalarVariable>
     <!-- 4 --><ScalarVariable name="k" valueReference="3" causality="parameter" variability="fixed"
       description="stiffness of the springs 1-2 and 2-3">
-      <Real unit="N/m" start="1.0"/>
+      <Real min="0" unit="N/m" start="1.0"/>
     </ScalarVariable>
     <!-- 5 --><ScalarVariable name="kp" valueReference="4" causality="parameter" variability="tunable"
       description="proportional gain of the PD controller on mass 1">
-      <Real unit="N/m" start="5.0"/>
+      <Real min="0" unit="N/m" start="5.0"/>
     </ScalarVariable>
     <!-- 6 --><ScalarVariable name="kd" valueReference="5" causality="parameter" variability="tunable"
       description="derivative gain of the PD controller on mass 1">
-      <Real unit="N.s/m" start="0.1"/>
+      <Real min="0" unit="N.s/m" start="0.1"/>
     </ScalarVariable>
     <!-- 7 --><ScalarVariable name="r" valueReference="6" causality="input" variability="continuous"
       description="reference position of mass 1">
