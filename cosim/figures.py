@@ -182,10 +182,12 @@ def _performance_maps(study):
         axis.plot(design_points[:, 0], design_points[:, 1], "x", color="white", markersize=4)
         axis.set_title(f"{display_name(label, evaluation.role)}\nmax {np.max(y):.3g}, "
                        f"mean {np.mean(y):.3g}", fontsize=8)
-    for axis in axes.flat[len(labels):]:
-        axis.set_visible(False)
-    for axis in axes[-1]:
-        axis.set_xlabel(first.name)
+    for k, axis in enumerate(axes.flat):
+        if k >= len(labels):
+            axis.set_visible(False)
+        elif k + columns >= len(labels):  # the lowest map of its column carries the x axis
+            axis.xaxis.set_tick_params(labelbottom=True)
+            axis.set_xlabel(first.name)
     for axis in axes[:, 0]:
         axis.set_ylabel(second.name)
     figure.colorbar(image, ax=axes, shrink=0.8, label=study.spec.performance)

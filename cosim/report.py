@@ -131,9 +131,9 @@ def render(study, shown: list[tuple[str, str]]) -> str:
         f"<title>{_e(title)}</title>",
         f"<style>{CSS}</style></head><body>",
         f"<h1>{_e(title)}</h1>",
-        f'<p class="sub">FMU <code>{_e(spec.fmu.name)}</code> ({_e(spec.fmu)}); spec '
-        f"<code>{_e(spec.path)}</code>. Minimax time-delay filters after Kumar &amp; Singh "
-        "(2010).</p>",
+        (f'<p class="sub">FMU <code>{_e(spec.fmu.name)}</code> ({_e(spec.fmu)}); spec '
+         f"<code>{_e(spec.path)}</code>. Minimax time-delay filters after Kumar &amp; Singh "
+         "(2010).</p>"),
         _summary(study),
         "<h2>Figures</h2>",
     ]
@@ -171,14 +171,14 @@ def _summary(study) -> str:
 
     lines = [
         "<h2>What was designed and why it is better</h2>",
-        f"<p>{len(designed)} minimax time-delay filter{'s' if len(designed) != 1 else ''} "
-        f"({_e(', '.join(designed))}) of {spec.impulses} impulses for a move of "
-        f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g} in T = {T:g} s, each "
-        "minimising its method's worst cost over the design samples (Eq. 18), robust over "
-        f"{_e(parameters)}. Every shaper is judged by the performance index {_e(F)} read at "
-        f"the final time, on a validation set of {len(study.sets['validation'].samples)} "
-        f"samples ({spec.validation_factor} times finer than the "
-        f"{len(study.sets['design'].samples)} design samples).</p>",
+        (f"<p>{len(designed)} minimax time-delay filter{'s' if len(designed) != 1 else ''} "
+         f"({_e(', '.join(designed))}) of {spec.impulses} impulses for a move of "
+         f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g} in T = {T:g} s, "
+         "each minimising its method's worst cost over the design samples (Eq. 18), robust "
+         f"over {_e(parameters)}. Every shaper is judged by the performance index {_e(F)} read "
+         f"at the final time, on a validation set of {len(study.sets['validation'].samples)} "
+         f"samples ({spec.validation_factor} times finer than the "
+         f"{len(study.sets['design'].samples)} design samples).</p>"),
         '<ul class="summary">',
     ]
     references = [(name, worst[name]) for name in ("energy", "step")
@@ -201,12 +201,13 @@ def _summary(study) -> str:
                      "own last impulse, marked &dagger; below; they are not ranked.</li>")
     lines.append("</ul>")
 
-    lines += ['<div class="wide"><table id="summary-table"><tr>'
-              '<th class="name">shaper</th><th>role</th><th>impulses</th><th>last impulse [s]</th>'
-              f"<th>worst {_e(F)}<br>validation</th><th>mean {_e(F)}<br>validation</th>"
-              f"<th>worst {_e(F)}<br>design samples</th>"
-              "<th>worst vs energy<br>(energy / this)</th><th>worst vs step<br>(step / this)</th>"
-              "</tr>"]
+    lines.append(
+        '<div class="wide"><table id="summary-table"><tr>'
+        '<th class="name">shaper</th><th>role</th><th>impulses</th><th>last impulse [s]</th>'
+        f"<th>worst {_e(F)}<br>validation</th><th>mean {_e(F)}<br>validation</th>"
+        f"<th>worst {_e(F)}<br>design samples</th>"
+        "<th>worst vs energy<br>(energy / this)</th><th>worst vs step<br>(step / this)</th>"
+        "</tr>")
     for label, evaluation in validation.items():
         colour = figures.css_colour(styles[label]["color"])
         dagger = " &dagger;" if label in late else ""
@@ -236,8 +237,8 @@ def _shaper_table(study) -> str:
     rows = max(len(e.shaper.times) for e in shapers.values())
     head = "".join(f"<th>{_e(label)}</th>" for label in shapers)
     lines = ["<h2>Shaper parameters</h2>",
-             "<p>A_i, t_i [s] of each impulse (paper: Tables 1 and 3); the last row is the sum "
-             "of the amplitudes, G(0).</p>",
+             ("<p>A_i, t_i [s] of each impulse (paper: Tables 1 and 3); the last row is the "
+              "sum of the amplitudes, G(0).</p>"),
              '<div class="wide"><table id="shaper-table">',
              f'<tr><th class="name">A_i, t_i</th>{head}</tr>']
     for i in range(rows):
@@ -269,11 +270,10 @@ def _cost_table(study) -> str:
     validation, design = study.evaluations["validation"], study.evaluations["design"]
     head = "".join(f"<th>{_e(m)}<br>design</th><th>{_e(m)}<br>validation</th>" for m in methods)
     lines = ["<h2>Worst design cost of each method</h2>",
-             "<p>max over the samples of each method's cost (Eqs. 17, 28, 31; direct: the "
-             "performance index) for every shaper; lowest per column among shapers that end by "
-             "T highlighted.</p>",
-             f'<div class="wide"><table id="cost-table"><tr><th class="name">shaper</th>{head}'
-             "</tr>"]
+             ("<p>max over the samples of each method's cost (Eqs. 17, 28, 31; direct: the "
+              "performance index) for every shaper; lowest per column among shapers that end "
+              "by T highlighted.</p>"),
+             f'<div class="wide"><table id="cost-table"><tr><th class="name">shaper</th>{head}</tr>']
     fair = [label for label, e in validation.items() if not _ends_after_T(study, e)] or \
         list(validation)
     best = {}
@@ -293,10 +293,10 @@ def _cost_table(study) -> str:
 
 def _design_details(study) -> str:
     lines = ["<h2>Design details</h2>",
-             '<div class="wide"><table id="design-table"><tr><th class="name">method</th>'
-             "<th>worst design cost</th><th>converged</th><th class=\"name\">optimizer "
-             "message</th><th>starts</th><th>candidates</th><th>co-simulations</th>"
-             '<th class="name">starts: worst cost (converged)</th></tr>']
+             ('<div class="wide"><table id="design-table"><tr><th class="name">method</th>'
+              '<th>worst design cost</th><th>converged</th><th class="name">optimizer '
+              "message</th><th>starts</th><th>candidates</th><th>co-simulations</th>"
+              '<th class="name">starts: worst cost (converged)</th></tr>')]
     for method, result in study.designs.items():
         state = ('<span class="ok">yes</span>' if result.success
                  else '<span class="no">no</span>')
@@ -321,13 +321,13 @@ def _run_details(study) -> str:
         ("uncertain parameters", "; ".join(
             f"{p.name} in [{p.low:g}, {p.high:g}], nominal {p.nominal:g}, {p.distribution}"
             for p in spec.uncertain)),
-        ("sampling", f"{spec.sampling}: {len(study.sets['design'].samples)} design samples, "
-                     f"{len(study.sets['validation'].samples)} validation samples"),
-        ("filter", f"{spec.impulses} impulses in [0, {spec.final_time:g}] s, amplitudes in "
-                   f"[{spec.amplitude_bounds[0]:g}, {spec.amplitude_bounds[1]:g}], minimum "
-                   f"spacing {spec.min_spacing:g} s"),
-        ("optimizer", f"{spec.starts} starts, seed {spec.seed}, tolerance "
-                      f"{spec.optimizer_tolerance:g}, at most {spec.max_iterations} iterations"),
+        ("sampling", (f"{spec.sampling}: {len(study.sets['design'].samples)} design samples, "
+                      f"{len(study.sets['validation'].samples)} validation samples")),
+        ("filter", (f"{spec.impulses} impulses in [0, {spec.final_time:g}] s, amplitudes in "
+                    f"[{spec.amplitude_bounds[0]:g}, {spec.amplitude_bounds[1]:g}], minimum "
+                    f"spacing {spec.min_spacing:g} s")),
+        ("optimizer", (f"{spec.starts} starts, seed {spec.seed}, tolerance "
+                       f"{spec.optimizer_tolerance:g}, at most {spec.max_iterations} iterations")),
         ("co-simulations", f"{study.runs}"),
         ("elapsed", f"{study.elapsed:.1f} s"),
     ]

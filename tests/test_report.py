@@ -128,8 +128,8 @@ def test_the_summary_states_worst_cases_and_ratios(study, report):
     table = parse(report).tables["summary-table"]
     validation = study.evaluations["validation"]
     worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
-    for label in worst:
-        assert f"{worst[label]:.4g}" in table
+    for value in worst.values():
+        assert f"{value:.4g}" in table
     assert f"{worst['energy'] / worst['modal']:.3g}" in table
     assert f"{worst['step'] / worst['modal']:.3g}" in table
     design = parse(report).tables["design-table"]
@@ -162,7 +162,7 @@ def test_every_image_loads_in_headless_chromium(report, tmp_path):
                "--disable-component-update", "--disable-sync",
                f"--user-data-dir={tmp_path / 'profile'}", "--allow-file-access-from-files",
                "--virtual-time-budget=10000", "--dump-dom", probe.as_uri()]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 0, result.stderr[-2000:]
     title = re.search(r"<title>(.*?)</title>", result.stdout)
     assert title, result.stdout[:2000]
