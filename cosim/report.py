@@ -29,6 +29,7 @@ th, td { border: 1px solid #d0d0d0; padding: 0.25em 0.55em; text-align: right; }
 th { background: #f1f3f5; white-space: nowrap; }
 td { white-space: nowrap; }
 td.name, th.name { text-align: left; }
+td.name { white-space: normal; }
 td.best { background: #d9f2d9; font-weight: bold; }
 .wide { overflow-x: auto; }
 figure { margin: 1.5em 0; }
