@@ -127,14 +127,22 @@ def design_command(spec_file, out_dir, workers, force):
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
     _check_out_dir(out, spec, force)
-    total = len(spec.methods) * spec.starts
-    with tqdm(total=total, desc=f"designing {spec.name}", unit="start", leave=True,
-              dynamic_ncols=True) as bar:
-        def progress(method):
+    bar = None
+
+    def progress(method):
+        nonlocal bar
+        if bar is None:  # the spec has passed its checks against the FMU: work begins
+            bar = tqdm(total=len(spec.methods) * spec.starts, desc=f"designing {spec.name}",
+                       unit="start", dynamic_ncols=True)
+        if method is not None:
             bar.set_postfix_str(method)
             bar.update()
 
+    try:
         study = run_study(spec, workers=workers, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
     out.mkdir(parents=True, exist_ok=True)
     document = results_document(study)
     for method, result in study.designs.items():

@@ -147,6 +147,10 @@ class _Reader:
                 rf'^\s*"?{re.escape(key)}"?\s*=', line
             ):
                 return number
+        if key is not None:  # the key may be a table of its own: [table.key]
+            line = self.line_of(f"{table}.{key}")
+            if line is not None:
+                return line
         if key is not None and "." in table:  # a dotted key such as parameters.k = {...}
             parent, _, child = table.rpartition(".")
             return self.line_of(parent, child)
@@ -400,6 +404,8 @@ def check_against(spec: Spec, plant) -> None:
             if (variable.min is not None and bound < variable.min) or (
                 variable.max is not None and bound > variable.max
             ):
+                low = "-inf" if variable.min is None else f"{variable.min:g}"
+                high = "inf" if variable.max is None else f"{variable.max:g}"
                 reader.fail(table, "range", f"[{parameter.low:g}, {parameter.high:g}] reaches "
-                            f"outside {parameter.name}'s declared range [{variable.min}, "
-                            f"{variable.max}] in {plant.path.name}")
+                            f"outside {parameter.name}'s declared range [{low}, {high}] in "
+                            f"{plant.path.name}")

@@ -225,12 +225,14 @@ def check_direct(session: Session) -> None:
 
 def run_study(spec: Spec, workers: int | None = None,
               progress: Callable[[str], None] | None = None) -> Study:
-    """Design every method of ``spec`` and evaluate all shapers; ``progress`` is called after
-    each optimizer start with a short description."""
+    """Design every method of ``spec`` and evaluate all shapers. ``progress`` is called with
+    None once the spec has passed its checks, then with the method after each optimizer start."""
     started = time.perf_counter()
     need_modes = any(m in MODAL_METHODS for m in spec.methods)
     with Session(spec, workers, need_modes) as session:
         check_direct(session)
+        if progress:
+            progress(None)
         design = session.sample_set("design", design_samples(spec))
         validation = session.sample_set("validation", validation_samples(spec))
         nominal = session.models(nominal_samples(spec))[0] if need_modes else None

@@ -58,3 +58,14 @@ def test_bad_shaper_files_name_the_problem(tmp_path, body, message):
 def test_missing_shaper_file(tmp_path):
     with pytest.raises(BadInput, match="not found"):
         read_shaper(tmp_path / "nope.toml")
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        write_shaper(Shaper.step(), tmp_path / "s.toml")
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "s.toml").stat().st_mode & 0o777 == 0o644
