@@ -114,9 +114,11 @@ def results_document(study) -> dict:
               "report (default: out/<spec name>).")
 @click.option("--workers", type=click.IntRange(1, 256), help="Worker processes (default: the "
               "spec's [execution] workers, 2).")
+@click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster "
+              "(e.g. tcp://host:8786) instead of local worker processes.")
 @click.option("--force", is_flag=True, help="Overwrite an --out folder that holds another spec's "
               "results.")
-def design_command(spec_file, out_dir, workers, force):
+def design_command(spec_file, out_dir, workers, scheduler, force):
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
     from tqdm import tqdm
 
@@ -139,7 +141,7 @@ def design_command(spec_file, out_dir, workers, force):
             bar.update()
 
     try:
-        study = run_study(spec, workers=workers, progress=progress)
+        study = run_study(spec, workers=workers, progress=progress, scheduler=scheduler)
     finally:
         if bar is not None:
             bar.close()
@@ -177,7 +179,8 @@ def design_command(spec_file, out_dir, workers, force):
               "(linearizes every sample).")
 @click.option("--json", "as_json", is_flag=True, help="Print the contract's JSON object.")
 @click.option("--workers", type=click.IntRange(1, 256), help="Worker processes.")
-def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers):
+@click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster.")
+def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
     from cosim.costs import MODAL_METHODS
     from cosim.sampling import design_samples, validation_samples
@@ -190,7 +193,7 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers):
     if count is not None and count < (2 if spec.sampling == "grid" else 1):
         raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    with Session(spec, workers, need_modes=costs) as session:
+    with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
         samples = design_samples(spec) if count is None else validation_samples(spec, count)
         sample_set = session.sample_set("evaluate", samples)
         labelled = [(path, "given", shaper) for path, shaper in zip(shaper_files, shapers)]

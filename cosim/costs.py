@@ -89,3 +89,12 @@ class CostModel:
             out[..., j] = energies @ modes.weights[method]
         return out
 
+
+
+def sample_model_task(setup, parameters: dict[str, float], output: str) -> SampleModel:
+    """A task for an executor: one sample's linear model, made in a worker (the FMU's code
+    runs there, not in the directing process)."""
+    from cosim.evaluation import worker_runner
+
+    return sample_model(worker_runner(setup).plant, {**setup.parameters, **parameters}, output,
+                        setup.final)

@@ -6,21 +6,22 @@ w_j cost_j(A, t) <= s for every sample j (w_j its probability weight, 1 for unif
 t_0 = 0 < t_1 < ... < t_{n-1} = T with the minimum spacing between neighbours, and the amplitude
 bounds; solved with scipy.optimize's SLSQP from several seeded starts, the best kept. Each
 candidate's costs come from co-simulating the plant at every sample (cosim.evaluation); their
-gradients from forward differences, one batch of runs per gradient.
+gradients from forward differences. Each start is one task, run whole inside one worker
+process against that worker's own plant: the starts are independent, so they spread over the
+workers with no traffic per candidate.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import OptimizeWarning, minimize
 
-from cosim.costs import CostModel
-from cosim.evaluation import Evaluator
+from cosim.costs import CostModel, SampleModel
+from cosim.evaluation import Runner, RunSetup, worker_runner
 from cosim.shaper import Shaper
 
 # Forward-difference steps on amplitudes and on times [s]. The plant's integrator is good to
@@ -116,18 +117,44 @@ class Filter:
         return self.shaper(self.repair(x), shaper.method)
 
 
+@dataclass(frozen=True)
+class Problem:
+    """One method's minimax problem, everything a worker needs to solve it from a start."""
+
+    method: str
+    filter: Filter
+    samples: tuple[dict[str, float], ...]
+    weights: np.ndarray
+    models: tuple[SampleModel, ...] | None
+    performance: str
+    direct_with_energy: bool = False
+    stop_time: float | None = None
+    max_iterations: int = 200
+    tolerance: float = 1e-10
+
+    def __post_init__(self):
+        if self.stop_time is None:
+            object.__setattr__(self, "stop_time", self.filter.final_time)
+
+
 @dataclass
 class StartResult:
+    """One start's outcome (after scipy.optimize's OptimizeResult)."""
+
     start: str
-    worst: float
+    shaper: Shaper
+    worst: float  # max_j w_j cost_j at the (repaired) end point
+    costs: np.ndarray  # cost_j at each sample, unweighted
     success: bool
     message: str
     nit: int
+    nfev: int  # candidates whose costs were computed (a gradient counts its perturbed points)
+    runs: int  # co-simulations
 
 
 @dataclass
 class DesignResult:
-    """What one minimax design did (after scipy.optimize's OptimizeResult)."""
+    """What one minimax design did: the best of its starts."""
 
     method: str
     shaper: Shaper
@@ -135,8 +162,8 @@ class DesignResult:
     costs: np.ndarray  # cost_j at each design sample, unweighted
     success: bool
     message: str
-    nfev: int  # candidates whose costs were computed (a gradient counts its perturbed points)
-    runs: int  # co-simulations
+    nfev: int
+    runs: int
     starts: list[StartResult] = field(default_factory=list)
 
     def __str__(self) -> str:
@@ -148,18 +175,19 @@ class DesignResult:
 class _Problem:
     """The costs of candidates, computed in batches and remembered for the point last asked."""
 
-    def __init__(self, evaluator: Evaluator, cost_model: CostModel, method: str, filt: Filter,
-                 samples: list[dict[str, float]], weights: np.ndarray, scale: float,
-                 stop_time: float):
-        self.evaluator = evaluator
-        self.cost_model = cost_model
-        self.method = method
-        self.filter = filt
-        self.samples = samples
-        self.weights = weights
-        self.scale = scale
-        self.stop_time = stop_time
+    def __init__(self, runner: Runner, problem: Problem):
+        self.runner = runner
+        self.cost_model = CostModel(runner.names, problem.performance,
+                                    problem.direct_with_energy, list(problem.models or []))
+        self.method = problem.method
+        self.filter = filt = problem.filter
+        self.samples = list(problem.samples)
+        self.weights = np.asarray(problem.weights, dtype=float)
+        self.stop_time = problem.stop_time
         self.nfev = 0
+        step = self.costs_of([None], [Shaper.step()])[0]
+        # s is measured against the unshaped step's worst cost, so that it starts near 1
+        self.scale = float(np.max(self.weights * step)) or 1.0
         self._point: bytes | None = None
         self._costs: np.ndarray | None = None
         self._jacobian_point: bytes | None = None
@@ -167,11 +195,12 @@ class _Problem:
         steps = [AMPLITUDE_STEP] * filt.impulses + [TIME_STEP] * (filt.impulses - 2)
         self.steps = np.array(steps)
 
-    def costs_of(self, xs: list[np.ndarray]) -> np.ndarray:
+    def costs_of(self, xs: list[np.ndarray], shapers: list[Shaper] | None = None) -> np.ndarray:
         """Unweighted costs ``[candidate, sample]``."""
-        shapers = [Shaper(self.filter.amplitudes(x), _strictly_ascending(self.filter.times(x)))
-                   for x in xs]
-        values = self.evaluator.final_values(shapers, self.samples, [self.stop_time] * len(xs))
+        if shapers is None:
+            shapers = [Shaper(self.filter.amplitudes(x), _strictly_ascending(self.filter.times(x)))
+                       for x in xs]
+        values = self.runner.final_values(shapers, self.samples, [self.stop_time] * len(xs))
         self.nfev += len(xs)
         return self.cost_model.costs(values, self.method)
 
@@ -218,17 +247,12 @@ def _strictly_ascending(t: np.ndarray) -> np.ndarray:
     return t
 
 
-def minimax(evaluator: Evaluator, cost_model: CostModel, method: str, filt: Filter,
-            samples: list[dict[str, float]], weights: np.ndarray, starts: list[tuple[str, Shaper]],
-            max_iterations: int = 200, tolerance: float = 1e-10, stop_time: float | None = None,
-            progress: Callable[[], None] | None = None) -> DesignResult:
-    """Solve Eq. 18 for ``method`` from each start; keep the best."""
-    stop_time = filt.final_time if stop_time is None else stop_time
-    runs_before = evaluator.runs
-    weights = np.asarray(weights, dtype=float)
-    scale = float(np.max(weights * step_costs(evaluator, cost_model, method, samples,
-                                              stop_time))) or 1.0
-    problem = _Problem(evaluator, cost_model, method, filt, samples, weights, scale, stop_time)
+def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> StartResult:
+    """Solve Eq. 18 from one start, running the plant with ``runner``."""
+    filt = problem.filter
+    runs_before = runner.runs
+    costs = _Problem(runner, problem)
+    scale = costs.scale
     n = filt.impulses
     size = filt.size
 
@@ -241,10 +265,10 @@ def minimax(evaluator: Evaluator, cost_model: CostModel, method: str, filt: Filt
         return g
 
     def worst_gap(z):
-        return z[-1] - problem.scaled(z[:-1])
+        return z[-1] - costs.scaled(z[:-1])
 
     def worst_gap_jacobian(z):
-        J = problem.scaled_jacobian(z[:-1])
+        J = costs.scaled_jacobian(z[:-1])
         return np.hstack([-J, np.ones((J.shape[0], 1))])
 
     ordering = np.zeros((n - 1, size + 1))
@@ -267,42 +291,47 @@ def minimax(evaluator: Evaluator, cost_model: CostModel, method: str, filt: Filt
     ]
     low, high = filt.amplitude_bounds
     bounds = [(low, high)] * n + [(0.0, filt.final_time)] * (n - 2) + [(0.0, None)]
+    x0 = filt.repair(filt.vector(start))
+    z0 = np.concatenate([x0, [float(np.max(costs.scaled(x0)))]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OptimizeWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        solution = minimize(objective, z0, jac=objective_gradient, method="SLSQP",
+                            bounds=bounds, constraints=constraints,
+                            options={"maxiter": problem.max_iterations, "ftol": problem.tolerance})
+    x = filt.repair(solution.x[:-1])
+    end_costs = costs.costs_of([x])[0]
+    worst = float(np.max(costs.weights * end_costs))
+    if not math.isfinite(worst):
+        worst = math.inf
+    return StartResult(label, filt.shaper(x, problem.method), worst, end_costs,
+                       bool(solution.success), str(solution.message), int(solution.nit),
+                       costs.nfev, runner.runs - runs_before)
 
-    best_x, best_worst, best = None, math.inf, None
-    results = []
-    for label, shaper in starts:
-        x0 = filt.repair(filt.vector(shaper))
-        z0 = np.concatenate([x0, [float(np.max(problem.scaled(x0)))]])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", OptimizeWarning)
-            warnings.simplefilter("ignore", RuntimeWarning)
-            solution = minimize(objective, z0, jac=objective_gradient, method="SLSQP",
-                                bounds=bounds, constraints=constraints,
-                                options={"maxiter": max_iterations, "ftol": tolerance})
-        x = filt.repair(solution.x[:-1])
-        worst = float(np.max(problem.scaled(x))) * scale
-        results.append(StartResult(label, worst, bool(solution.success), str(solution.message),
-                                   int(solution.nit)))
-        if worst < best_worst:
-            best_x, best_worst, best = x, worst, solution
-        if progress is not None:
-            progress()
-    costs = problem.costs_of([best_x])[0]
+
+def start_task(setup: RunSetup, problem: Problem, label: str, start: Shaper) -> StartResult:
+    """A task for an executor: one start, solved in this worker against its own plant."""
+    return solve_start(worker_runner(setup), problem, label, start)
+
+
+def best_of(method: str, results: list[StartResult]) -> DesignResult:
+    """The design from its starts' outcomes: the lowest worst cost, the earlier start on a tie
+    (so the outcome never depends on which start finished first)."""
+    best = min(results, key=lambda r: r.worst)
     return DesignResult(
         method=method,
-        shaper=filt.shaper(best_x, method),
-        worst=float(np.max(weights * costs)),
-        costs=costs,
-        success=bool(best.success),
-        message=str(best.message),
-        nfev=problem.nfev,
-        runs=evaluator.runs - runs_before,
-        starts=results,
+        shaper=Shaper(best.shaper.amplitudes, best.shaper.times, method),
+        worst=best.worst,
+        costs=best.costs,
+        success=best.success,
+        message=best.message,
+        nfev=sum(r.nfev for r in results),
+        runs=sum(r.runs for r in results),
+        starts=list(results),
     )
 
 
-def step_costs(evaluator: Evaluator, cost_model: CostModel, method: str,
-                   samples: list[dict[str, float]], stop_time: float) -> np.ndarray:
-    """The unshaped step's cost at each sample: the yardstick the minimax's s is scaled by."""
-    values = evaluator.final_values([Shaper.step()], samples, [stop_time])
-    return cost_model.costs(values, method)[0]
+def minimax(runner: Runner, problem: Problem, starts: list[tuple[str, Shaper]]) -> DesignResult:
+    """Solve Eq. 18 from each start in this process, one after another; keep the best."""
+    return best_of(problem.method, [solve_start(runner, problem, label, shaper)
+                                    for label, shaper in starts])

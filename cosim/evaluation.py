@@ -1,16 +1,21 @@
 """Many runs of one plant: every candidate shaper at every uncertainty sample, each ending in the
-final states and outputs, spread over worker processes.
+final states and outputs, spread over worker processes or a Dask cluster.
 
-Each worker opens the FMU once and reuses its instance from run to run (cosim.plant). Work goes
-out in as many batches as there are workers, so that scheduling costs little next to the runs.
+The FMU's native code runs only in workers, never in the process that directs the work. Each
+worker opens the FMU once and keeps it (one instance reused from run to run through the FMI
+reset, cosim.plant), so nothing per sample is extracted or parsed twice. The FMU travels to the
+workers as bytes with its SHA-256, so they need no shared file system; a worker keeps one copy
+per hash. Work goes out in few, large tasks so that scheduling costs little next to the runs.
 """
 
 from __future__ import annotations
 
-import multiprocessing
+import hashlib
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+import tempfile
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -19,14 +24,27 @@ from cosim.shaper import Shaper
 
 @dataclass(frozen=True)
 class RunSetup:
-    """What a worker needs to run the plant: the FMU and everything fixed across runs."""
+    """What a worker needs to run the plant: the FMU (its bytes and their hash) and everything
+    fixed across runs."""
 
-    fmu: str
+    fmu_name: str
+    fmu_hash: str
+    fmu_data: bytes = field(repr=False)
     interface: str | None = None
     tolerance: float | None = None
     parameters: dict[str, float] = field(default_factory=dict)
     initial: float = 0.0
     final: float = 1.0
+
+    @classmethod
+    def from_file(cls, path, **options) -> RunSetup:
+        data = Path(path).read_bytes()
+        return cls(Path(path).name, hashlib.sha256(data).hexdigest(), data, **options)
+
+    @property
+    def key(self) -> tuple:
+        return (self.fmu_hash, self.interface, self.tolerance,
+                tuple(sorted(self.parameters.items())), self.initial, self.final)
 
 
 @dataclass(frozen=True)
@@ -39,65 +57,108 @@ class Job:
     stop_time: float
 
 
-# the worker process's plant, opened once by the pool's initializer
-_worker_plant = None
+class Runner:
+    """Runs the plant in this process: the worker's side of the evaluation."""
+
+    def __init__(self, setup: RunSetup, fmu_path: str | Path):
+        from cosim.plant import Plant
+
+        self.setup = setup
+        self.plant = Plant(fmu_path, interface=setup.interface, tolerance=setup.tolerance)
+        self.plant.set_parameters(setup.parameters)
+        self.states = list(self.plant.states)
+        self.outputs = [v.name for v in self.plant.outputs]
+        self.names = self.states + self.outputs
+        self.runs = 0
+
+    def run(self, jobs: list[Job]) -> np.ndarray:
+        """``values[job, quantity]``: the states and outputs at the end of each job's run."""
+        plant, setup = self.plant, self.setup
+        values = np.empty((len(jobs), len(self.names)))
+        for row, job in enumerate(jobs):
+            plant.set_parameters(job.parameters)
+            result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
+                               initial=setup.initial, final=setup.final)
+            values[row, : len(self.states)] = [result.states[n] for n in self.states]
+            values[row, len(self.states):] = [result.outputs[n] for n in self.outputs]
+        self.runs += len(jobs)
+        return values
+
+    def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
+                     stop_times: list[float]) -> np.ndarray:
+        """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``."""
+        jobs = _jobs(shapers, samples, stop_times)
+        return self.run(jobs).reshape(len(shapers), len(samples), len(self.names))
+
+    def close(self) -> None:
+        self.plant.close()
 
 
-def _open_plant(setup: RunSetup):
-    from cosim.plant import Plant
-
-    plant = Plant(setup.fmu, interface=setup.interface, tolerance=setup.tolerance)
-    plant.set_parameters(setup.parameters)
-    return plant
+def _jobs(shapers, samples, stop_times) -> list[Job]:
+    return [Job(sample, shaper.amplitudes, shaper.times, stop)
+            for shaper, stop in zip(shapers, stop_times) for sample in samples]
 
 
-def _initialize_worker(setup: RunSetup) -> None:
-    global _worker_plant
-    _worker_plant = _open_plant(setup)
-    _worker_plant.setup = setup
+# -- the worker's side: one runner per setup, kept for the life of the process ----------------
+
+_RUNNERS: dict[tuple, Runner] = {}
 
 
-def _run_jobs(plant, setup: RunSetup, jobs: list[Job]) -> np.ndarray:
-    names = plant.states + [v.name for v in plant.outputs]
-    values = np.empty((len(jobs), len(names)))
-    for row, job in enumerate(jobs):
-        plant.set_parameters(job.parameters)
-        shaper = Shaper(job.amplitudes, job.times)
-        result = plant.run(shaper, stop_time=job.stop_time, initial=setup.initial,
-                           final=setup.final)
-        values[row, : len(plant.states)] = [result.states[n] for n in plant.states]
-        values[row, len(plant.states):] = [result.outputs[v.name] for v in plant.outputs]
-    return values
+def _fmu_cache() -> Path:
+    folder = Path(tempfile.gettempdir()) / f"cosim-fmus-{os.getuid() if hasattr(os, 'getuid') else 0}"
+    folder.mkdir(mode=0o700, exist_ok=True)
+    return folder
 
 
-def _run_in_worker(jobs: list[Job]) -> np.ndarray:
-    return _run_jobs(_worker_plant, _worker_plant.setup, jobs)
+def worker_runner(setup: RunSetup) -> Runner:
+    """This process's runner for ``setup``, made on first use from the FMU's bytes (written
+    once per hash into a private cache folder)."""
+    runner = _RUNNERS.get(setup.key)
+    if runner is None:
+        path = _fmu_cache() / f"{setup.fmu_hash}.fmu"
+        if not path.is_file():
+            temporary = path.with_suffix(f".{os.getpid()}.tmp")
+            temporary.write_bytes(setup.fmu_data)
+            os.replace(temporary, path)
+        runner = Runner(setup, path)
+        _RUNNERS[setup.key] = runner
+    return runner
+
+
+def run_jobs_task(setup: RunSetup, jobs: list[Job]) -> np.ndarray:
+    """A task for an executor: run ``jobs`` in this worker."""
+    return worker_runner(setup).run(jobs)
+
+
+def names_task(setup: RunSetup) -> list[str]:
+    return worker_runner(setup).names
+
+
+def trajectory_task(setup: RunSetup, shaper: Shaper, parameters: dict[str, float],
+                    stop_time: float, points: int = 601) -> np.ndarray:
+    """A task for an executor: one run recording its trajectory."""
+    plant = worker_runner(setup).plant
+    plant.set_parameters({**setup.parameters, **parameters})
+    return plant.run(shaper, stop_time=stop_time, initial=setup.initial, final=setup.final,
+                     trajectory=points).trajectory
+
+
+# -- the directing side ----------------------------------------------------------------------
 
 
 class Evaluator:
-    """Runs shapers over samples. ``workers`` processes (1: in this process, no pool)."""
+    """Runs shapers over samples on an executor (a concurrent.futures Executor whose tasks run
+    in other processes: cosim.executors), in ``chunks`` tasks per call."""
 
-    def __init__(self, setup: RunSetup, workers: int = 2):
+    def __init__(self, setup: RunSetup, executor: Executor, chunks: int = 2):
         self.setup = setup
-        self.workers = max(1, int(workers))
-        self._local = _open_plant(setup)
-        self.states = list(self._local.states)
-        self.outputs = [v.name for v in self._local.outputs]
-        self.names = self.states + self.outputs
+        self.executor = executor
+        self.chunks = max(1, int(chunks))
+        self.names = executor.submit(names_task, setup).result()
         self.runs = 0
-        self._pool: Executor | None = None
 
     def index(self, name: str) -> int:
         return self.names.index(name)
-
-    def _executor(self) -> Executor:
-        if self._pool is None:
-            # spawn: a worker must not inherit the parent's loaded FMU binaries or threads
-            context = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=context,
-                                             initializer=_initialize_worker,
-                                             initargs=(self.setup,))
-        return self._pool
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
                      stop_times: list[float] | None = None) -> np.ndarray:
@@ -105,34 +166,10 @@ class Evaluator:
         shaper c's run ends at ``stop_times[c]`` (default: its final time)."""
         if stop_times is None:
             stop_times = [s.final_time for s in shapers]
-        jobs = [
-            Job(sample, shaper.amplitudes, shaper.times, stop)
-            for shaper, stop in zip(shapers, stop_times)
-            for sample in samples
-        ]
+        jobs = _jobs(shapers, samples, stop_times)
         self.runs += len(jobs)
-        if self.workers == 1 or len(jobs) < 2:
-            flat = _run_jobs(self._local, self.setup, jobs)
-        else:
-            chunks = [c for c in np.array_split(np.arange(len(jobs)), self.workers) if len(c)]
-            futures = [self._executor().submit(_run_in_worker, [jobs[i] for i in chunk])
-                       for chunk in chunks]
-            flat = np.concatenate([f.result() for f in futures])
+        chunks = [c for c in np.array_split(np.arange(len(jobs)), self.chunks) if len(c)]
+        futures = [self.executor.submit(run_jobs_task, self.setup, [jobs[i] for i in chunk])
+                   for chunk in chunks]
+        flat = np.concatenate([f.result() for f in futures])
         return flat.reshape(len(shapers), len(samples), len(self.names))
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
-        self._local.close()
-
-    def __enter__(self) -> Evaluator:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def default_workers() -> int:
-    """Two workers, or one on a single-core machine."""
-    return 2 if (os.cpu_count() or 1) >= 2 else 1

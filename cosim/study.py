@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cosim import classic
-from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model
-from cosim.design import DesignResult, Filter, minimax
+from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
+from cosim.design import DesignResult, Filter, Problem, best_of, start_task
 from cosim.errors import BadInput
-from cosim.evaluation import Evaluator, RunSetup
+from cosim.evaluation import Evaluator, RunSetup, trajectory_task
+from cosim.executors import make_executor
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.shaper import Shaper, read_shaper
@@ -75,35 +76,43 @@ class Study:
 
 
 class Session:
-    """An opened spec: its plant checked, samples drawn, models linearized, evaluator running."""
+    """An opened spec: checked against its FMU, an executor running, samples' models cached.
 
-    def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True):
+    The FMU's code runs only in the executor's workers; this process reads the FMU's
+    description and directs the work."""
+
+    def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True,
+                 scheduler: str | None = None):
         self.spec = spec
         self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
+        self.executor = None
         try:
             check_against(spec, self.plant)
-            self.plant.set_parameters(spec.parameters)
             self.need_modes = need_modes
-            self.setup = RunSetup(str(spec.fmu), spec.interface, spec.tolerance,
-                                  dict(spec.parameters), spec.initial, spec.final)
-            self.evaluator = Evaluator(self.setup, workers or spec.workers)
+            self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
+                                            tolerance=spec.tolerance,
+                                            parameters=dict(spec.parameters),
+                                            initial=spec.initial, final=spec.final)
+            self.executor, self.capacity = make_executor(workers or spec.workers, scheduler)
+            self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
         except BaseException:
-            self.plant.close()
+            self.close()
             raise
         self._models: dict[tuple, SampleModel] = {}
 
     def models(self, samples: Samples) -> list[SampleModel] | None:
-        """Each sample's modes, linearized once per parameter point and remembered."""
+        """Each sample's modes, linearized once per parameter point (in the workers) and
+        remembered."""
         if not self.need_modes:
             return None
-        models = []
-        for parameters in samples:
-            key = tuple(sorted(parameters.items()))
-            if key not in self._models:
-                self._models[key] = sample_model(self.plant, {**self.spec.parameters, **parameters},
-                                                 self.spec.output, self.spec.final)
-            models.append(self._models[key])
-        return models
+        keys = [tuple(sorted(p.items())) for p in samples]
+        missing = {key: dict(key) for key in keys if key not in self._models}
+        futures = {key: self.executor.submit(sample_model_task, self.setup, parameters,
+                                             self.spec.output)
+                   for key, parameters in missing.items()}
+        for key, future in futures.items():
+            self._models[key] = future.result()
+        return [self._models[key] for key in keys]
 
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
         return SampleSet(name, samples, self.models(samples))
@@ -131,14 +140,30 @@ class Session:
             for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
         }
 
-    def response(self, shaper: Shaper, parameters: dict[str, float]) -> np.ndarray:
-        self.plant.set_parameters({**self.spec.parameters, **parameters})
-        stop = RESPONSE_SPAN * self.stop_time(shaper)
-        return self.plant.run(shaper, stop_time=stop, initial=self.spec.initial,
-                              final=self.spec.final, trajectory=601).trajectory
+    def responses(self, labelled: list[tuple[str, str, Shaper]],
+                  parameters: dict[str, float]) -> dict[str, np.ndarray]:
+        """Each shaper's trajectory at ``parameters``, run to RESPONSE_SPAN times its end."""
+        futures = {label: self.executor.submit(trajectory_task, self.setup, shaper, parameters,
+                                               RESPONSE_SPAN * self.stop_time(shaper))
+                   for label, _, shaper in labelled}
+        return {label: future.result() for label, future in futures.items()}
+
+    def design(self, problems: dict[str, Problem], starts: dict[str, list[tuple[str, Shaper]]],
+               progress: Callable[[str], None] | None = None) -> dict[str, DesignResult]:
+        """Every start of every method, one task each, all at once; the best start per method."""
+        futures = {}
+        for method, problem in problems.items():
+            for label, shaper in starts[method]:
+                future = self.executor.submit(start_task, self.setup, problem, label, shaper)
+                if progress:
+                    future.add_done_callback(lambda _, m=method: progress(m))
+                futures.setdefault(method, []).append(future)
+        return {method: best_of(method, [f.result() for f in fs]) for method, fs in futures.items()}
 
     def close(self) -> None:
-        self.evaluator.close()
+        if self.executor is not None:
+            self.executor.shutdown(wait=True, cancel_futures=True)
+            self.executor = None
         self.plant.close()
 
     def __enter__(self) -> Session:
@@ -224,12 +249,13 @@ def check_direct(session: Session) -> None:
 
 
 def run_study(spec: Spec, workers: int | None = None,
-              progress: Callable[[str], None] | None = None) -> Study:
+              progress: Callable[[str], None] | None = None,
+              scheduler: str | None = None) -> Study:
     """Design every method of ``spec`` and evaluate all shapers. ``progress`` is called with
     None once the spec has passed its checks, then with the method after each optimizer start."""
     started = time.perf_counter()
     need_modes = any(m in MODAL_METHODS for m in spec.methods)
-    with Session(spec, workers, need_modes) as session:
+    with Session(spec, workers, need_modes, scheduler) as session:
         check_direct(session)
         if progress:
             progress(None)
@@ -238,26 +264,28 @@ def run_study(spec: Spec, workers: int | None = None,
         nominal = session.models(nominal_samples(spec))[0] if need_modes else None
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
         rng = np.random.default_rng(spec.seed)
-        cost_model = session.cost_model(design.models)
-        designs = {}
+        problems, starts = {}, {}
         for method in spec.methods:
-            starts = design_starts(spec, filt, nominal, rng)
-            designs[method] = minimax(
-                session.evaluator, cost_model, method, filt, list(design.samples),
-                design.samples.weights, starts, spec.max_iterations, spec.optimizer_tolerance,
-                progress=(lambda m=method: progress(m)) if progress else None,
-            )
+            problems[method] = Problem(method, filt, tuple(design.samples),
+                                       design.samples.weights, _tuple(design.models),
+                                       spec.performance, spec.direct_with_energy,
+                                       spec.final_time, spec.max_iterations,
+                                       spec.optimizer_tolerance)
+            starts[method] = design_starts(spec, filt, nominal, rng)
+        designs = session.design(problems, starts, progress)
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
                        for s in (design, validation)}
-        responses = {label: session.response(shaper, spec.nominal)
-                     for label, _, shaper in labelled}
+        responses = session.responses(labelled, spec.nominal)
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
                       input_name=session.plant.input.name)
-        study.runs = session.evaluator.runs
+        study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
 
+
+def _tuple(models):
+    return None if models is None else tuple(models)
