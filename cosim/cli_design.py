@@ -85,6 +85,7 @@ def results_document(study) -> dict:
             "success": d.success,
             "message": d.message,
             "co_simulations": d.runs,
+            "added_samples": d.added_samples,
             "starts": [{"start": s.start, "worst_cost": s.worst, "success": s.success,
                         "message": s.message, "iterations": s.nit} for s in d.starts],
         }
@@ -131,11 +132,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force):
     _check_out_dir(out, spec, force)
     bar = None
 
-    def progress(method):
+    def progress(method, more=0):
         nonlocal bar
         if bar is None:  # the spec has passed its checks against the FMU: work begins
-            bar = tqdm(total=len(spec.methods) * spec.starts, desc=f"designing {spec.name}",
-                       unit="start", dynamic_ncols=True)
+            bar = tqdm(total=0, desc=f"designing {spec.name}", unit="start", dynamic_ncols=True)
+        if more:
+            bar.total += more
+            bar.refresh()
         if method is not None:
             bar.set_postfix_str(method)
             bar.update()

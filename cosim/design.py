@@ -29,6 +29,10 @@ from cosim.shaper import Shaper
 # state's sensitivity, while the truncation error (the step times the curvature) stays smaller.
 AMPLITUDE_STEP = 1e-5
 TIME_STEP = 1e-5
+# A start ends when its iterates' worst cost has not come down by this fraction over this many
+# iterations; past that SLSQP only creeps (seen on both bundled plants).
+STALL_ITERATIONS = 30
+STALL_FRACTION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -165,6 +169,7 @@ class DesignResult:
     nfev: int
     runs: int
     starts: list[StartResult] = field(default_factory=list)
+    added_samples: list[dict[str, float]] = field(default_factory=list)  # by exchange rounds
 
     def __str__(self) -> str:
         state = "converged" if self.success else "did not converge"
@@ -198,11 +203,13 @@ class _Problem:
     def costs_of(self, xs: list[np.ndarray], shapers: list[Shaper] | None = None) -> np.ndarray:
         """Unweighted costs ``[candidate, sample]``."""
         if shapers is None:
-            shapers = [Shaper(self.filter.amplitudes(x), _strictly_ascending(self.filter.times(x)))
-                       for x in xs]
+            shapers = [self._shaper(x) for x in xs]
         values = self.runner.final_values(shapers, self.samples, [self.stop_time] * len(xs))
         self.nfev += len(xs)
         return self.cost_model.costs(values, self.method)
+
+    def _shaper(self, x: np.ndarray) -> Shaper:
+        return Shaper(self.filter.amplitudes(x), _strictly_ascending(self.filter.times(x)))
 
     def scaled(self, x: np.ndarray) -> np.ndarray:
         key = x.tobytes()
@@ -221,7 +228,11 @@ class _Problem:
                 p = x.copy()
                 p[i] += step
                 points.append((p, step))
-            perturbed = self.costs_of([p for p, _ in points])
+            base_shaper = self._shaper(x)
+            values = self.runner.family_values(base_shaper, [self._shaper(p) for p, _ in points],
+                                               self.samples, self.stop_time)
+            self.nfev += len(points)
+            perturbed = self.cost_model.costs(values[1:], self.method)
             perturbed = self.weights * perturbed / self.scale
             self._jacobian = np.stack([(perturbed[i] - base) / step
                                        for i, (_, step) in enumerate(points)], axis=1)
@@ -293,20 +304,35 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
     bounds = [(low, high)] * n + [(0.0, filt.final_time)] * (n - 2) + [(0.0, None)]
     x0 = filt.repair(filt.vector(start))
     z0 = np.concatenate([x0, [float(np.max(costs.scaled(x0)))]])
+    history = []
+
+    def stall(z):
+        """SLSQP often creeps on long after the worst cost has settled: stop it there. The
+        measure is the iterate's true worst cost, not s, which runs below it while infeasible."""
+        history.append(float(np.max(costs.scaled(z[:-1]))))
+        if len(history) > STALL_ITERATIONS:
+            before = min(history[:-STALL_ITERATIONS])
+            if min(history[-STALL_ITERATIONS:]) > before * (1 - STALL_FRACTION):
+                raise StopIteration
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OptimizeWarning)
         warnings.simplefilter("ignore", RuntimeWarning)
         solution = minimize(objective, z0, jac=objective_gradient, method="SLSQP",
-                            bounds=bounds, constraints=constraints,
+                            bounds=bounds, constraints=constraints, callback=stall,
                             options={"maxiter": problem.max_iterations, "ftol": problem.tolerance})
+    success, message = bool(solution.success), str(solution.message)
+    if "StopIteration" in message:
+        success = True
+        message = (f"worst cost settled: less than {STALL_FRACTION:g} lower over the last "
+                   f"{STALL_ITERATIONS} iterations")
     x = filt.repair(solution.x[:-1])
     end_costs = costs.costs_of([x])[0]
     worst = float(np.max(costs.weights * end_costs))
     if not math.isfinite(worst):
         worst = math.inf
-    return StartResult(label, filt.shaper(x, problem.method), worst, end_costs,
-                       bool(solution.success), str(solution.message), int(solution.nit),
-                       costs.nfev, runner.runs - runs_before)
+    return StartResult(label, filt.shaper(x, problem.method), worst, end_costs, success,
+                       message, int(solution.nit), costs.nfev, runner.runs - runs_before)
 
 
 def start_task(setup: RunSetup, problem: Problem, label: str, start: Shaper) -> StartResult:

@@ -84,6 +84,21 @@ class Runner:
         self.runs += len(jobs)
         return values
 
+    def family_values(self, base: Shaper, variants: list[Shaper], samples: list[dict[str, float]],
+                      stop_time: float) -> np.ndarray:
+        """``values[c, j, q]`` for shaper c of [base, *variants] at sample j, the variants
+        restarted from the base run's saved states (cosim.plant.Plant.run_family)."""
+        plant, setup = self.plant, self.setup
+        values = np.empty((1 + len(variants), len(samples), len(self.names)))
+        for j, sample in enumerate(samples):
+            plant.set_parameters(sample)
+            results = plant.run_family(base, variants, stop_time, setup.initial, setup.final)
+            for c, result in enumerate(results):
+                values[c, j, : len(self.states)] = [result.states[n] for n in self.states]
+                values[c, j, len(self.states):] = [result.outputs[n] for n in self.outputs]
+        self.runs += values.shape[0] * len(samples)
+        return values
+
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
                      stop_times: list[float]) -> np.ndarray:
         """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``."""

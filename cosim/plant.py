@@ -320,7 +320,7 @@ class Plant:
         stop_time = float(stop_time)
         if not (stop_time > 0 and math.isfinite(stop_time)):
             raise BadInput(f"the stop time must be a positive number, not {stop_time}")
-        points = [t for t in shaper.times if 0 < t < stop_time] + [stop_time]
+        points = _points(shaper, stop_time)
         record = None
         if trajectory is not None:
             if isinstance(trajectory, (int, np.integer)):
@@ -329,41 +329,126 @@ class Plant:
                 record = np.asarray(trajectory, dtype=float)
                 record = record[(record >= 0) & (record <= stop_time)]
             points = sorted(set(points) | {t for t in record if t > 0})
+        instance = self._begin(stop_time, initial)
+        rows = []
+        wanted = set(record) if record is not None else set()
+
+        def sample(point: float, r: float) -> None:
+            if point in wanted:
+                rows.append((point, r, *self._outputs_now(instance), *self._states_now(instance)))
+
+        t, r = self._drive(instance, shaper, 0.0, points, initial, final, sample)
+        result = self._result(instance, stop_time, t, r)
+        if record is not None:
+            names = ["time", self.input.name, *(v.name for v in self.outputs), *self.states]
+            result.trajectory = np.array(rows, dtype=[(n, float) for n in names])
+        return result
+
+    def run_family(self, base: Shaper, variants: list[Shaper], stop_time: float,
+                   initial: float = 0.0, final: float = 1.0) -> list[RunResult]:
+        """The runs of ``base`` and of each of ``variants`` to ``stop_time``, such as an
+        optimizer's point and its finite-difference neighbours. A variant restarts from the FMU
+        state the base run saved at the last switching time up to which the two agree, so only
+        what differs is integrated again. The results are those of separate runs, bit for bit:
+        a fresh run reaches exactly the restored state there. Without get/set FMU state (or
+        through Model Exchange) the runs are simply separate."""
+        stop_time = float(stop_time)
+        if not self._can_restore():
+            return [self.run(s, stop_time, initial, final) for s in [base, *variants]]
+        instance = self._begin(stop_time, initial)
+        saved: dict[float, tuple] = {}
+        try:
+            saved[0.0] = (instance.get_state(), 0.0)
+
+            def save(point: float, r: float, t: float) -> None:
+                saved[point] = (instance.get_state(), t)
+
+            points = _points(base, stop_time)
+            t, r = self._drive(instance, base, 0.0, points, initial, final, save_state=save)
+            results = [self._result(instance, stop_time, t, r)]
+            for variant in variants:
+                restart = _restart_point(base, variant, stop_time, initial, final)
+                if restart is None:
+                    results.append(results[0])
+                    continue
+                state, t = saved[restart]
+                instance.set_state(state)
+                later = [p for p in _points(variant, stop_time) if p > restart]
+                if restart > 0.0:
+                    # the restored state precedes the input's switch at the restart point
+                    r = float(variant.reference(restart, initial, final))
+                    instance.set_real([self.input.value_reference], [r])
+                t, r = self._drive(instance, variant, t, later, initial, final,
+                                   first=(restart == 0.0))
+                results.append(self._result(instance, stop_time, t, r))
+            return results
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(message) from None
+        finally:
+            if self._instance is not None:
+                for state, _ in saved.values():
+                    self._instance.free_state(state)
+
+    def _can_restore(self) -> bool:
+        element = self._md.coSimulation
+        return (self.interface == "CoSimulation" and element is not None
+                and bool(element.canGetAndSetFMUstate))
+
+    def _begin(self, stop_time: float, initial: float) -> _Instance:
+        """An instance initialized for a run to ``stop_time`` with the input at ``initial``."""
         instance = self._ready_instance()
         self._log.clear()
-        input_vr = self.input.value_reference
-        state_vrs = [self.variables[n].value_reference for n in self.states]
-        output_vrs = [v.value_reference for v in self.outputs]
-        rows = []
-
-        def sample(t: float, r: float) -> None:
-            rows.append((t, r, *instance.get_real(output_vrs), *instance.get_real(state_vrs)))
-
         try:
             instance.start(self.tolerance, stop_time, self._start_values(initial))
         except _FmuFailed as failure:
             message = self._failure_message(failure, "refused to initialize")
             self._drop_instance()
             raise BadInput(message) from None
+        return instance
+
+    def _drive(self, instance: _Instance, shaper: Shaper, t: float, points: list[float],
+               initial: float, final: float, sample=None, save_state=None,
+               first: bool = True) -> tuple[float, float]:
+        """Hold the input at the staircase's value from ``t`` to each of ``points`` in turn and
+        set it anew there; returns the FMU's time and the input's last value. ``first``: set the
+        input's value at ``t`` first (a run's start)."""
+        input_vr = self.input.value_reference
+        r = float(shaper.reference(t, initial, final))
         try:
-            t = 0.0
-            r = float(shaper.reference(0.0, initial, final))
-            instance.set_real([input_vr], [r])
-            wanted = set(record) if record is not None else set()
-            if 0.0 in wanted:
-                sample(0.0, r)
-            negligible = MERGE_INTERVAL * stop_time
+            if first:
+                instance.set_real([input_vr], [r])
+                if sample:
+                    sample(t, r)
+            negligible = MERGE_INTERVAL * points[-1] if points else 0.0
             for point in points:
                 if point - t > negligible:
                     instance.advance(t, point - t)
                     t = point
                 # else: impulses closer than an FMU can step apart act as one, at time t
+                if save_state:
+                    save_state(point, r, t)
                 r = float(shaper.reference(point, initial, final))
                 instance.set_real([input_vr], [r])
-                if point in wanted:
+                if sample:
                     sample(point, r)
-            states = dict(zip(self.states, instance.get_real(state_vrs)))
-            outputs = dict(zip((v.name for v in self.outputs), instance.get_real(output_vrs)))
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(message) from None
+        return t, r
+
+    def _states_now(self, instance: _Instance) -> list[float]:
+        return instance.get_real([self.variables[n].value_reference for n in self.states])
+
+    def _outputs_now(self, instance: _Instance) -> list[float]:
+        return instance.get_real([v.value_reference for v in self.outputs])
+
+    def _result(self, instance: _Instance, stop_time: float, t: float, r: float) -> RunResult:
+        try:
+            states = dict(zip(self.states, self._states_now(instance)))
+            outputs = dict(zip((v.name for v in self.outputs), self._outputs_now(instance)))
         except _FmuFailed as failure:
             message = self._failure_message(failure)
             self._drop_instance()
@@ -374,11 +459,7 @@ class Plant:
                 f"{self.path.name} returned non-finite values for {', '.join(bad)} at t = {t:g} "
                 f"with {self._describe_parameters()}"
             )
-        result = RunResult(stop_time, r, states, outputs)
-        if record is not None:
-            names = ["time", self.input.name, *(v.name for v in self.outputs), *self.states]
-            result.trajectory = np.array(rows, dtype=[(n, float) for n in names])
-        return result
+        return RunResult(stop_time, r, states, outputs)
 
     def _start_values(self, initial: float) -> dict[int, float]:
         values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
@@ -666,6 +747,15 @@ def _fmi2_logger(logger_type):
 
 
 class _Fmi2Instance(_Instance):
+    def get_state(self):
+        return self._call(self.fmu.getFMUstate)
+
+    def set_state(self, state) -> None:
+        self._call(self.fmu.setFMUstate, state)
+
+    def free_state(self, state) -> None:
+        self._call(self.fmu.freeFMUstate, state)
+
     def discard(self) -> None:
         super().discard()
         _FMI2_INSTANCES.pop(getattr(self, "_log_key", None), None)
@@ -773,6 +863,15 @@ def _fmi3_provides_directional_derivatives(directory: Path, interface: str) -> b
 
 
 class _Fmi3Instance(_Instance):
+    def get_state(self):
+        return self._call(self.fmu.getFMUState)
+
+    def set_state(self, state) -> None:
+        self._call(self.fmu.setFMUState, state)
+
+    def free_state(self, state) -> None:
+        self._call(self.fmu.freeFMUState, state)
+
     def _create(self, directory: Path) -> None:
         from fmpy.fmi3 import FMU3Model, FMU3Slave
 
@@ -848,6 +947,30 @@ class _Fmi3Instance(_Instance):
             return False
         self.solver = None
         return True
+
+
+def _points(shaper: Shaper, stop_time: float) -> list[float]:
+    """A run's communication points: the switching times inside (0, stop_time), and stop_time."""
+    return [t for t in shaper.times if 0 < t < stop_time] + [stop_time]
+
+
+def _restart_point(base: Shaper, variant: Shaper, stop_time: float, initial: float,
+                   final: float) -> float | None:
+    """The last communication point p of ``base`` up to which a run of ``variant`` is the same
+    run: the same points before p, p one of them, the same input before p. None where the two
+    runs are the same run all the way (the same result)."""
+    if base.reference(0.0, initial, final) != variant.reference(0.0, initial, final):
+        return 0.0
+    restart = 0.0
+    for p, q in zip(_points(base, stop_time), _points(variant, stop_time)):
+        if p != q:
+            return restart
+        restart = p
+        if base.reference(p, initial, final) != variant.reference(p, initial, final):
+            return restart
+    if len(_points(base, stop_time)) == len(_points(variant, stop_time)):
+        return None
+    return restart
 
 
 # -- extraction -------------------------------------------------------------------------------

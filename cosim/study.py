@@ -6,6 +6,7 @@ over this; it writes nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,6 +27,11 @@ from cosim.spec import Spec, check_against
 # An index is "satisfied by not moving" when waiting until T gives less than this fraction of
 # what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
 NO_MOVE_FRACTION = 1e-6
+# Exchange rounds: at most this many, adding at most this many validation samples each, where
+# the validation cost exceeds the design's worst by more than this fraction.
+REFINE_ROUNDS = 2
+REFINE_SAMPLES = 3
+REFINE_TOLERANCE = 1e-6
 # How far past T the nominal responses run (Figs. 7, 14 show the output around and after T).
 RESPONSE_SPAN = 1.5
 
@@ -149,8 +155,10 @@ class Session:
         return {label: future.result() for label, future in futures.items()}
 
     def design(self, problems: dict[str, Problem], starts: dict[str, list[tuple[str, Shaper]]],
-               progress: Callable[[str], None] | None = None) -> dict[str, DesignResult]:
+               progress: Callable[..., None] | None = None) -> dict[str, DesignResult]:
         """Every start of every method, one task each, all at once; the best start per method."""
+        if progress:
+            progress(None, more=sum(len(starts[m]) for m in problems))
         futures = {}
         for method, problem in problems.items():
             for label, shaper in starts[method]:
@@ -251,8 +259,9 @@ def check_direct(session: Session) -> None:
 def run_study(spec: Spec, workers: int | None = None,
               progress: Callable[[str], None] | None = None,
               scheduler: str | None = None) -> Study:
-    """Design every method of ``spec`` and evaluate all shapers. ``progress`` is called with
-    None once the spec has passed its checks, then with the method after each optimizer start."""
+    """Design every method of ``spec`` and evaluate all shapers. ``progress(None)`` is called
+    once the spec has passed its checks, ``progress(None, more=n)`` when n optimizer starts are
+    sent out, and ``progress(method)`` when one of them is done."""
     started = time.perf_counter()
     need_modes = any(m in MODAL_METHODS for m in spec.methods)
     with Session(spec, workers, need_modes, scheduler) as session:
@@ -273,6 +282,7 @@ def run_study(spec: Spec, workers: int | None = None,
                                        spec.optimizer_tolerance)
             starts[method] = design_starts(spec, filt, nominal, rng)
         designs = session.design(problems, starts, progress)
+        designs = refine(session, problems, designs, validation, progress)
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
@@ -285,6 +295,47 @@ def run_study(spec: Spec, workers: int | None = None,
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
+
+
+def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
+           validation: SampleSet, progress=None) -> dict[str, DesignResult]:
+    """Exchange rounds (after Remez): where a design's cost on the finer validation set exceeds
+    its worst cost on the design samples, the worst of those validation samples join the design
+    samples and the design is solved again from where it ended. The minimax over a few samples
+    otherwise tends to leave its worst case between them."""
+    weights = validation.samples.weights
+    for _ in range(REFINE_ROUNDS):
+        labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
+        costs = session.evaluate(labelled, validation, tuple(designs))
+        again, starts, added = {}, {}, {}
+        for method, design in designs.items():
+            weighted = weights * costs[method].costs[method]
+            over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
+                    if weighted[j] > design.worst * (1 + REFINE_TOLERANCE)]
+            if not over:
+                continue
+            problem = problems[method]
+            models = None if problem.models is None else problem.models + tuple(
+                validation.models[j] for j in over)
+            again[method] = dataclasses.replace(
+                problem,
+                samples=problem.samples + tuple(validation.samples.parameters(j) for j in over),
+                weights=np.concatenate([problem.weights, weights[over]]),
+                models=models,
+            )
+            starts[method] = [("refined", design.shaper)]
+            added[method] = [validation.samples.parameters(j) for j in over]
+        if not again:
+            break
+        problems = {**problems, **again}
+        for method, result in session.design(again, starts, progress).items():
+            previous = designs[method]
+            result.starts = previous.starts + result.starts
+            result.runs += previous.runs
+            result.nfev += previous.nfev
+            result.added_samples = previous.added_samples + added[method]
+            designs[method] = result
+    return designs
 
 
 def _tuple(models):

@@ -301,3 +301,39 @@ def test_log_lines_reach_the_plant_whose_fmu_wrote_them():
     finally:
         first.close()
         second.close()
+
+
+@pytest.mark.parametrize("fmu", [OSCILLATOR, CRANE])
+def test_family_runs_equal_separate_runs_bit_for_bit(fmu):
+    """Variants restarted from the base run's saved FMU state end exactly where separate runs
+    end: the restored state is the one a fresh run has at the restart point."""
+    base = TABLE1_MODAL
+    a, t = np.array(base.amplitudes), np.array(base.times)
+    variants = []
+    for i in range(6):  # each amplitude nudged, as a forward difference does
+        nudged = a.copy()
+        nudged[i] += 1e-5
+        variants.append(Shaper(nudged, t))
+    for i in range(1, 5):  # each interior time nudged, up and down
+        for h in (1e-5, -1e-5):
+            moved = t.copy()
+            moved[i] += h
+            variants.append(Shaper(a, moved))
+    variants.append(Shaper(a, t))  # the base itself
+    variants.append(Shaper([0.5, 0.5], [0.0, 6.0]))  # nothing in common past t = 0
+    with Plant(fmu) as plant:
+        family = plant.run_family(base, variants, stop_time=12.0)
+        separate = [plant.run(s, stop_time=12.0) for s in [base, *variants]]
+    assert len(family) == len(separate) == len(variants) + 1
+    for together, alone in zip(family, separate):
+        assert together.states == alone.states
+        assert together.outputs == alone.outputs
+    assert family[1].states != family[0].states
+
+
+def test_family_runs_fall_back_to_separate_runs_through_model_exchange():
+    with Plant(OSCILLATOR, interface="ModelExchange") as plant:
+        variant = Shaper([0.5, 0.5], [0.0, 5.0])
+        family = plant.run_family(TABLE1_MODAL, [variant], stop_time=12.0)
+        alone = plant.run(variant, stop_time=12.0)
+    assert family[1].states == alone.states

@@ -1,0 +1,183 @@
+"""The minimax designs of the bundled specs against the paper (Kumar & Singh 2010, Tables 1, 3;
+Figs. 4, 11), through the command line a user runs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from closed_form import oscillator_matrices, shaped_response
+from cosim.shaper import read_shaper
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = ROOT / "specs"
+METHODS = ("energy", "modal", "observability")
+PAPER = {"oscillator": "table1", "crane": "table3"}
+
+
+def cosim(*args, timeout=900):
+    result = subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                            capture_output=True, text=True, timeout=timeout)
+    return result
+
+
+def evaluate(spec, shapers, *options):
+    result = cosim("evaluate", spec, *shapers, "--costs", "--json", *options)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)["shapers"]
+
+
+@pytest.fixture(scope="module", params=["oscillator", "crane"])
+def designed(request, tmp_path_factory):
+    """``cosim design`` on a bundled spec with its default settings, once per module."""
+    name = request.param
+    out = tmp_path_factory.mktemp(name)
+    result = cosim("design", SPECS / f"{name}.toml", "--out", out)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return name, out
+
+
+def worst(entry, key):
+    if key == "performance":
+        return max(s["performance"] for s in entry["samples"])
+    return max(s["costs"][key] for s in entry["samples"])
+
+
+def test_design_writes_the_contract_files(designed):
+    name, out = designed
+    methods = METHODS + (("direct",) if name == "oscillator" else ())
+    for method in methods:
+        shaper = read_shaper(out / f"shaper-{method}.toml")
+        assert shaper.method == method
+        assert len(shaper.times) == 6 and shaper.times[0] == 0.0
+        assert shaper.final_time == pytest.approx(12.0 if name == "oscillator" else 6.0)
+        assert shaper.gain == pytest.approx(1.0, abs=1e-9)  # rest to rest, Eq. 16
+    results = json.loads((out / "results.json").read_text())
+    assert results["samples"] == {"design": 9, "validation": 33}  # four times finer
+    assert set(results["designs"]) == set(methods)
+    assert (out / "report.html").is_file()
+
+
+@pytest.mark.parametrize("validation", [False, True])
+def test_each_method_is_at_least_as_good_as_the_papers_shaper(designed, validation):
+    """The optimizer finds at least what the paper published: each method's worst-case design
+    cost (Eqs. 17, 28, 31) is no worse than that of the paper's shaper for the same method, on
+    the design samples and on the validation grid, both evaluated by `cosim evaluate`."""
+    name, out = designed
+    spec = SPECS / f"{name}.toml"
+    paper = [SPECS / "paper" / f"{PAPER[name]}-{m}.toml" for m in METHODS]
+    ours = [out / f"shaper-{m}.toml" for m in METHODS]
+    options = ("--samples", 33) if validation else ()
+    results = evaluate(spec, ours + paper, *options)
+    for i, method in enumerate(METHODS):
+        mine, theirs = worst(results[i], method), worst(results[i + 3], method)
+        # 1e-9 relative: the co-simulation's own reproducibility, nothing more
+        assert mine <= theirs * (1 + 1e-9), (method, mine, theirs)
+
+
+def test_modal_weights_beat_the_unweighted_energy(designed):
+    """The paper's conclusion (Figs. 4, 11): the modal and observability shapers have a clearly
+    lower worst-case F than the energy shaper; "clearly" here is at most half."""
+    name, out = designed
+    results = evaluate(SPECS / f"{name}.toml", [out / f"shaper-{m}.toml" for m in METHODS],
+                       "--samples", 33)
+    energy, modal, observability = (worst(r, "performance") for r in results)
+    assert modal <= 0.5 * energy, (modal, energy)
+    assert observability <= 0.5 * energy, (observability, energy)
+
+
+def test_oscillator_direct_design_of_f(designed):
+    """Minimising F itself over k in [0.6, 1.4] gets its worst case to 0.02 or below (the
+    paper's best shaper reaches about 0.055, Fig. 4)."""
+    name, out = designed
+    if name != "oscillator":
+        pytest.skip("the crane's F alone is satisfied by not moving; see test_crane_refuses_direct")
+    for options in ((), ("--samples", 33)):
+        [result] = evaluate(SPECS / "oscillator.toml", [out / "shaper-direct.toml"], *options)
+        assert worst(result, "performance") <= 0.02
+
+
+def test_evaluate_matches_the_closed_form_sample_by_sample():
+    """`cosim evaluate` on the paper's Table 1 shapers against the exact solution of Eq. 37's
+    linear closed loop (matrix exponential), F of Eq. 38 at T = 12 s, to 1e-4 relative."""
+    files = [SPECS / "paper" / f"table1-{m}.toml" for m in METHODS]
+    results = evaluate(SPECS / "oscillator.toml", files, "--samples", 17)
+    for path, result in zip(files, results):
+        shaper = read_shaper(path)
+        assert len(result["samples"]) == 17
+        for sample in result["samples"]:
+            A, B = oscillator_matrices(k=sample["parameters"]["k"])
+            x = shaped_response(A, B, shaper.amplitudes, shaper.times, 12.0)
+            F = 0.5 * np.hypot(x[5], x[2] - 1.0)
+            assert sample["performance"] == pytest.approx(F, rel=1e-4)
+        assert result["performance_max"] == max(s["performance"] for s in result["samples"])
+
+
+SMALL = """
+[plant]
+fmu = "{fmu}"
+output = "y"
+performance = "F"
+[parameters]
+kp = 5.0
+kd = 0.1
+[uncertainty]
+samples = 4
+validation_factor = 2
+[uncertainty.parameters.k]
+range = [0.7, 1.3]
+[manoeuvre]
+final_time = 12.0
+[filter]
+impulses = 4
+min_spacing = 0.5
+[design]
+methods = ["modal", "direct"]
+starts = 3
+seed = {seed}
+max_iterations = 15
+"""
+
+
+def test_same_spec_and_seed_give_the_same_shaper_files(tmp_path):
+    """Starts are seeded and independent of how many workers run them."""
+    fmu = ROOT / "fmus" / "ThreeMassOscillator.fmu"
+    spec = tmp_path / "small.toml"
+    spec.write_text(SMALL.format(fmu=fmu, seed=7))
+    outputs = []
+    for run, workers in enumerate((1, 2, 2)):
+        out = tmp_path / f"out{run}"
+        result = cosim("design", spec, "--out", out, "--workers", workers)
+        assert result.returncode == 0, result.stderr[-2000:]
+        outputs.append(out)
+    for method in ("modal", "direct"):
+        files = [(out / f"shaper-{method}.toml").read_text() for out in outputs]
+        assert files[0] == files[1] == files[2]
+
+
+def test_crane_refuses_to_minimise_the_payload_energy_alone(tmp_path):
+    """The crane's F (Eqs. 43-46) is 0 for a payload that never moved, so `direct` alone would
+    design a shaper that waits until T: refused with a message saying what to do."""
+    text = (SPECS / "crane.toml").read_text()
+    text = text.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
+    text = text.replace('methods = ["energy", "modal", "observability"]', 'methods = ["direct"]')
+    spec = tmp_path / "crane-direct.toml"
+    spec.write_text(text)
+    out = tmp_path / "out"
+    result = cosim("design", spec, "--out", out)
+    assert result.returncode == 2
+    assert "waits until T without moving" in result.stderr
+    assert "direct_with_energy = true" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_an_existing_out_folder_of_another_spec_needs_force(tmp_path, designed):
+    name, out = designed
+    other = "crane" if name == "oscillator" else "oscillator"
+    result = cosim("design", SPECS / f"{other}.toml", "--out", out)
+    assert result.returncode == 2
+    assert "holds the results of another spec" in result.stderr and "--force" in result.stderr
