@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import threading
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -128,7 +129,9 @@ def _fmu_cache() -> Path:
 def worker_runner(setup: RunSetup) -> Runner:
     """This process's runner for ``setup``, made on first use from the FMU's bytes (written
     once per hash into a private cache folder)."""
-    runner = _RUNNERS.get(setup.key)
+    # one runner per thread: a Dask worker may run several tasks at once, an FMU instance not
+    key = (setup.key, threading.get_ident())
+    runner = _RUNNERS.get(key)
     if runner is None:
         path = _fmu_cache() / f"{setup.fmu_hash}.fmu"
         if not path.is_file():
@@ -136,7 +139,7 @@ def worker_runner(setup: RunSetup) -> Runner:
             temporary.write_bytes(setup.fmu_data)
             os.replace(temporary, path)
         runner = Runner(setup, path)
-        _RUNNERS[setup.key] = runner
+        _RUNNERS[key] = runner
     return runner
 
 

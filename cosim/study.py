@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -88,10 +89,13 @@ class Session:
     description and directs the work."""
 
     def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True,
-                 scheduler: str | None = None):
+                 scheduler: str | None = None, executor: tuple[Executor, int] | None = None):
+        """``executor``: an (executor, capacity) pair to share, which this session then neither
+        makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``."""
         self.spec = spec
         self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
         self.executor = None
+        self._owns_executor = executor is None
         try:
             check_against(spec, self.plant)
             self.need_modes = need_modes
@@ -99,7 +103,8 @@ class Session:
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
                                             initial=spec.initial, final=spec.final)
-            self.executor, self.capacity = make_executor(workers or spec.workers, scheduler)
+            self.executor, self.capacity = executor or make_executor(workers or spec.workers,
+                                                                     scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
         except BaseException:
             self.close()
@@ -169,9 +174,9 @@ class Session:
         return {method: best_of(method, [f.result() for f in fs]) for method, fs in futures.items()}
 
     def close(self) -> None:
-        if self.executor is not None:
+        if self.executor is not None and self._owns_executor:
             self.executor.shutdown(wait=True, cancel_futures=True)
-            self.executor = None
+        self.executor = None
         self.plant.close()
 
     def __enter__(self) -> Session:

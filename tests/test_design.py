@@ -89,12 +89,12 @@ def test_modal_weights_beat_the_unweighted_energy(designed):
     assert observability <= 0.5 * energy, (observability, energy)
 
 
+@pytest.mark.parametrize("designed", ["oscillator"], indirect=True)
 def test_oscillator_direct_design_of_f(designed):
     """Minimising F itself over k in [0.6, 1.4] gets its worst case to 0.02 or below (the
-    paper's best shaper reaches about 0.055, Fig. 4)."""
-    name, out = designed
-    if name != "oscillator":
-        pytest.skip("the crane's F alone is satisfied by not moving; see test_crane_refuses_direct")
+    paper's best shaper reaches about 0.055, Fig. 4). (The crane's F alone is satisfied by not
+    moving: test_crane_refuses_to_minimise_the_payload_energy_alone.)"""
+    _, out = designed
     for options in ((), ("--samples", 33)):
         [result] = evaluate(SPECS / "oscillator.toml", [out / "shaper-direct.toml"], *options)
         assert worst(result, "performance") <= 0.02
