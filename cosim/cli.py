@@ -4,6 +4,7 @@ any kind, 1 on a failure after a valid start (CONTRACT: Command line)."""
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import click
@@ -37,10 +38,15 @@ class _Group(click.Group):
             ctx.exit(1)
 
 
+def _terminated(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends a command as cleanly as Ctrl-C does
+
+
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="cosim")
 def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
+    signal.signal(signal.SIGTERM, _terminated)
 
 
 def _open(fmu: str, interface: str | None = None):
@@ -138,12 +144,15 @@ def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_fil
 from cosim.cli_design import design_command, evaluate_command  # noqa: E402
 from cosim.cli_linear import linearize_command, modes_command  # noqa: E402
 from cosim.cli_shaper import shaper_command  # noqa: E402
+from cosim.cli_table import lookup_command, table_command  # noqa: E402
 
 main.add_command(design_command)
 main.add_command(evaluate_command)
 main.add_command(linearize_command)
 main.add_command(modes_command)
 main.add_command(shaper_command)
+main.add_command(table_command)
+main.add_command(lookup_command)
 
 
 if __name__ == "__main__":

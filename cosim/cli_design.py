@@ -13,6 +13,7 @@ from cosim.errors import BadInput
 from cosim.files import write_atomically
 
 RESULTS_FILE = "results.json"
+CHECKPOINT_FILE = "checkpoint.json"
 
 
 def _jsonable(value):
@@ -37,6 +38,10 @@ def _check_out_dir(out: Path, spec, force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {out}: exists and is not a folder")
     results = out / RESULTS_FILE
+    if out.is_dir() and not results.is_file() and any(out.iterdir()) and not force and not (
+            out / CHECKPOINT_FILE).is_file():
+        raise BadInput(f"--out {out} is a folder that holds other files; choose another folder "
+                       "or pass --force to write into it")
     if out.is_dir() and results.is_file() and not force:
         try:
             previous = json.loads(results.read_text()).get("spec")
@@ -119,13 +124,17 @@ def results_document(study) -> dict:
               "(e.g. tcp://host:8786) instead of local worker processes.")
 @click.option("--force", is_flag=True, help="Overwrite an --out folder that holds another spec's "
               "results.")
-def design_command(spec_file, out_dir, workers, scheduler, force):
+@click.option("--resume", is_flag=True, help="Continue an interrupted design from the checkpoint "
+              "in --out.")
+@click.option("--skip-failed-samples", is_flag=True, help="Drop the samples where the FMU fails "
+              "(an error or non-finite values) instead of stopping; the report lists them.")
+def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_failed_samples):
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
     from tqdm import tqdm
 
     from cosim.shaper import write_shaper
     from cosim.spec import load_spec
-    from cosim.study import run_study
+    from cosim.study import Checkpoint, run_study
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
@@ -134,17 +143,29 @@ def design_command(spec_file, out_dir, workers, scheduler, force):
 
     def progress(method, more=0):
         nonlocal bar
-        if bar is None:  # the spec has passed its checks against the FMU: work begins
-            bar = tqdm(total=0, desc=f"designing {spec.name}", unit="start", dynamic_ncols=True)
-        if more:
+        if more and bar is None:  # the spec has passed its checks: the starts go out
+            bar = tqdm(total=more, desc=f"designing {spec.name}", unit="start", dynamic_ncols=True)
+        elif more:
             bar.total += more
             bar.refresh()
         if method is not None:
             bar.set_postfix_str(method)
             bar.update()
 
+    checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
     try:
-        study = run_study(spec, workers=workers, progress=progress, scheduler=scheduler)
+        study = run_study(spec, workers=workers, progress=progress, scheduler=scheduler,
+                          checkpoint=checkpoint,
+                          skip_failed_samples=skip_failed_samples or spec.skip_failed_samples)
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+        saved = len(checkpoint.done)
+        where = f"{saved} finished starts are saved in {checkpoint.path}" if saved else \
+            "no start had finished"
+        click.echo(f"cosim: interrupted; {where}: continue with cosim design {spec_file} "
+                   f"--out {out} --resume", err=True)
+        raise SystemExit(130) from None
     finally:
         if bar is not None:
             bar.close()
@@ -163,6 +184,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force):
     from cosim.report import write_report
 
     report = write_report(study, out)
+    checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
     header = f"  {'shaper':<24} {'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}"

@@ -13,8 +13,6 @@ import click
 import numpy as np
 
 from cosim.cli_common import parse_assignments
-from cosim.linearize import LinearModel, contract_dict, eigenvalues, linear_model
-from cosim.modal import modal_analysis
 
 _SET = click.option(
     "--set", "assignments", multiple=True, metavar="NAME=VALUE",
@@ -22,7 +20,10 @@ _SET = click.option(
 )
 
 
-def _linear_model(fmu: str, assignments) -> LinearModel:
+def _linear_model(fmu: str, assignments):
+    # python-control takes a second to import: only the commands that need it pay for it
+    from cosim.linearize import linear_model
+
     from cosim.plant import Plant
 
     values = parse_assignments(assignments)
@@ -48,6 +49,8 @@ def _linear_model(fmu: str, assignments) -> LinearModel:
 def linearize_command(fmu, assignments, as_json):
     """State-space model of FMU at the equilibrium of its reference: eigenvalues, frequencies,
     damping ratios; with --json the matrices A, B, C, D (and M, K from the energy output)."""
+    from cosim.linearize import contract_dict, eigenvalues
+
     lin = _linear_model(fmu, assignments)
     if as_json:
         click.echo(json.dumps(contract_dict(lin), indent=2))
@@ -83,5 +86,7 @@ def linearize_command(fmu, assignments, as_json):
 def modes_command(fmu, output, assignments):
     """Modes of FMU at the equilibrium of its reference, seen from output NAME: each mode's
     frequency, damping, modal weight alpha_i (Eq. 27) and observability gamma_i^2 (Eq. 30)."""
+    from cosim.modal import modal_analysis
+
     lin = _linear_model(fmu, assignments)
     click.echo(str(modal_analysis(lin, output)))

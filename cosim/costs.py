@@ -94,7 +94,8 @@ class CostModel:
 def sample_model_task(setup, parameters: dict[str, float], output: str) -> SampleModel:
     """A task for an executor: one sample's linear model, made in a worker (the FMU's code
     runs there, not in the directing process)."""
-    from cosim.evaluation import worker_runner
+    from cosim.evaluation import _describe, reporting, worker_runner
 
-    return sample_model(worker_runner(setup).plant, {**setup.parameters, **parameters}, output,
-                        setup.final)
+    plant = worker_runner(setup).plant
+    with reporting(f"{_describe(parameters)} (linearizing)", setup.time_limit):
+        return sample_model(plant, {**setup.parameters, **parameters}, output, setup.final)

@@ -50,7 +50,7 @@ class Filter:
         return 2 * self.impulses - 2  # amplitudes and interior times
 
     def shaper(self, x: np.ndarray, method: str = "custom") -> Shaper:
-        return Shaper(self.amplitudes(x), self.times(x), method)
+        return Shaper(self.amplitudes(x), _strictly_ascending(self.times(x)), method)
 
     def amplitudes(self, x: np.ndarray) -> np.ndarray:
         return np.asarray(x[: self.impulses], dtype=float)

@@ -10,10 +10,15 @@ per hash. Work goes out in few, large tasks so that scheduling costs little next
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import json
+import mmap
 import os
+import signal
 import tempfile
 import threading
+import time
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.shaper import Shaper
+
+DEFAULT_TIME_LIMIT = 60.0  # seconds one run may take before its worker is stopped
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,7 @@ class RunSetup:
     parameters: dict[str, float] = field(default_factory=dict)
     initial: float = 0.0
     final: float = 1.0
+    time_limit: float = DEFAULT_TIME_LIMIT  # seconds one run may take
 
     @classmethod
     def from_file(cls, path, **options) -> RunSetup:
@@ -65,7 +73,8 @@ class Runner:
         from cosim.plant import Plant
 
         self.setup = setup
-        self.plant = Plant(fmu_path, interface=setup.interface, tolerance=setup.tolerance)
+        self.plant = Plant(fmu_path, interface=setup.interface, tolerance=setup.tolerance,
+                           name=setup.fmu_name)
         self.plant.set_parameters(setup.parameters)
         self.states = list(self.plant.states)
         self.outputs = [v.name for v in self.plant.outputs]
@@ -78,8 +87,10 @@ class Runner:
         values = np.empty((len(jobs), len(self.names)))
         for row, job in enumerate(jobs):
             plant.set_parameters(job.parameters)
+            _STATUS.running(_describe(job.parameters), setup.time_limit)
             result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
                                initial=setup.initial, final=setup.final)
+            _STATUS.idle()
             values[row, : len(self.states)] = [result.states[n] for n in self.states]
             values[row, len(self.states):] = [result.outputs[n] for n in self.outputs]
         self.runs += len(jobs)
@@ -93,7 +104,9 @@ class Runner:
         values = np.empty((1 + len(variants), len(samples), len(self.names)))
         for j, sample in enumerate(samples):
             plant.set_parameters(sample)
+            _STATUS.running(_describe(sample), setup.time_limit * (1 + len(variants)))
             results = plant.run_family(base, variants, stop_time, setup.initial, setup.final)
+            _STATUS.idle()
             for c, result in enumerate(results):
                 values[c, j, : len(self.states)] = [result.states[n] for n in self.states]
                 values[c, j, len(self.states):] = [result.outputs[n] for n in self.outputs]
@@ -118,6 +131,86 @@ def _jobs(shapers, samples, stop_times) -> list[Job]:
 # -- the worker's side: one runner per setup, kept for the life of the process ----------------
 
 _RUNNERS: dict[tuple, Runner] = {}
+
+_STATUS_SIZE = 4096
+
+
+class _Status:
+    """What this worker is running, in a small memory-mapped file that outlives a crash, and a
+    watchdog thread that ends the process when one run takes longer than the time limit."""
+
+    def __init__(self, folder: str | None):
+        self.map = None
+        if folder is not None:
+            path = Path(folder) / f"worker-{os.getpid()}"
+            with open(path, "wb") as stream:
+                stream.write(b" " * _STATUS_SIZE)
+            self.file = open(path, "r+b")
+            self.map = mmap.mmap(self.file.fileno(), _STATUS_SIZE)
+        self.what = None
+        self.since = 0.0
+        self.limit = DEFAULT_TIME_LIMIT
+        self._watchdog = None
+
+    def _write(self, record: dict) -> None:
+        if self.map is not None:
+            data = json.dumps(record).encode()[: _STATUS_SIZE - 1]
+            self.map[:] = data + b" " * (_STATUS_SIZE - len(data))
+
+    def running(self, what: str, limit: float) -> None:
+        self.what, self.since, self.limit = what, time.monotonic(), limit
+        self._write({"state": "running", "what": what})
+        if self._watchdog is None:
+            self._watchdog = threading.Thread(target=self._watch, daemon=True)
+            self._watchdog.start()
+
+    def idle(self) -> None:
+        self.what = None
+        self._write({"state": "idle"})
+
+    def _watch(self) -> None:
+        while True:
+            time.sleep(0.05)
+            what = self.what
+            if what is not None and time.monotonic() - self.since > self.limit:
+                self._write({"state": "hung", "what": what, "limit": self.limit})
+                if self.map is not None:
+                    self.map.flush()
+                os._exit(70)  # the FMU holds this thread's call; only ending the process frees it
+
+
+_STATUS = _Status(None)
+
+
+def initialize_worker(status_folder: str) -> None:
+    """A local pool's worker initializer: report into ``status_folder`` and keep temporary
+    files there; leave SIGINT to the directing process, which ends the workers itself."""
+    global _STATUS
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the worker's FMU copies and extraction folders live in the pool's own folder, which the
+    # pool removes even when it had to kill this process mid-run
+    tempfile.tempdir = status_folder
+    _STATUS = _Status(status_folder)
+    _STATUS.idle()
+
+
+@contextlib.contextmanager
+def reporting(what: str, limit: float):
+    """Mark this worker as running ``what`` (under the watchdog's ``limit``) for the block."""
+    _STATUS.running(what, limit)
+    yield
+    _STATUS.idle()
+
+
+def read_status(path: Path) -> dict | None:
+    try:
+        return json.loads(Path(path).read_bytes().strip() or b"null")
+    except (OSError, ValueError):
+        return None
+
+
+def _describe(parameters: dict[str, float]) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in parameters.items()) or "the default parameters"
 
 
 def _fmu_cache() -> Path:
@@ -148,6 +241,18 @@ def run_jobs_task(setup: RunSetup, jobs: list[Job]) -> np.ndarray:
     return worker_runner(setup).run(jobs)
 
 
+def probe_task(setup: RunSetup, jobs: list[Job]) -> str | None:
+    """A task for an executor: run ``jobs``; None if they all run, else what went wrong (an
+    FMU error or non-finite values; a crash or a hang is the pool's business)."""
+    from cosim.errors import SimulationFailed
+
+    try:
+        worker_runner(setup).run(jobs)
+    except SimulationFailed as failure:
+        return str(failure)
+    return None
+
+
 def names_task(setup: RunSetup) -> list[str]:
     return worker_runner(setup).names
 
@@ -157,8 +262,11 @@ def trajectory_task(setup: RunSetup, shaper: Shaper, parameters: dict[str, float
     """A task for an executor: one run recording its trajectory."""
     plant = worker_runner(setup).plant
     plant.set_parameters({**setup.parameters, **parameters})
-    return plant.run(shaper, stop_time=stop_time, initial=setup.initial, final=setup.final,
-                     trajectory=points).trajectory
+    _STATUS.running(_describe(parameters), setup.time_limit)
+    trajectory = plant.run(shaper, stop_time=stop_time, initial=setup.initial,
+                           final=setup.final, trajectory=points).trajectory
+    _STATUS.idle()
+    return trajectory
 
 
 # -- the directing side ----------------------------------------------------------------------
@@ -172,7 +280,7 @@ class Evaluator:
         self.setup = setup
         self.executor = executor
         self.chunks = max(1, int(chunks))
-        self.names = executor.submit(names_task, setup).result()
+        [self.names] = executor.run_tasks([(names_task, (setup,))])
         self.runs = 0
 
     def index(self, name: str) -> int:
@@ -187,7 +295,6 @@ class Evaluator:
         jobs = _jobs(shapers, samples, stop_times)
         self.runs += len(jobs)
         chunks = [c for c in np.array_split(np.arange(len(jobs)), self.chunks) if len(c)]
-        futures = [self.executor.submit(run_jobs_task, self.setup, [jobs[i] for i in chunk])
-                   for chunk in chunks]
-        flat = np.concatenate([f.result() for f in futures])
+        flat = np.concatenate(self.executor.run_tasks(
+            [(run_jobs_task, (self.setup, [jobs[i] for i in chunk])) for chunk in chunks]))
         return flat.reshape(len(shapers), len(samples), len(self.names))

@@ -1,23 +1,137 @@
-"""Where the work runs, behind one interface: a concurrent.futures Executor whose tasks run in
-other processes. Local worker processes by default; an existing Dask distributed cluster when
-one machine is not enough."""
+"""Where the work runs, behind one interface: ``run_tasks(calls, on_done)`` over worker processes
+of this machine (default) or an existing Dask distributed cluster. Both are concurrent.futures
+Executors as well.
+
+FMUs are native code from other tools, so the local pool expects them to fail: a worker that
+crashes is replaced and its tasks are run once more; if they crash again, they are run one at a
+time in a single fresh worker, whose status file then names the sample that kills the FMU. A
+run that does not return within the time limit is ended by the worker's own watchdog, which
+first writes what it was running. The directing process never runs FMU code, so it neither
+dies nor hangs with an FMU.
+"""
 
 from __future__ import annotations
 
+import concurrent.futures
 import multiprocessing
+import shutil
+import tempfile
+from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 
-from cosim.errors import BadInput
+from cosim.errors import BadInput, SimulationFailed
 
 
-def local_executor(workers: int) -> Executor:
-    """``workers`` fresh processes. Spawned, not forked: a worker must not inherit this process's
-    threads or loaded libraries, and an FMU that crashes takes down only its worker."""
-    return ProcessPoolExecutor(max(1, int(workers)), mp_context=multiprocessing.get_context("spawn"))
+class WorkerPool(Executor):
+    """``workers`` spawned processes (not forked: a worker must not inherit this process's threads
+    or loaded libraries), each reporting what it runs in a status file of its own."""
+
+    def __init__(self, workers: int):
+        self.workers = max(1, int(workers))
+        self._status = Path(tempfile.mkdtemp(prefix="cosim-workers-"))
+        self._pool = self._new_pool(self.workers)
+
+    def _new_pool(self, workers: int) -> ProcessPoolExecutor:
+        from cosim.evaluation import initialize_worker
+
+        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=initialize_worker, initargs=(str(self._status),))
+
+    def submit(self, fn, /, *args, **kwargs):
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def run_tasks(self, calls: list[tuple[Callable, tuple]],
+                  on_done: Callable[[int, object], None] | None = None) -> list:
+        """Run every ``(function, args)`` and return their results in order; ``on_done(i, r)``
+        as each finishes. Crashes are retried once, then diagnosed (see the module's doc)."""
+        results: dict[int, object] = {}
+        pending = self._attempt(calls, range(len(calls)), results, on_done)
+        if pending:
+            self._fail_if_hung()
+            self._replace(self.workers)
+            pending = self._attempt(calls, pending, results, on_done)
+        if pending:
+            self._fail_if_hung()
+            self._diagnose(calls, pending, results, on_done)
+        return [results[i] for i in range(len(calls))]
+
+    def _attempt(self, calls, indices, results, on_done) -> list[int]:
+        """Run ``indices``; return those lost to a broken pool."""
+        futures = {self._pool.submit(calls[i][0], *calls[i][1]): i for i in indices}
+        lost = []
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                i = futures[future]
+                try:
+                    results[i] = future.result()
+                except BrokenProcessPool:
+                    lost.append(i)
+                    continue
+                if on_done:
+                    on_done(i, results[i])
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+        return sorted(lost)
+
+    def _diagnose(self, calls, indices, results, on_done) -> None:
+        """The tasks that crashed twice, one at a time in one fresh worker: the first crash
+        names its run from the worker's status file."""
+        for i in indices:
+            self._replace(1)
+            future = self._pool.submit(calls[i][0], *calls[i][1])
+            try:
+                results[i] = future.result()
+            except BrokenProcessPool:
+                self._fail_if_hung()
+                running = [s for s in _statuses(self._status) if s.get("state") == "running"]
+                what = running[0]["what"] if running else "a run it did not report"
+                raise SimulationFailed(
+                    f"the FMU crashed its worker process at {what} (twice; the worker was "
+                    "replaced and the run retried, and it crashed again)"
+                ) from None
+            if on_done:
+                on_done(i, results[i])
+        self._replace(self.workers)
+
+    def _fail_if_hung(self) -> None:
+        for status in _statuses(self._status):
+            if status.get("state") == "hung":
+                raise SimulationFailed(
+                    f"the FMU did not return within the time limit of {status['limit']:g} s at "
+                    f"{status['what']}; its worker was stopped (raise [execution] time_limit if "
+                    "runs this long are expected)"
+                )
+
+    def _replace(self, workers: int) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        for path in self._status.glob("worker-*"):
+            path.unlink(missing_ok=True)
+        self._pool = self._new_pool(workers)
+
+    def terminate(self) -> None:
+        """End the workers now, mid-task (after an interruption or a failure elsewhere)."""
+        processes = getattr(self._pool, "_processes", None) or {}
+        for process in list(processes.values()):
+            process.terminate()
+
+    def shutdown(self, wait=True, *, cancel_futures=False):
+        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+        shutil.rmtree(self._status, ignore_errors=True)
+
+
+def _statuses(folder: Path) -> list[dict]:
+    from cosim.evaluation import read_status
+
+    return [s for s in (read_status(p) for p in sorted(folder.glob("worker-*"))) if s]
 
 
 class DaskExecutor(Executor):
-    """A Dask distributed cluster as an Executor; closing it disconnects, the cluster stays."""
+    """A Dask distributed cluster as an Executor; closing it disconnects, the cluster stays.
+    Dask reschedules the tasks of a worker that dies and gives up after a few deaths."""
 
     def __init__(self, address: str, timeout: float = 10.0):
         try:
@@ -31,9 +145,30 @@ class DaskExecutor(Executor):
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
     def submit(self, fn, /, *args, **kwargs):
-        # pure=False: a task with the same arguments may run again (random starts are seeded,
-        # but a run should never be skipped because Dask thinks it knows the answer)
+        # pure=False: a task is never skipped because Dask believes it knows the answer
         return self.client.submit(fn, *args, pure=False, **kwargs)
+
+    def run_tasks(self, calls, on_done=None) -> list:
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        futures = [self.submit(fn, *args) for fn, args in calls]
+        index = {future.key: i for i, future in enumerate(futures)}
+        results = {}
+        try:
+            for future in as_completed(futures):
+                i = index[future.key]
+                try:
+                    results[i] = future.result()
+                except KilledWorker as error:
+                    raise SimulationFailed(f"Dask workers kept dying running a task ({error}); "
+                                           "the FMU may crash or hang there") from None
+                if on_done:
+                    on_done(i, results[i])
+        except BaseException:
+            self.client.cancel(futures)
+            raise
+        return [results[i] for i in range(len(calls))]
 
     def shutdown(self, wait=True, *, cancel_futures=False):
         self.client.close()
@@ -44,4 +179,9 @@ def make_executor(workers: int, scheduler: str | None = None) -> tuple[Executor,
     if scheduler:
         executor = DaskExecutor(scheduler)
         return executor, executor.workers
-    return local_executor(workers), max(1, int(workers))
+    pool = WorkerPool(workers)
+    return pool, pool.workers
+
+
+def local_executor(workers: int) -> WorkerPool:
+    return WorkerPool(workers)

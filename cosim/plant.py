@@ -98,8 +98,11 @@ class Plant:
     ...     result.outputs["F"]
     """
 
-    def __init__(self, path, interface: str | None = None, tolerance: float | None = None):
+    def __init__(self, path, interface: str | None = None, tolerance: float | None = None,
+                 name: str | None = None):
+        """``name``: what messages call the FMU (default: its file name)."""
         self.path = Path(path)
+        self.name = name or self.path.name
         self._directory = _extract(self.path)
         # the folder goes when the plant is garbage collected or the interpreter exits
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._directory, True)
@@ -233,13 +236,13 @@ class Plant:
         if name not in self.variables:
             close = difflib.get_close_matches(name, list(self.variables), n=3, cutoff=0.5)
             hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
-            raise BadInput(f"{self.path.name} has no variable {name!r}{hint}")
+            raise BadInput(f"{self.name} has no variable {name!r}{hint}")
         variable = self.variables[name]
         if causality is not None:
             wanted = (causality,) if isinstance(causality, str) else causality
             if variable.causality not in wanted:
                 raise BadInput(
-                    f"{name!r} in {self.path.name} is a {variable.causality} variable, not "
+                    f"{name!r} in {self.name} is a {variable.causality} variable, not "
                     f"{' or '.join(wanted)}"
                 )
         return variable
@@ -251,7 +254,7 @@ class Plant:
         if len(reals) != 1:
             names = ", ".join(v.name for v in reals) or "none"
             raise BadInput(
-                f"{self.path.name} has {len(reals)} real inputs ({names}); cosim drives exactly one"
+                f"{self.name} has {len(reals)} real inputs ({names}); cosim drives exactly one"
             )
         return reals[0]
 
@@ -263,14 +266,14 @@ class Plant:
         for name, value in values.items():
             variable = self.variable(name)
             if variable.causality == "calculatedParameter":
-                raise BadInput(f"{name!r} is a calculated parameter of {self.path.name}; set the "
+                raise BadInput(f"{name!r} is a calculated parameter of {self.name}; set the "
                                "parameters it is computed from instead")
             settable = variable.causality in ("parameter", "input") or (
                 variable.name in self.states and variable.start is not None
             )
             if not settable:
                 raise BadInput(
-                    f"{name!r} in {self.path.name} is a {variable.causality} variable and cannot be set"
+                    f"{name!r} in {self.name} is a {variable.causality} variable and cannot be set"
                 )
             if variable.type not in ("Real", "Float64"):
                 raise BadInput(f"{name!r} is of type {variable.type}; cosim sets only real values")
@@ -456,7 +459,7 @@ class Plant:
         bad = [n for n, v in {**states, **outputs}.items() if not math.isfinite(v)]
         if bad:
             raise SimulationFailed(
-                f"{self.path.name} returned non-finite values for {', '.join(bad)} at t = {t:g} "
+                f"{self.name} returned non-finite values for {', '.join(bad)} at t = {t:g} "
                 f"with {self._describe_parameters()}"
             )
         return RunResult(stop_time, r, states, outputs)
@@ -472,7 +475,7 @@ class Plant:
                 return self._instance
             if not self._warned_reset:
                 warnings.warn(
-                    f"{self.path.name}: fmi2Reset failed; using a fresh instance for every run",
+                    f"{self.name}: fmi2Reset failed; using a fresh instance for every run",
                     RuntimeWarning,
                     stacklevel=3,
                 )
@@ -502,7 +505,7 @@ class Plant:
         errors = [line for line in self._log if line.startswith(("[Error]", "[Fatal]"))]
         said = errors or self._log
         said = f"; the FMU said: {said[0]}" if said else ""
-        return f"{self.path.name} {what} ({failure}) with {self._describe_parameters()}{said}"
+        return f"{self.name} {what} ({failure}) with {self._describe_parameters()}{said}"
 
     # -- Model Exchange view for linearization -----------------------------------------------
 
@@ -511,7 +514,7 @@ class Plant:
         Model Exchange interface, with the parameters set so far (cosim.linearize's protocol)."""
         if "ModelExchange" not in self.kinds:
             raise BadInput(
-                f"{self.path.name} has no Model Exchange interface; linearization needs it to set "
+                f"{self.name} has no Model Exchange interface; linearization needs it to set "
                 "states and read derivatives (export the FMU with Model Exchange)"
             )
         if energy_output is not None and energy_output not in {v.name for v in self.outputs}:

@@ -67,6 +67,8 @@ class Spec:
     optimizer_tolerance: float
     max_iterations: int
     workers: int
+    time_limit: float
+    skip_failed_samples: bool
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -119,6 +121,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "execution": {
         "workers": (int, False, 2),
+        "time_limit": (_NUMBER, False, 60.0),
+        "skip_failed_samples": (bool, False, False),
     },
 }
 _UNCERTAIN_KEYS = {"range": (list, True, None), "nominal": (_NUMBER, False, None),
@@ -330,6 +334,8 @@ def load_spec(path: str | Path) -> Spec:
         reader.fail("design", "tolerance", "must lie between 0 and 1")
     if execution["workers"] < 1:
         reader.fail("execution", "workers", "must be at least 1")
+    if not execution["time_limit"] > 0:
+        reader.fail("execution", "time_limit", "must be a positive number of seconds")
 
     return Spec(
         path=path,
@@ -360,6 +366,8 @@ def load_spec(path: str | Path) -> Spec:
         optimizer_tolerance=float(design["tolerance"]),
         max_iterations=design["max_iterations"],
         workers=execution["workers"],
+        time_limit=float(execution["time_limit"]),
+        skip_failed_samples=execution["skip_failed_samples"],
         extra={"text": text},
     )
 

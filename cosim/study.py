@@ -7,7 +7,11 @@ over this; it writes nothing.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import math
 import time
+from pathlib import Path
 from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
@@ -16,9 +20,10 @@ import numpy as np
 
 from cosim import classic
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
-from cosim.design import DesignResult, Filter, Problem, best_of, start_task
-from cosim.errors import BadInput
-from cosim.evaluation import Evaluator, RunSetup, trajectory_task
+from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
+from cosim.errors import BadInput, SimulationFailed
+from cosim.evaluation import Evaluator, Job, RunSetup, probe_task, trajectory_task
+from cosim.files import write_atomically
 from cosim.executors import make_executor
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
@@ -102,7 +107,8 @@ class Session:
             self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
-                                            initial=spec.initial, final=spec.final)
+                                            initial=spec.initial, final=spec.final,
+                                            time_limit=spec.time_limit)
             self.executor, self.capacity = executor or make_executor(workers or spec.workers,
                                                                      scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
@@ -117,12 +123,11 @@ class Session:
         if not self.need_modes:
             return None
         keys = [tuple(sorted(p.items())) for p in samples]
-        missing = {key: dict(key) for key in keys if key not in self._models}
-        futures = {key: self.executor.submit(sample_model_task, self.setup, parameters,
-                                             self.spec.output)
-                   for key, parameters in missing.items()}
-        for key, future in futures.items():
-            self._models[key] = future.result()
+        missing = list(dict.fromkeys(key for key in keys if key not in self._models))
+        models = self.executor.run_tasks([(sample_model_task, (self.setup, dict(key),
+                                                               self.spec.output))
+                                          for key in missing])
+        self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
 
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
@@ -154,24 +159,49 @@ class Session:
     def responses(self, labelled: list[tuple[str, str, Shaper]],
                   parameters: dict[str, float]) -> dict[str, np.ndarray]:
         """Each shaper's trajectory at ``parameters``, run to RESPONSE_SPAN times its end."""
-        futures = {label: self.executor.submit(trajectory_task, self.setup, shaper, parameters,
-                                               RESPONSE_SPAN * self.stop_time(shaper))
-                   for label, _, shaper in labelled}
-        return {label: future.result() for label, future in futures.items()}
+        trajectories = self.executor.run_tasks([
+            (trajectory_task, (self.setup, shaper, parameters, RESPONSE_SPAN * self.stop_time(shaper)))
+            for _, _, shaper in labelled])
+        return {label: t for (label, _, _), t in zip(labelled, trajectories)}
 
     def design(self, problems: dict[str, Problem], starts: dict[str, list[tuple[str, Shaper]]],
-               progress: Callable[..., None] | None = None) -> dict[str, DesignResult]:
-        """Every start of every method, one task each, all at once; the best start per method."""
+               progress: Callable[..., None] | None = None, checkpoint: Checkpoint | None = None,
+               stage: str = "design") -> dict[str, DesignResult]:
+        """Every start of every method, one task each, all at once; the best start per method.
+        Starts the checkpoint already holds are taken from it; each finished one is added."""
         if progress:
             progress(None, more=sum(len(starts[m]) for m in problems))
-        futures = {}
-        for method, problem in problems.items():
-            for label, shaper in starts[method]:
-                future = self.executor.submit(start_task, self.setup, problem, label, shaper)
-                if progress:
-                    future.add_done_callback(lambda _, m=method: progress(m))
-                futures.setdefault(method, []).append(future)
-        return {method: best_of(method, [f.result() for f in fs]) for method, fs in futures.items()}
+        order = [(method, label, shaper) for method in problems
+                 for label, shaper in starts[method]]
+        keys = [f"{stage}/{method}/{label}" for method, label, _ in order]
+        results = {i: checkpoint.get(key) for i, key in enumerate(keys)} if checkpoint else {}
+        results = {i: r for i, r in results.items() if r is not None}
+        todo = [i for i in range(len(order)) if i not in results]
+        for i in results:
+            if progress:
+                progress(order[i][0])
+
+        def done(j, result):
+            i = todo[j]
+            if checkpoint:
+                checkpoint.put(keys[i], result)
+            if progress:
+                progress(order[i][0])
+
+        calls = [(start_task, (self.setup, problems[order[i][0]], order[i][1], order[i][2]))
+                 for i in todo]
+        results.update(zip(todo, self.executor.run_tasks(calls, done)))
+        return {method: best_of(method, [results[i] for i, (m, _, _) in enumerate(order)
+                                         if m == method])
+                for method in problems}
+
+    def probe(self, samples: Samples) -> dict[int, str]:
+        """Run the unshaped step at every sample, one sample per job; the samples where the FMU
+        reports an error or non-finite values, with its message."""
+        stop = self.spec.final_time
+        jobs = [[Job(p, (1.0,), (0.0,), stop)] for p in samples]
+        outcomes = self.executor.run_tasks([(probe_task, (self.setup, job)) for job in jobs])
+        return {j: message for j, message in enumerate(outcomes) if message is not None}
 
     def close(self) -> None:
         if self.executor is not None and self._owns_executor:
@@ -182,8 +212,60 @@ class Session:
     def __enter__(self) -> Session:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, kind, *exc) -> None:
+        if kind is not None and self.executor is not None and self._owns_executor:
+            terminate = getattr(self.executor, "terminate", None)
+            if terminate:  # interrupted or failed: do not wait for the workers' current tasks
+                terminate()
         self.close()
+
+
+class Checkpoint:
+    """The finished optimizer starts of a design, in a JSON file rewritten whole after each
+    one, so that an interrupted design can resume where it stopped (``--resume``). Tied to the
+    spec's text and the FMU's bytes: a checkpoint of anything else is refused."""
+
+    def __init__(self, path: Path, spec: Spec, resume: bool):
+        self.path = Path(path)
+        digest = hashlib.sha256(spec.extra.get("text", "").encode())
+        digest.update(Path(spec.fmu).read_bytes())
+        self.digest = digest.hexdigest()
+        self.done: dict[str, dict] = {}
+        if resume:
+            if not self.path.is_file():
+                raise BadInput(f"--resume: there is no checkpoint {self.path} to resume from")
+            try:
+                document = json.loads(self.path.read_text())
+            except (OSError, ValueError) as error:
+                raise BadInput(f"--resume: {self.path} is not a readable checkpoint ({error})")
+            if document.get("digest") != self.digest:
+                raise BadInput(f"--resume: {self.path} belongs to another spec or FMU (or this "
+                               "spec changed since); start afresh without --resume")
+            self.done = document.get("starts", {})
+
+    def get(self, key: str) -> StartResult | None:
+        entry = self.done.get(key)
+        if entry is None:
+            return None
+        return StartResult(entry["start"], Shaper(entry["amplitudes"], entry["times"],
+                                                  entry["method"]),
+                           entry["worst"], np.array(entry["costs"]), entry["success"],
+                           entry["message"], entry["nit"], entry["nfev"], entry["runs"])
+
+    def put(self, key: str, result: StartResult) -> None:
+        self.done[key] = {
+            "start": result.start, "method": result.shaper.method,
+            "amplitudes": list(result.shaper.amplitudes), "times": list(result.shaper.times),
+            "worst": result.worst if math.isfinite(result.worst) else None,
+            "costs": [float(c) for c in result.costs], "success": result.success,
+            "message": result.message, "nit": result.nit, "nfev": result.nfev,
+            "runs": result.runs,
+        }
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomically(self.path, json.dumps({"digest": self.digest, "starts": self.done}))
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
 
 
 def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, Shaper]]:
@@ -263,7 +345,8 @@ def check_direct(session: Session) -> None:
 
 def run_study(spec: Spec, workers: int | None = None,
               progress: Callable[[str], None] | None = None,
-              scheduler: str | None = None) -> Study:
+              scheduler: str | None = None, checkpoint: Checkpoint | None = None,
+              skip_failed_samples: bool = False) -> Study:
     """Design every method of ``spec`` and evaluate all shapers. ``progress(None)`` is called
     once the spec has passed its checks, ``progress(None, more=n)`` when n optimizer starts are
     sent out, and ``progress(method)`` when one of them is done."""
@@ -273,8 +356,14 @@ def run_study(spec: Spec, workers: int | None = None,
         check_direct(session)
         if progress:
             progress(None)
-        design = session.sample_set("design", design_samples(spec))
-        validation = session.sample_set("validation", validation_samples(spec))
+        notes = []
+        design_points, validation_points = design_samples(spec), validation_samples(spec)
+        if skip_failed_samples:
+            design_points, dropped = _drop_failed(session, design_points, "design")
+            validation_points, more = _drop_failed(session, validation_points, "validation")
+            notes += dropped + more
+        design = session.sample_set("design", design_points)
+        validation = session.sample_set("validation", validation_points)
         nominal = session.models(nominal_samples(spec))[0] if need_modes else None
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
         rng = np.random.default_rng(spec.seed)
@@ -286,8 +375,8 @@ def run_study(spec: Spec, workers: int | None = None,
                                        spec.final_time, spec.max_iterations,
                                        spec.optimizer_tolerance)
             starts[method] = design_starts(spec, filt, nominal, rng)
-        designs = session.design(problems, starts, progress)
-        designs = refine(session, problems, designs, validation, progress)
+        designs = session.design(problems, starts, progress, checkpoint)
+        designs = refine(session, problems, designs, validation, progress, checkpoint)
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
@@ -296,20 +385,21 @@ def run_study(spec: Spec, workers: int | None = None,
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name)
+                      input_name=session.plant.input.name, notes=notes)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
 
 
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
-           validation: SampleSet, progress=None) -> dict[str, DesignResult]:
+           validation: SampleSet, progress=None,
+           checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
     """Exchange rounds (after Remez): where a design's cost on the finer validation set exceeds
     its worst cost on the design samples, the worst of those validation samples join the design
     samples and the design is solved again from where it ended. The minimax over a few samples
     otherwise tends to leave its worst case between them."""
     weights = validation.samples.weights
-    for _ in range(REFINE_ROUNDS):
+    for round_ in range(REFINE_ROUNDS):
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         costs = session.evaluate(labelled, validation, tuple(designs))
         again, starts, added = {}, {}, {}
@@ -333,7 +423,8 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
         if not again:
             break
         problems = {**problems, **again}
-        for method, result in session.design(again, starts, progress).items():
+        redone = session.design(again, starts, progress, checkpoint, f"exchange {round_ + 1}")
+        for method, result in redone.items():
             previous = designs[method]
             result.starts = previous.starts + result.starts
             result.runs += previous.runs
@@ -341,6 +432,23 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
             result.added_samples = previous.added_samples + added[method]
             designs[method] = result
     return designs
+
+
+def _drop_failed(session: Session, samples: Samples, name: str) -> tuple[Samples, list[str]]:
+    """``samples`` without those where the FMU fails, and a note for each dropped one."""
+    failed = session.probe(samples)
+    if len(failed) == len(samples):
+        raise SimulationFailed(f"the FMU fails at every {name} sample, e.g. "
+                               f"{next(iter(failed.values()))}")
+    keep = [j for j in range(len(samples)) if j not in failed]
+    kept = Samples(samples.names, samples.values[keep], samples.weights[keep])
+    notes = [f"dropped {name} sample {_assignments(samples.parameters(j))}: {failed[j]}"
+             for j in sorted(failed)]
+    return kept, notes
+
+
+def _assignments(parameters: dict[str, float]) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in parameters.items())
 
 
 def _tuple(models):

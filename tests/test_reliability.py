@@ -1,0 +1,208 @@
+"""Faulty FMUs, crashed and hung workers, interrupted designs: the exit status, the message,
+nothing half-written, nothing left behind (issue 6)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from faulty import faulty_fmu
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SPEC = """
+[plant]
+fmu = "{fmu}"
+output = "y"
+performance = "F"
+[parameters]
+kp = 5.0
+kd = 0.1
+[uncertainty]
+samples = 4
+validation_factor = 2
+[uncertainty.parameters.k]
+range = [0.8, 1.4]    # the faulty FMUs misbehave for k > 1.2: at the design sample k = 1.4
+nominal = 1.0
+[manoeuvre]
+final_time = 12.0
+[filter]
+impulses = 4
+[design]
+methods = ["direct"]
+starts = 2
+max_iterations = 10
+[execution]
+time_limit = {limit}
+"""
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    return tmp_path_factory.mktemp("faulty-fmus")
+
+
+def spec_for(tmp_path, fmus, name, limit=60):
+    fmu = faulty_fmu(name, fmus) if name.startswith("Faulty") else ROOT / "fmus" / f"{name}.fmu"
+    path = tmp_path / f"{name}.toml"
+    path.write_text(SPEC.format(fmu=fmu, limit=limit))
+    return path
+
+
+def cosim(*args, tmp=None, timeout=300):
+    """The command line in a subprocess, with a private temporary folder to inspect after."""
+    env = dict(os.environ)
+    if tmp is not None:
+        env["TMPDIR"] = str(tmp)
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def last_line(result):
+    lines = [line for line in result.stderr.strip().splitlines() if line.startswith("cosim:")]
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    return lines[0]
+
+
+def private_tmp(tmp_path):
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    return folder
+
+
+def assert_nothing_left(folder):
+    left = [p.name for p in folder.iterdir() if p.name.startswith(("cosim-fmu-", "cosim-workers-"))]
+    assert left == []
+
+
+@pytest.mark.parametrize("name, message", [
+    ("FaultyError", r"FaultyError.fmu failed \(fmi2DoStep failed with status 3 \(error\)\.\) with "
+                    r"kp = 5, kd = 0.1, k = 1.4; the FMU said: \[Error\] spring broke: k = 1.4 > 1.2"),
+    ("FaultyNaN", r"FaultyNaN.fmu returned non-finite values for x1, .* with kp = 5, kd = 0.1, k = 1.4"),
+    ("FaultyCrash", r"the FMU crashed its worker process at k = 1.4 \(twice; the worker was replaced"),
+    ("FaultyHang", r"did not return within the time limit of 2 s at k = 1.4; its worker was stopped"),
+])
+def test_a_failing_sample_stops_the_design_with_status_1(tmp_path, fmus, name, message):
+    import re
+
+    spec = spec_for(tmp_path, fmus, name, limit=2)
+    tmp = private_tmp(tmp_path)
+    out = tmp_path / "out"
+    started = time.monotonic()
+    result = cosim("design", spec, "--out", out, tmp=tmp)
+    assert result.returncode == 1, result.stderr[-2000:]
+    assert re.search(message, last_line(result)), last_line(result)
+    assert not (out / "results.json").exists() and not (out / "report.html").exists()
+    assert not list(out.glob("shaper-*.toml")) and not list(out.glob("*.tmp"))
+    assert_nothing_left(tmp)
+    if name == "FaultyHang":  # the time limit ended it, not the test's timeout
+        assert time.monotonic() - started < 60
+
+
+@pytest.mark.parametrize("name", ["FaultyError", "FaultyNaN"])
+def test_failed_samples_can_be_skipped_and_are_listed(tmp_path, fmus, name):
+    spec = spec_for(tmp_path, fmus, name)
+    out = tmp_path / "out"
+    result = cosim("design", spec, "--out", out, "--skip-failed-samples")
+    assert result.returncode == 0, result.stderr[-2000:]
+    results = json.loads((out / "results.json").read_text())
+    assert results["samples"] == {"design": 3, "validation": 5}  # k = 1.4; k = 1.3 and 1.4
+    dropped = [n for n in results["notes"] if n.startswith("dropped")]
+    assert [n.split(":")[0] for n in dropped] == [
+        "dropped design sample k = 1.4", "dropped validation sample k = 1.3",
+        "dropped validation sample k = 1.4"]
+    report = (out / "report.html").read_text()
+    assert "dropped design sample k = 1.4" in report
+    # the spec may say so as well
+    text = spec.read_text().replace("[execution]", "[execution]\nskip_failed_samples = true")
+    spec.write_text(text)
+    again = cosim("design", spec, "--out", tmp_path / "again")
+    assert again.returncode == 0, again.stderr[-2000:]
+
+
+def test_a_failing_reset_means_fresh_instances_and_the_same_result(tmp_path, fmus):
+    good = cosim("design", spec_for(tmp_path, fmus, "ThreeMassOscillator"), "--out",
+                 tmp_path / "good")
+    bad = cosim("design", spec_for(tmp_path, fmus, "FaultyReset"), "--out", tmp_path / "reset")
+    assert good.returncode == 0 and bad.returncode == 0, bad.stderr[-2000:]
+    assert "fmi2Reset failed; using a fresh instance for every run" in bad.stderr
+    # one warning per worker process, not one per run
+    assert bad.stderr.count("fmi2Reset failed") <= 2
+    good_shaper = (tmp_path / "good" / "shaper-direct.toml").read_text().split("[design]")[0]
+    bad_shaper = (tmp_path / "reset" / "shaper-direct.toml").read_text().split("[design]")[0]
+    assert good_shaper == bad_shaper
+
+
+def _interrupt(tmp_path, spec, out, signum, tmp):
+    env = dict(os.environ, TMPDIR=str(tmp))
+    process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "design", str(spec), "--out",
+                                str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, env=env)
+    checkpoint = out / "checkpoint.json"
+    deadline = time.monotonic() + 120
+    while not checkpoint.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert checkpoint.exists(), "no start finished in two minutes"
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=60)
+    return process.returncode, stderr
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_design_resumes_to_the_same_shapers(tmp_path, signum):
+    spec = ROOT / "specs" / "oscillator.toml"
+    text = spec.read_text().replace('"../fmus/', f'"{ROOT}/fmus/').replace(
+        '"paper/', f'"{ROOT}/specs/paper/')
+    text = text.replace('methods = ["energy", "modal", "observability", "direct"]',
+                        'methods = ["modal", "direct"]').replace("max_iterations = 200",
+                                                                 "max_iterations = 20")
+    text = text.replace("starts = 6", "starts = 4").replace("baselines = [", "# baselines = [")
+    spec = tmp_path / "oscillator.toml"
+    spec.write_text(text)
+    whole = cosim("design", spec, "--out", tmp_path / "whole")
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    tmp = private_tmp(tmp_path)
+    out = tmp_path / "out"
+    status, stderr = _interrupt(tmp_path, spec, out, signum, tmp)
+    assert status == 130, stderr[-2000:]
+    assert "interrupted;" in stderr and "--resume" in stderr and "Traceback" not in stderr
+    saved = json.loads((out / "checkpoint.json").read_text())["starts"]
+    assert saved, "the checkpoint holds the finished starts"
+    assert not (out / "results.json").exists() and not list(out.glob("*.tmp"))
+    assert_nothing_left(tmp)
+    resumed = cosim("design", spec, "--out", out, "--resume")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    for method in ("modal", "direct"):
+        assert ((out / f"shaper-{method}.toml").read_text()
+                == (tmp_path / "whole" / f"shaper-{method}.toml").read_text())
+    assert not (out / "checkpoint.json").exists()
+
+
+def test_resume_refuses_a_checkpoint_of_another_spec(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC.format(fmu=ROOT / "fmus" / "ThreeMassOscillator.fmu", limit=60))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "checkpoint.json").write_text(json.dumps({"digest": "0" * 64, "starts": {}}))
+    result = cosim("design", spec, "--out", out, "--resume")
+    assert result.returncode == 2
+    assert "belongs to another spec or FMU" in last_line(result)
+    missing = cosim("design", spec, "--out", tmp_path / "none", "--resume")
+    assert missing.returncode == 2 and "no checkpoint" in last_line(missing)
+
+
+def test_no_temporary_folder_is_left_after_normal_and_error_exits(tmp_path):
+    tmp = private_tmp(tmp_path)
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC.format(fmu=ROOT / "fmus" / "ThreeMassOscillator.fmu", limit=60))
+    ok = cosim("design", spec, "--out", tmp_path / "out", tmp=tmp)
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    bad = cosim("simulate", ROOT / "fmus" / "ThreeMassOscillator.fmu", "--set", "m3=0", tmp=tmp)
+    assert bad.returncode == 2
+    assert_nothing_left(tmp)
