@@ -79,11 +79,16 @@ def run_one(spec: Path, out: Path) -> dict:
     except ImportError:
         psutil = None
     command = cosim_command() + ["design", str(spec), "--out", str(out)]
+    system_before = psutil.cpu_times() if psutil is not None else None
+    self_before = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                cwd=str(ROOT))
     main_peak = worker_peak = tree_peak = tree_uss_peak = 0
     ticks = 0
+    cpu_last: dict[int, float] = {}  # pid -> its CPU seconds at the last look
+    windows = []  # (seconds, the tree's CPU seconds in them) every 0.5 s
+    window_start, window_cpu = time.perf_counter(), 0.0
     per_pid: dict[int, int] = {}
     kinds: dict[int, str] = {}
     workers_seen = set()
@@ -114,6 +119,17 @@ def run_one(spec: Path, out: Path) -> dict:
                     total += rss
                 main_peak = max(main_peak, main)
                 tree_peak = max(tree_peak, total)
+                for p in [parent, *children]:
+                    try:
+                        c = sum(p.cpu_times()[:2])
+                    except psutil.Error:
+                        continue
+                    window_cpu += c - cpu_last.get(p.pid, c if p.pid in cpu_last else 0.0)
+                    cpu_last[p.pid] = c
+                now = time.perf_counter()
+                if now - window_start >= 0.5:
+                    windows.append((now - window_start, window_cpu))
+                    window_start, window_cpu = now, 0.0
                 if ticks % 10 == 0:  # unique set sizes (no shared pages counted twice), 2 Hz
                     uss = 0
                     for p in [parent, *children]:
@@ -128,12 +144,24 @@ def run_one(spec: Path, out: Path) -> dict:
     stdout, stderr = process.communicate()
     wall = time.perf_counter() - t0
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    others = None
+    if system_before is not None:
+        after = psutil.cpu_times()
+        busy = sum(after[:3]) - sum(system_before[:3])  # user, nice, system, all processes
+        me = resource.getrusage(resource.RUSAGE_SELF)
+        mine = me.ru_utime + me.ru_stime - self_before.ru_utime - self_before.ru_stime
+        others = max(0.0, busy - (usage.ru_utime + usage.ru_stime) - mine)
+    span = sum(w for w, _ in windows) or 1.0
     result = {
         "spec": str(spec),
         "status": process.returncode,
         "wall_seconds": wall,
         "kernel_peak_mb": usage.ru_maxrss / 1024,  # KiB on Linux
         "cpu_seconds": usage.ru_utime + usage.ru_stime,
+        "others_cpu_seconds": others,
+        # share of the run in which cosim's processes kept at least 1.5 cores busy
+        "two_core_share": sum(w for w, c in windows if c >= 1.5 * w) / span,
+        "one_core_or_less_share": sum(w for w, c in windows if c <= 1.1 * w) / span,
         "sampled": psutil is not None,
         "main_peak_mb": main_peak / MB,
         "worker_peak_mb": worker_peak / MB,
@@ -203,7 +231,13 @@ def main(argv=None) -> int:
                   f"elapsed_seconds {r.get('elapsed_seconds') or float('nan'):.1f} s)  target < "
                   f"{TARGET_WALL:g} s  {verdict(r['wall_seconds'] < TARGET_WALL)}")
             print(f"  CPU (user+sys, tree) {r['cpu_seconds']:8.1f} s   "
-                  f"(CPU/wall {r['cpu_seconds'] / r['wall_seconds']:.2f})")
+                  f"(CPU/wall {r['cpu_seconds'] / r['wall_seconds']:.2f}; >= 1.5 cores busy "
+                  f"{r['two_core_share']:.0%} of the time, <= 1.1 cores "
+                  f"{r['one_core_or_less_share']:.0%})")
+            if r.get("others_cpu_seconds") is not None:
+                print(f"  other processes      {r['others_cpu_seconds']:8.1f} CPU s meanwhile "
+                      f"({r['others_cpu_seconds'] / r['wall_seconds']:.2f} cores on average: "
+                      "other people's jobs on this shared machine)")
             print(f"  co-simulations       {r.get('co_simulations')}   "
                   f"({(r.get('co_simulations') or 0) / r['wall_seconds']:.0f} per wall second)")
             for method, d in (r.get("designs") or {}).items():

@@ -218,6 +218,7 @@ def main(argv=None) -> int:
 
     print(f"bench/endurance.py: python {platform.python_version()}, fmpy {fmpy.__version__}, "
           f"{os.cpu_count()} CPUs, {runs} runs and {families} run_family calls per FMU")
+    np.polyfit([0.0, 1.0, 2.0], [0.0, 1.0, 2.0], 1)  # load numpy.linalg (1.3 MB) before measuring
     temp = Path(tempfile.gettempdir())
     before = set(temp.glob("cosim-fmu-*"))
     results = [endurance(name, spec, shaper, runs, families) for name, spec, shaper in CASES]
