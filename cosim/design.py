@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import OptimizeWarning, minimize
 
 from cosim.costs import CostModel, SampleModel
-from cosim.evaluation import Runner, RunSetup, worker_runner
+from cosim.evaluation import Runner, RunSetup, superposed_runner, worker_runner
 from cosim.shaper import Shaper
 
 # Forward-difference steps on amplitudes and on times [s]. The plant's integrator is good to
@@ -135,6 +135,7 @@ class Problem:
     stop_time: float | None = None
     max_iterations: int = 200
     tolerance: float = 1e-10
+    superposition: bool = False  # candidates by superposed step responses (linear plants only)
 
     def __post_init__(self):
         if self.stop_time is None:
@@ -336,8 +337,13 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
 
 
 def start_task(setup: RunSetup, problem: Problem, label: str, start: Shaper) -> StartResult:
-    """A task for an executor: one start, solved in this worker against its own plant."""
-    return solve_start(worker_runner(setup), problem, label, start)
+    """A task for an executor: one start, solved in this worker against its own plant (or its
+    samples' superposed step responses, where the problem says so)."""
+    if problem.superposition:
+        runner = superposed_runner(setup, problem.samples, problem.stop_time)
+    else:
+        runner = worker_runner(setup)
+    return solve_start(runner, problem, label, start)
 
 
 def best_of(method: str, results: list[StartResult]) -> DesignResult:

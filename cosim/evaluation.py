@@ -298,3 +298,88 @@ class Evaluator:
         flat = np.concatenate(self.executor.run_tasks(
             [(run_jobs_task, (self.setup, [jobs[i] for i in chunk])) for chunk in chunks]))
         return flat.reshape(len(shapers), len(samples), len(self.names))
+
+
+# -- superposition: an accelerator for plants that pass a linearity check --------------------
+
+STEP_POINTS = 4001  # samples of the step response; cubic splines through them err ~1e-10 here
+LINEARITY_TOLERANCE = 1e-6  # relative to the largest state change of the step response
+
+
+class SuperposedRunner:
+    """Final values by superposition of each sample's co-simulated step response, shifted and
+    scaled: x(T) = x_0 + sum_i A_i (s(T - t_i) - x_0), exact for a linear time-invariant plant
+    at rest (and only there: use it where ``linearity_check`` passed). s is interpolated with
+    cubic splines through ``STEP_POINTS`` co-simulated points; the outputs at T are the FMU's,
+    read through Model Exchange at the superposed state and the final input."""
+
+    def __init__(self, runner: Runner, samples: tuple[dict[str, float], ...], stop_time: float):
+        from scipy.interpolate import CubicSpline
+
+        plant, setup = runner.plant, runner.setup
+        self.names, self.states = runner.names, runner.states
+        self.setup = setup
+        self.runs = 0  # co-simulations: the step responses
+        self.superposed = 0  # final states found by superposition instead
+        self._splines, self._start, self._functions = {}, {}, {}
+        for sample in samples:
+            key = tuple(sorted(sample.items()))
+            plant.set_parameters(sample)
+            with reporting(f"{_describe(sample)} (step response)", setup.time_limit):
+                trajectory = plant.run(Shaper.step(), stop_time=stop_time, initial=setup.initial,
+                                       final=setup.final, trajectory=STEP_POINTS).trajectory
+            self.runs += 1
+            values = np.column_stack([trajectory[n] for n in self.states])
+            self._start[key] = values[0]
+            self._splines[key] = CubicSpline(trajectory["time"], values - values[0], axis=0)
+            self._functions[key] = plant.model_functions(energy_output=None)
+
+    def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
+                     stop_times: list[float]) -> np.ndarray:
+        setup = self.setup
+        values = np.empty((len(shapers), len(samples), len(self.names)))
+        n = len(self.states)
+        for j, sample in enumerate(samples):
+            key = tuple(sorted(sample.items()))
+            spline, start, functions = self._splines[key], self._start[key], self._functions[key]
+            for c, (shaper, stop) in enumerate(zip(shapers, stop_times)):
+                times = np.asarray(shaper.times)
+                amplitudes = np.asarray(shaper.amplitudes)
+                active = times <= stop
+                x = start + amplitudes[active] @ spline(stop - times[active])
+                r = setup.initial + (setup.final - setup.initial) * amplitudes[active].sum()
+                values[c, j, :n] = x
+                values[c, j, n:] = functions.output_values(x, np.array([r]))
+        self.superposed += len(shapers) * len(samples)
+        return values
+
+    def family_values(self, base: Shaper, variants: list[Shaper], samples, stop_time: float):
+        shapers = [base, *variants]
+        return self.final_values(shapers, samples, [stop_time] * len(shapers))
+
+
+_SUPERPOSED: dict[tuple, SuperposedRunner] = {}
+
+
+def superposed_runner(setup: RunSetup, samples: tuple[dict[str, float], ...],
+                      stop_time: float) -> SuperposedRunner:
+    """This worker's superposition runner for these samples, made once."""
+    key = (setup.key, tuple(tuple(sorted(s.items())) for s in samples), stop_time,
+           threading.get_ident())
+    if key not in _SUPERPOSED:
+        _SUPERPOSED[key] = SuperposedRunner(worker_runner(setup), samples, stop_time)
+    return _SUPERPOSED[key]
+
+
+def linearity_task(setup: RunSetup, samples: tuple[dict[str, float], ...],
+                   shapers: list[Shaper], stop_time: float) -> float:
+    """A task for an executor: the largest difference between co-simulated and superposed final
+    states over ``shapers`` at ``samples``, relative to the largest state change of the step."""
+    runner = worker_runner(setup)
+    superposed = SuperposedRunner(runner, samples, stop_time)
+    stops = [stop_time] * len(shapers)
+    exact = runner.final_values(shapers, list(samples), stops)[..., : len(runner.states)]
+    approx = superposed.final_values(shapers, list(samples), stops)[..., : len(runner.states)]
+    # the splines' constant coefficients are the step response's changes at its knots
+    scale = max(float(np.max(np.abs(s.c[-1]))) for s in superposed._splines.values())
+    return float(np.max(np.abs(exact - approx))) / (scale or 1.0)

@@ -11,6 +11,7 @@ where an FMU's reset fails. Model Exchange FMUs are integrated with fmpy's CVode
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import shutil
 import stat
@@ -379,7 +380,7 @@ class Plant:
                 later = [p for p in _points(variant, stop_time) if p > restart]
                 if restart > 0.0:
                     # the restored state precedes the input's switch at the restart point
-                    r = float(variant.reference(restart, initial, final))
+                    r = variant.level(restart, initial, final)
                     instance.set_real([self.input.value_reference], [r])
                 t, r = self._drive(instance, variant, t, later, initial, final,
                                    first=(restart == 0.0))
@@ -418,7 +419,7 @@ class Plant:
         set it anew there; returns the FMU's time and the input's last value. ``first``: set the
         input's value at ``t`` first (a run's start)."""
         input_vr = self.input.value_reference
-        r = float(shaper.reference(t, initial, final))
+        r = shaper.level(t, initial, final)
         try:
             if first:
                 instance.set_real([input_vr], [r])
@@ -432,7 +433,7 @@ class Plant:
                 # else: impulses closer than an FMU can step apart act as one, at time t
                 if save_state:
                     save_state(point, r, t)
-                r = float(shaper.reference(point, initial, final))
+                r = shaper.level(point, initial, final)
                 instance.set_real([input_vr], [r])
                 if sample:
                     sample(point, r)
@@ -617,6 +618,13 @@ class ModelFunctions:
 # -- the FMI layer proper ---------------------------------------------------------------------
 
 
+@functools.cache
+def _fmi_call_exception():
+    from fmpy.fmi1 import FMICallException
+
+    return FMICallException
+
+
 class _FmuFailed(Exception):
     """An FMI call returned an error status, or the integrator failed."""
 
@@ -648,13 +656,9 @@ class _Instance:
             raise _FmuFailed(str(error)) from None
 
     def _call(self, function, *args):
-        from fmpy.fmi1 import FMICallException
-
         try:
             return function(*args)
-        except FMICallException as error:
-            raise _FmuFailed(str(error)) from None
-        except RuntimeError as error:  # CVode
+        except (_fmi_call_exception(), RuntimeError) as error:  # an FMI status, or CVode
             raise _FmuFailed(str(error)) from None
 
     def advance(self, t: float, h: float) -> None:
@@ -962,14 +966,14 @@ def _restart_point(base: Shaper, variant: Shaper, stop_time: float, initial: flo
     """The last communication point p of ``base`` up to which a run of ``variant`` is the same
     run: the same points before p, p one of them, the same input before p. None where the two
     runs are the same run all the way (the same result)."""
-    if base.reference(0.0, initial, final) != variant.reference(0.0, initial, final):
+    if base.level(0.0, initial, final) != variant.level(0.0, initial, final):
         return 0.0
     restart = 0.0
     for p, q in zip(_points(base, stop_time), _points(variant, stop_time)):
         if p != q:
             return restart
         restart = p
-        if base.reference(p, initial, final) != variant.reference(p, initial, final):
+        if base.level(p, initial, final) != variant.level(p, initial, final):
             return restart
     if len(_points(base, stop_time)) == len(_points(variant, stop_time)):
         return None

@@ -7,6 +7,9 @@ manoeuvre the amplitudes sum to one, so the staircase ends at ``final``.
 
 from __future__ import annotations
 
+import bisect
+import functools
+import itertools
 import math
 import os
 import tomllib
@@ -59,6 +62,15 @@ class Shaper:
         steps = np.searchsorted(np.asarray(self.times), t, side="right")
         cumulative = np.concatenate([[0.0], np.cumsum(self.amplitudes)])
         return initial + (final - initial) * cumulative[steps]
+
+    @functools.cached_property
+    def _cumulative(self) -> tuple[float, ...]:
+        return tuple(itertools.accumulate(self.amplitudes))
+
+    def level(self, t: float, initial: float = 0.0, final: float = 1.0) -> float:
+        """``reference`` at one time, without numpy: a run asks it at every switching time."""
+        k = bisect.bisect_right(self.times, t)
+        return initial + (final - initial) * (self._cumulative[k - 1] if k else 0.0)
 
     def __str__(self) -> str:
         rows = "\n".join(f"  A={a:9.5f}  t={t:9.4f} s" for a, t in zip(self.amplitudes, self.times))

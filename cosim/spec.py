@@ -69,6 +69,7 @@ class Spec:
     workers: int
     time_limit: float
     skip_failed_samples: bool
+    superposition: str
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -123,6 +124,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "workers": (int, False, 2),
         "time_limit": (_NUMBER, False, 60.0),
         "skip_failed_samples": (bool, False, False),
+        "superposition": (str, False, "auto"),
     },
 }
 _UNCERTAIN_KEYS = {"range": (list, True, None), "nominal": (_NUMBER, False, None),
@@ -334,6 +336,9 @@ def load_spec(path: str | Path) -> Spec:
         reader.fail("design", "tolerance", "must lie between 0 and 1")
     if execution["workers"] < 1:
         reader.fail("execution", "workers", "must be at least 1")
+    if execution["superposition"] not in ("auto", "off"):
+        reader.fail("execution", "superposition", 'must be "auto" (use it where the plant passes '
+                    'the linearity check) or "off"')
     if not execution["time_limit"] > 0:
         reader.fail("execution", "time_limit", "must be a positive number of seconds")
 
@@ -368,6 +373,7 @@ def load_spec(path: str | Path) -> Spec:
         workers=execution["workers"],
         time_limit=float(execution["time_limit"]),
         skip_failed_samples=execution["skip_failed_samples"],
+        superposition=execution["superposition"],
         extra={"text": text},
     )
 

@@ -22,7 +22,15 @@ from cosim import classic
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
 from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.errors import BadInput, SimulationFailed
-from cosim.evaluation import Evaluator, Job, RunSetup, probe_task, trajectory_task
+from cosim.evaluation import (
+    LINEARITY_TOLERANCE,
+    Evaluator,
+    Job,
+    RunSetup,
+    linearity_task,
+    probe_task,
+    trajectory_task,
+)
 from cosim.files import write_atomically
 from cosim.executors import make_executor
 from cosim.plant import Plant
@@ -366,6 +374,8 @@ def run_study(spec: Spec, workers: int | None = None,
         validation = session.sample_set("validation", validation_points)
         nominal = session.models(nominal_samples(spec))[0] if need_modes else None
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
+        superpose, note = linearity(session, design.samples, filt, nominal)
+        notes.append(note)
         rng = np.random.default_rng(spec.seed)
         problems, starts = {}, {}
         for method in spec.methods:
@@ -373,7 +383,7 @@ def run_study(spec: Spec, workers: int | None = None,
                                        design.samples.weights, _tuple(design.models),
                                        spec.performance, spec.direct_with_energy,
                                        spec.final_time, spec.max_iterations,
-                                       spec.optimizer_tolerance)
+                                       spec.optimizer_tolerance, superpose)
             starts[method] = design_starts(spec, filt, nominal, rng)
         designs = session.design(problems, starts, progress, checkpoint)
         designs = refine(session, problems, designs, validation, progress, checkpoint)
@@ -432,6 +442,35 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
             result.added_samples = previous.added_samples + added[method]
             designs[method] = result
     return designs
+
+
+def linearity(session: Session, samples: Samples, filt: Filter,
+              nominal: SampleModel | None) -> tuple[bool, str]:
+    """Whether the design may judge candidates by superposition, and a note saying what the
+    linearity check found: co-simulated and superposed final states of a few seeded random
+    shapers (and the classic starts) at the first, middle and last design sample."""
+    spec = session.spec
+    if spec.superposition == "off":
+        return False, "candidates co-simulated (superposition is off in the spec)"
+    if "ModelExchange" not in session.plant.kinds:
+        return False, ("candidates co-simulated (superposition needs Model Exchange to read the "
+                       "outputs at a superposed state)")
+    rng = np.random.default_rng(12345)
+    shapers = [filt.shaper(filt.random_start(rng)) for _ in range(4)]
+    if nominal is not None:
+        shapers += [s for _, s in classic_starts(filt, nominal)[:2]]
+    points = tuple(samples.parameters(j) for j in sorted({0, len(samples) // 2, len(samples) - 1}))
+    [discrepancy] = session.executor.run_tasks(
+        [(linearity_task, (session.setup, points, shapers, spec.final_time))])
+    if discrepancy <= LINEARITY_TOLERANCE:
+        return True, (f"candidates judged by superposition of each sample's co-simulated step "
+                      f"response: the linearity check passed (co-simulated and superposed final "
+                      f"states agree to {discrepancy:.1e} of the step's largest change over "
+                      f"{len(shapers)} shapers at {len(points)} samples); every design and "
+                      "evaluation shown here was co-simulated in full")
+    return False, (f"candidates co-simulated: the plant is not linear enough for superposition "
+                   f"(co-simulated and superposed final states differ by {discrepancy:.2g} of "
+                   f"the step's largest change, more than {LINEARITY_TOLERANCE:g})")
 
 
 def _drop_failed(session: Session, samples: Samples, name: str) -> tuple[Samples, list[str]]:

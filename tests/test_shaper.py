@@ -69,3 +69,10 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     finally:
         os.umask(mask)
     assert (tmp_path / "s.toml").stat().st_mode & 0o777 == 0o644
+
+
+def test_level_is_reference_at_one_time_bit_for_bit():
+    shaper = Shaper(*TABLE1_MODAL)
+    for t in [0.0, 1.0, 3.24, 3.2400001, 5.87, 11.999, 12.0, 13.0]:
+        for initial, final in [(0.0, 1.0), (2.0, -1.0), (0.3, 0.7)]:
+            assert shaper.level(t, initial, final) == float(shaper.reference(t, initial, final))
