@@ -127,7 +127,7 @@ def endurance(name: str, spec: Path, shaper_path: Path, runs: int, families: int
         if (i + 1) % every == 0:
             trace.append((i + 1, rss_mb()))
     run_seconds = time.perf_counter() - t0
-    print("  RSS every %d runs (MB): %s" % (every, " ".join(f"{v:.1f}" for _, v in trace)))
+    print(f"  RSS every {every} runs (MB): {' '.join(f'{v:.1f}' for _, v in trace)}")
     run_growth, text = growth_line(f"{runs} runs", trace, start)
     print(text + f"; {run_seconds / runs * 1e3:.3f} ms per run")
     final_state = dict(result.states)
@@ -143,8 +143,8 @@ def endurance(name: str, spec: Path, shaper_path: Path, runs: int, families: int
         if (i + 1) % every_family == 0:
             family_trace.append((i + 1, rss_mb()))
     family_seconds = time.perf_counter() - t0
-    print("  RSS every %d run_family calls (MB): %s"
-          % (every_family, " ".join(f"{v:.1f}" for _, v in family_trace)))
+    trace_text = " ".join(f"{v:.1f}" for _, v in family_trace)
+    print(f"  RSS every {every_family} run_family calls (MB): {trace_text}")
     family_growth, text = growth_line(f"{families} run_family calls", family_trace, family_start)
     print(text + f"; {family_seconds / families * 1e3:.3f} ms per call")
     total = family_trace[-1][1] - start

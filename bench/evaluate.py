@@ -413,8 +413,9 @@ def main(argv=None) -> int:
     options = parser.parse_args(argv)
     rounds = options.rounds or (2 if options.quick else 9)
     candidates = options.candidates or (10 if options.quick else 50)
-    import fmpy
     import platform
+
+    import fmpy
 
     print(f"bench/evaluate.py: python {platform.python_version()}, fmpy {fmpy.__version__}, "
           f"{__import__('os').cpu_count()} CPUs, {rounds} rounds, {candidates} candidates")

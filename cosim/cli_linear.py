@@ -23,7 +23,6 @@ _SET = click.option(
 def _linear_model(fmu: str, assignments):
     # python-control takes a second to import: only the commands that need it pay for it
     from cosim.linearize import linear_model
-
     from cosim.plant import Plant
 
     values = parse_assignments(assignments)

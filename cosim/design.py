@@ -264,7 +264,6 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
     filt = problem.filter
     runs_before = runner.runs
     costs = _Problem(runner, problem)
-    scale = costs.scale
     n = filt.impulses
     size = filt.size
 

@@ -9,9 +9,9 @@ import matplotlib
 import matplotlib.colors
 
 matplotlib.use("Agg")  # cosim draws to files; it never needs a screen
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import scipy.optimize  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import scipy.optimize
 
 
 def trajectory_figure(trajectory: np.ndarray, input_name: str, outputs: list[str], title: str):

@@ -73,7 +73,7 @@ def _run_captured(func, *args, **kwargs) -> tuple[str, BaseException | None]:
         except OSError:  # no stdout/stderr descriptors (daemon): run without capturing
             try:
                 func(*args, **kwargs)
-            except Exception as e:  # noqa: BLE001 - reported by the caller
+            except Exception as e:
                 return "", e
             return "", None
         try:
@@ -82,7 +82,7 @@ def _run_captured(func, *args, **kwargs) -> tuple[str, BaseException | None]:
             error = None
             try:
                 func(*args, **kwargs)
-            except Exception as e:  # noqa: BLE001 - reported with the compiler's message
+            except Exception as e:
                 error = e
         finally:
             sys.stdout.flush()
@@ -108,7 +108,7 @@ def build_binary(unzipdir: str | os.PathLike) -> Path:
     unzipdir = Path(unzipdir).resolve()
     try:
         md = read_model_description(str(unzipdir))
-    except Exception as e:  # noqa: BLE001 - any parse failure is bad input
+    except Exception as e:
         raise BadInput(f"cannot build {unzipdir}: unreadable modelDescription.xml ({e})") from None
     interface = md.coSimulation or md.modelExchange
     if interface is None or not md.buildConfigurations or not md.buildConfigurations[0].sourceFileSets:

@@ -126,7 +126,8 @@ class LinearModel:
     or from finite differences (or, row by row, which rows fell back to finite differences);
     `jacobian_discrepancy` holds the largest relative disagreement between the two over the
     state-derivative rows [A B] ("derivatives") and the output rows [C D] ("outputs"), empty when
-    the model has no directional derivatives (nan when they returned a non-finite number). `mass_stiffness` is None
+    the model has no directional derivatives (nan when they returned a non-finite number).
+    `mass_stiffness` is None
     when the model lacks an energy output or second-order structure, and `notes` then says why.
     """
 

@@ -47,7 +47,8 @@ as natural frequencies off by 5 % do, well inside what a minimax design is made 
 (the oscillator's k in [0.6, 1.4] moves its spring modes by up to about 20 %). When the
 winning branch changes between neighbours (an impulse going to zero, impulses merging or
 trading places, another start winning) the solution jumps, by 0.1 to 0.3 in amplitude or tau on
-the bundled oscillator at full settings between T = 8, 9, ... 12 s, and a blend of two structures cancels the residual vibration of neither. An interpolated shaper
+the bundled oscillator at full settings between T = 8, 9, ... 12 s, and a blend of two
+structures cancels the residual vibration of neither. An interpolated shaper
 has not itself been evaluated; ``how`` says so (``cosim evaluate`` can).
 
 Otherwise the nearest entry is returned unchanged ("nearest"): along T the latest grid time not

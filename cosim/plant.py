@@ -661,6 +661,44 @@ class _Instance:
         except (_fmi_call_exception(), RuntimeError) as error:  # an FMI status, or CVode
             raise _FmuFailed(str(error)) from None
 
+    def start(self, tolerance, stop_time, values: dict[int, float], continuous: bool = False):
+        """Initialize with start ``values`` (value reference -> value); Model Exchange instances
+        then enter continuous-time mode, with CVode ready unless ``continuous`` (no runs)."""
+        self.tolerance = tolerance
+        self._initialize(tolerance, stop_time, values)
+        if self.interface == "ModelExchange":
+            self._handle_event(entered=True)
+            if not continuous:
+                self._make_solver()
+
+    def _handle_event(self, entered: bool = False) -> None:
+        if not entered:
+            self._call(self.fmu.enterEventMode)
+        while True:
+            needed, terminate, *_ = self._update_discrete_states()
+            if terminate:
+                raise _FmuFailed("the FMU asked to terminate the simulation")
+            if not needed:
+                break
+        self._call(self.fmu.enterContinuousTimeMode)
+
+    def _completed_step(self) -> bool:
+        event, terminate = self._call(self.fmu.completedIntegratorStep)
+        if terminate:
+            raise _FmuFailed("the FMU asked to terminate the simulation")
+        return bool(event)
+
+    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
+        return self._call(self.fmu.getDirectionalDerivative, unknowns, knowns, seed)
+
+    def reset(self) -> bool:
+        try:
+            self.fmu.reset()
+        except Exception:  # any failure of the FMU's reset means: use a fresh instance
+            return False
+        self.solver = None
+        return True
+
     def advance(self, t: float, h: float) -> None:
         if self.interface == "CoSimulation":
             self._do_step(t, h)
@@ -768,6 +806,7 @@ class _Fmi2Instance(_Instance):
         _FMI2_INSTANCES.pop(getattr(self, "_log_key", None), None)
 
     def _create(self, directory: Path) -> None:
+        from fmpy.fmi1 import calloc, free
         from fmpy.fmi2 import (
             FMU2Model,
             FMU2Slave,
@@ -776,7 +815,6 @@ class _Fmi2Instance(_Instance):
             fmi2CallbackFunctions,
             fmi2CallbackLoggerTYPE,
         )
-        from fmpy.fmi1 import calloc, free
         from fmpy.logging import addLoggerProxy
 
         element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
@@ -800,35 +838,15 @@ class _Fmi2Instance(_Instance):
         self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
         self.nx = self.md.numberOfContinuousStates
 
-    def start(self, tolerance, stop_time, values: dict[int, float], continuous: bool = False):
-        self.tolerance = tolerance
+    def _initialize(self, tolerance, stop_time, values: dict[int, float]) -> None:
         fmu = self.fmu
         self._call(fmu.setupExperiment, tolerance, 0.0, stop_time)
         self.set_real(list(values), list(values.values()))
         self._call(fmu.enterInitializationMode)
         self._call(fmu.exitInitializationMode)
-        if self.interface == "ModelExchange":
-            self._handle_event(entered=True)
-            if not continuous:
-                self._make_solver()
 
-    def _handle_event(self, entered: bool = False) -> None:
-        fmu = self.fmu
-        if not entered:
-            self._call(fmu.enterEventMode)
-        while True:
-            needed, terminate, *_ = self._call(fmu.newDiscreteStates)
-            if terminate:
-                raise _FmuFailed("the FMU asked to terminate the simulation")
-            if not needed:
-                break
-        self._call(fmu.enterContinuousTimeMode)
-
-    def _completed_step(self) -> bool:
-        step_event, terminate = self._call(self.fmu.completedIntegratorStep)
-        if terminate:
-            raise _FmuFailed("the FMU asked to terminate the simulation")
-        return bool(step_event)
+    def _update_discrete_states(self):
+        return self._call(self.fmu.newDiscreteStates)
 
     def _get_dx_function(self):
         return self.fmu.getDerivatives
@@ -843,16 +861,6 @@ class _Fmi2Instance(_Instance):
     def get_real(self, vrs) -> list[float]:
         return self._call(self.fmu.getReal, vrs) if vrs else []
 
-    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
-        return self._call(self.fmu.getDirectionalDerivative, unknowns, knowns, seed)
-
-    def reset(self) -> bool:
-        try:
-            self.fmu.reset()
-        except Exception:
-            return False
-        self.solver = None
-        return True
 
 
 def _fmi3_provides_directional_derivatives(directory: Path, interface: str) -> bool:
@@ -900,34 +908,14 @@ class _Fmi3Instance(_Instance):
         )
         self.nx = self.fmu.getNumberOfContinuousStates() if self.interface == "ModelExchange" else 0
 
-    def start(self, tolerance, stop_time, values: dict[int, float], continuous: bool = False):
-        self.tolerance = tolerance
+    def _initialize(self, tolerance, stop_time, values: dict[int, float]) -> None:
         fmu = self.fmu
         self.set_real(list(values), list(values.values()))
         self._call(fmu.enterInitializationMode, tolerance, 0.0, stop_time)
         self._call(fmu.exitInitializationMode)
-        if self.interface == "ModelExchange":
-            self._handle_event(entered=True)
-            if not continuous:
-                self._make_solver()
 
-    def _handle_event(self, entered: bool = False) -> None:
-        fmu = self.fmu
-        if not entered:
-            self._call(fmu.enterEventMode)
-        while True:
-            needed, terminate, *_ = self._call(fmu.updateDiscreteStates)
-            if terminate:
-                raise _FmuFailed("the FMU asked to terminate the simulation")
-            if not needed:
-                break
-        self._call(fmu.enterContinuousTimeMode)
-
-    def _completed_step(self) -> bool:
-        enter_event, terminate = self._call(self.fmu.completedIntegratorStep)
-        if terminate:
-            raise _FmuFailed("the FMU asked to terminate the simulation")
-        return bool(enter_event)
+    def _update_discrete_states(self):
+        return self._call(self.fmu.updateDiscreteStates)
 
     def _get_dx_function(self):
         return self.fmu.getContinuousStateDerivatives
@@ -944,16 +932,6 @@ class _Fmi3Instance(_Instance):
     def get_real(self, vrs) -> list[float]:
         return self._call(self.fmu.getFloat64, vrs) if vrs else []
 
-    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
-        return self._call(self.fmu.getDirectionalDerivative, unknowns, knowns, seed)
-
-    def reset(self) -> bool:
-        try:
-            self.fmu.reset()
-        except Exception:
-            return False
-        self.solver = None
-        return True
 
 
 def _points(shaper: Shaper, stop_time: float) -> list[float]:

@@ -392,7 +392,7 @@ def check_against(spec: Spec, plant) -> None:
         known("plant", "input", spec.input, "input")
     else:
         try:
-            plant.input
+            _ = plant.input  # the FMU's one real input, or a BadInput saying why not
         except BadInput as error:
             reader.fail("plant", None, f"{error}; name it with 'input'")
     known("plant", "output", spec.output, "output")

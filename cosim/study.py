@@ -11,10 +11,10 @@ import hashlib
 import json
 import math
 import time
-from pathlib import Path
 from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -31,8 +31,8 @@ from cosim.evaluation import (
     probe_task,
     trajectory_task,
 )
-from cosim.files import write_atomically
 from cosim.executors import make_executor
+from cosim.files import write_atomically
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.shaper import Shaper, read_shaper
@@ -245,7 +245,7 @@ class Checkpoint:
             try:
                 document = json.loads(self.path.read_text())
             except (OSError, ValueError) as error:
-                raise BadInput(f"--resume: {self.path} is not a readable checkpoint ({error})")
+                raise BadInput(f"--resume: {self.path} is not a readable checkpoint ({error})") from None
             if document.get("digest") != self.digest:
                 raise BadInput(f"--resume: {self.path} belongs to another spec or FMU (or this "
                                "spec changed since); start afresh without --resume")

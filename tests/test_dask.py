@@ -7,36 +7,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from small_spec import small_spec
 
 distributed = pytest.importorskip("distributed")
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs"
 
-SMALL = """
-[plant]
-fmu = "{fmu}"
-output = "y"
-performance = "F"
-[parameters]
-kp = 5.0
-kd = 0.1
-[uncertainty]
-samples = 4
-validation_factor = 2
-[uncertainty.parameters.k]
-range = [0.7, 1.3]
-[manoeuvre]
-final_time = 12.0
-[filter]
-impulses = 4
-min_spacing = 0.5
-[design]
-methods = ["modal", "direct"]
-starts = 3
-seed = 5
-max_iterations = 15
-"""
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +30,7 @@ def cosim(*args):
 
 def test_design_on_dask_equals_local(tmp_path, cluster):
     spec = tmp_path / "small.toml"
-    spec.write_text(SMALL.format(fmu=ROOT / "fmus" / "ThreeMassOscillator.fmu"))
+    spec.write_text(small_spec(ROOT / "fmus" / "ThreeMassOscillator.fmu"))
     local = cosim("design", spec, "--out", tmp_path / "local")
     assert local.returncode == 0, local.stderr[-2000:]
     remote = cosim("design", spec, "--out", tmp_path / "dask", "--scheduler", cluster)

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from closed_form import oscillator_matrices, shaped_response
+from small_spec import small_spec
+
 from cosim.shaper import read_shaper
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -116,37 +117,13 @@ def test_evaluate_matches_the_closed_form_sample_by_sample():
         assert result["performance_max"] == max(s["performance"] for s in result["samples"])
 
 
-SMALL = """
-[plant]
-fmu = "{fmu}"
-output = "y"
-performance = "F"
-[parameters]
-kp = 5.0
-kd = 0.1
-[uncertainty]
-samples = 4
-validation_factor = 2
-[uncertainty.parameters.k]
-range = [0.7, 1.3]
-[manoeuvre]
-final_time = 12.0
-[filter]
-impulses = 4
-min_spacing = 0.5
-[design]
-methods = ["modal", "direct"]
-starts = 3
-seed = {seed}
-max_iterations = 15
-"""
 
 
 def test_same_spec_and_seed_give_the_same_shaper_files(tmp_path):
     """Starts are seeded and independent of how many workers run them."""
     fmu = ROOT / "fmus" / "ThreeMassOscillator.fmu"
     spec = tmp_path / "small.toml"
-    spec.write_text(SMALL.format(fmu=fmu, seed=7))
+    spec.write_text(small_spec(fmu, seed=7))
     outputs = []
     for run, workers in enumerate((1, 2, 2)):
         out = tmp_path / f"out{run}"

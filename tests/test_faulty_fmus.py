@@ -5,12 +5,12 @@ import signal
 import subprocess
 import sys
 import warnings
-from ctypes import byref
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
+from faulty import FAULTS, K_LIMIT, faulty_fmu
 from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.fmi2 import (
     FMU2Model,
@@ -24,7 +24,6 @@ from fmpy.fmi2 import (
 from cosim.errors import SimulationFailed
 from cosim.plant import Plant
 from cosim.shaper import Shaper
-from faulty import FAULTS, K_LIMIT, faulty_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

@@ -7,10 +7,10 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from faulty import oscillator3_fmu
 
 from cosim.plant import Plant
 from cosim.shaper import Shaper
-from faulty import oscillator3_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

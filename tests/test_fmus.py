@@ -291,7 +291,7 @@ def test_crane_small_angle_matches_eqs_39_41(unzipped, ratio):
 def test_crane_outputs_and_derivatives_random(unzipped):
     rng = np.random.default_rng(1)
     fmu, vr = open_fmu(unzipped, "DoublePendulumCrane", kind="me")
-    for trial in range(20):
+    for _ in range(20):
         p = {k: v * rng.uniform(0.5, 1.5) for k, v in CRANE_DEFAULTS.items()}
         s = rng.uniform(-1.5, 1.5, 6) * np.array([2.0, 1.0, 1.0, 1.0, 2.0, 2.0])
         r = rng.uniform(-2, 2)
@@ -324,7 +324,7 @@ def test_oscillator_outputs_random(unzipped):
     rng = np.random.default_rng(2)
     fmu, vr = open_fmu(unzipped, "ThreeMassOscillator", kind="me")
     names = ["m1", "m2", "m3", "k", "kp", "kd"]
-    for trial in range(20):
+    for _ in range(20):
         p = dict(zip(names, rng.uniform(0.3, 3.0, 6)))
         s = rng.uniform(-2, 2, 6)
         r = rng.uniform(-2, 2)

@@ -30,13 +30,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import fmpy
 import numpy as np
 import pytest
 from scipy.integrate import simpson, solve_ivp
 from scipy.linalg import expm
 
 rumoca = pytest.importorskip("rumoca", reason="rumoca (the Modelica compiler) is not importable")
-import fmpy
 
 ROOT = Path(__file__).resolve().parents[1]
 OSC_MO = ROOT / "fmus" / "src" / "ThreeMassOscillator" / "ThreeMassOscillator.mo"

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from closed_form import oscillator_matrices, shaped_response
-from cosim.errors import BadInput, SimulationFailed
+
 from cosim import plant as plant_module
+from cosim.errors import BadInput, SimulationFailed
 from cosim.plant import Plant
 from cosim.shaper import Shaper
 

@@ -10,36 +10,17 @@ import time
 from pathlib import Path
 
 import pytest
-
 from faulty import faulty_fmu
+from small_spec import small_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SPEC = """
-[plant]
-fmu = "{fmu}"
-output = "y"
-performance = "F"
-[parameters]
-kp = 5.0
-kd = 0.1
-[uncertainty]
-samples = 4
-validation_factor = 2
-[uncertainty.parameters.k]
-range = [0.8, 1.4]    # the faulty FMUs misbehave for k > 1.2: at the design sample k = 1.4
-nominal = 1.0
-[manoeuvre]
-final_time = 12.0
-[filter]
-impulses = 4
-[design]
-methods = ["direct"]
-starts = 2
-max_iterations = 10
-[execution]
-time_limit = {limit}
-"""
+def faulty_spec(fmu, limit=60):
+    """The faulty FMUs misbehave for k > 1.2: here at the design sample k = 1.4."""
+    return small_spec(fmu, low=0.8, high=1.4, methods=("direct",), starts=2, iterations=10,
+                      spacing=0.0, time_limit=limit)
+
+
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +31,7 @@ def fmus(tmp_path_factory):
 def spec_for(tmp_path, fmus, name, limit=60):
     fmu = faulty_fmu(name, fmus) if name.startswith("Faulty") else ROOT / "fmus" / f"{name}.fmu"
     path = tmp_path / f"{name}.toml"
-    path.write_text(SPEC.format(fmu=fmu, limit=limit))
+    path.write_text(faulty_spec(fmu, limit))
     return path
 
 
@@ -186,7 +167,7 @@ def test_an_interrupted_design_resumes_to_the_same_shapers(tmp_path, signum):
 
 def test_resume_refuses_a_checkpoint_of_another_spec(tmp_path):
     spec = tmp_path / "s.toml"
-    spec.write_text(SPEC.format(fmu=ROOT / "fmus" / "ThreeMassOscillator.fmu", limit=60))
+    spec.write_text(faulty_spec(ROOT / "fmus" / "ThreeMassOscillator.fmu"))
     out = tmp_path / "out"
     out.mkdir()
     (out / "checkpoint.json").write_text(json.dumps({"digest": "0" * 64, "starts": {}}))
@@ -200,7 +181,7 @@ def test_resume_refuses_a_checkpoint_of_another_spec(tmp_path):
 def test_no_temporary_folder_is_left_after_normal_and_error_exits(tmp_path):
     tmp = private_tmp(tmp_path)
     spec = tmp_path / "s.toml"
-    spec.write_text(SPEC.format(fmu=ROOT / "fmus" / "ThreeMassOscillator.fmu", limit=60))
+    spec.write_text(faulty_spec(ROOT / "fmus" / "ThreeMassOscillator.fmu"))
     ok = cosim("design", spec, "--out", tmp_path / "out", tmp=tmp)
     assert ok.returncode == 0, ok.stderr[-2000:]
     bad = cosim("simulate", ROOT / "fmus" / "ThreeMassOscillator.fmu", "--set", "m3=0", tmp=tmp)
