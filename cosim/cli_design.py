@@ -33,7 +33,7 @@ def _jsonable(value):
     return value
 
 
-def _check_out_dir(out: Path, spec, force: bool) -> None:
+def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
     """An existing --out folder is reused only for the same spec, or with --force."""
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {out}: exists and is not a folder")
@@ -50,7 +50,7 @@ def _check_out_dir(out: Path, spec, force: bool) -> None:
         if previous != str(spec.path.resolve()):
             raise BadInput(f"--out {out} holds the results of another spec ({previous}); choose "
                            "another folder or pass --force to overwrite them")
-    if not out.parent.is_dir():
+    if explicit and not out.parent.is_dir():  # the default out/<spec name> is made as needed
         raise BadInput(f"--out {out}: the folder {out.parent} does not exist")
 
 
@@ -138,7 +138,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
-    _check_out_dir(out, spec, force)
+    _check_out_dir(out, spec, force, explicit=out_dir is not None)
     bar = None
 
     def progress(method, more=0):

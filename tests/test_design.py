@@ -158,3 +158,17 @@ def test_an_existing_out_folder_of_another_spec_needs_force(tmp_path, designed):
     result = cosim("design", SPECS / f"{other}.toml", "--out", out)
     assert result.returncode == 2
     assert "holds the results of another spec" in result.stderr and "--force" in result.stderr
+
+
+def test_the_default_out_folder_is_made_where_the_user_runs(tmp_path):
+    """As in the README's Quick start: no --out, results in out/<spec name> below the current
+    folder, made as needed."""
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(ROOT / "fmus" / "ThreeMassOscillator.fmu", starts=1, iterations=3))
+    work = tmp_path / "work"
+    work.mkdir()
+    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", str(spec)], cwd=work,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert (work / "out" / "small" / "report.html").is_file()
+    assert read_shaper(work / "out" / "small" / "shaper-modal.toml").method == "modal"
