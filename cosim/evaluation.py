@@ -85,14 +85,21 @@ class Runner:
         """``values[job, quantity]``: the states and outputs at the end of each job's run."""
         plant, setup = self.plant, self.setup
         values = np.empty((len(jobs), len(self.names)))
-        for row, job in enumerate(jobs):
-            plant.set_parameters(job.parameters)
-            _STATUS.running(_describe(job.parameters), setup.time_limit)
-            result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
-                               initial=setup.initial, final=setup.final)
+        parameters = None
+        try:
+            for row, job in enumerate(jobs):
+                if job.parameters != parameters:  # jobs come sample by sample: set them once
+                    parameters = job.parameters
+                    plant.set_parameters(parameters)
+                    _STATUS.running(_describe(parameters), setup.time_limit)
+                else:
+                    _STATUS.restart_clock()
+                result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
+                                   initial=setup.initial, final=setup.final)
+                values[row, : len(self.states)] = [result.states[n] for n in self.states]
+                values[row, len(self.states):] = [result.outputs[n] for n in self.outputs]
+        finally:
             _STATUS.idle()
-            values[row, : len(self.states)] = [result.states[n] for n in self.states]
-            values[row, len(self.states):] = [result.outputs[n] for n in self.outputs]
         self.runs += len(jobs)
         return values
 
@@ -117,15 +124,22 @@ class Runner:
                      stop_times: list[float]) -> np.ndarray:
         """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``."""
         jobs = _jobs(shapers, samples, stop_times)
-        return self.run(jobs).reshape(len(shapers), len(samples), len(self.names))
+        return _by_shaper(self.run(jobs), len(shapers), len(samples))
 
     def close(self) -> None:
         self.plant.close()
 
 
 def _jobs(shapers, samples, stop_times) -> list[Job]:
+    """Every shaper at every sample, sample by sample (a worker sets a sample's parameters
+    once for all the shapers run there)."""
     return [Job(sample, shaper.amplitudes, shaper.times, stop)
-            for shaper, stop in zip(shapers, stop_times) for sample in samples]
+            for sample in samples for shaper, stop in zip(shapers, stop_times)]
+
+
+def _by_shaper(flat: np.ndarray, shapers: int, samples: int) -> np.ndarray:
+    """``values[c, j, q]`` from the rows of ``_jobs``' order."""
+    return flat.reshape(samples, shapers, flat.shape[-1]).transpose(1, 0, 2)
 
 
 # -- the worker's side: one runner per setup, kept for the life of the process ----------------
@@ -163,6 +177,10 @@ class _Status:
         if self._watchdog is None:
             self._watchdog = threading.Thread(target=self._watch, daemon=True)
             self._watchdog.start()
+
+    def restart_clock(self) -> None:
+        """Another run of the same ``what``: the time limit counts from now."""
+        self.since = time.monotonic()
 
     def idle(self) -> None:
         self.what = None
@@ -297,7 +315,7 @@ class Evaluator:
         chunks = [c for c in np.array_split(np.arange(len(jobs)), self.chunks) if len(c)]
         flat = np.concatenate(self.executor.run_tasks(
             [(run_jobs_task, (self.setup, [jobs[i] for i in chunk])) for chunk in chunks]))
-        return flat.reshape(len(shapers), len(samples), len(self.names))
+        return _by_shaper(flat, len(shapers), len(samples))
 
 
 # -- superposition: an accelerator for plants that pass a linearity check --------------------
