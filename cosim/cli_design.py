@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from cosim.cli_common import StartsBar
 from cosim.errors import BadInput
 from cosim.files import write_atomically
 
@@ -130,8 +131,6 @@ def results_document(study) -> dict:
               "(an error or non-finite values) instead of stopping; the report lists them.")
 def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_failed_samples):
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
-    from tqdm import tqdm
-
     from cosim.shaper import write_shaper
     from cosim.spec import load_spec
     from cosim.study import Checkpoint, run_study
@@ -139,27 +138,14 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
     _check_out_dir(out, spec, force, explicit=out_dir is not None)
-    bar = None
-
-    def progress(method, more=0):
-        nonlocal bar
-        if more and bar is None:  # the spec has passed its checks: the starts go out
-            bar = tqdm(total=more, desc=f"designing {spec.name}", unit="start", dynamic_ncols=True)
-        elif more:
-            bar.total += more
-            bar.refresh()
-        if method is not None:
-            bar.set_postfix_str(method)
-            bar.update()
-
+    bar = StartsBar(f"designing {spec.name}")
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
     try:
-        study = run_study(spec, workers=workers, progress=progress, scheduler=scheduler,
+        study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                           checkpoint=checkpoint,
                           skip_failed_samples=skip_failed_samples or spec.skip_failed_samples)
     except KeyboardInterrupt:
-        if bar is not None:
-            bar.close()
+        bar.close()
         saved = len(checkpoint.done)
         where = f"{saved} finished starts are saved in {checkpoint.path}" if saved else \
             "no start had finished"
@@ -167,8 +153,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
                    f"--out {out} --resume", err=True)
         raise SystemExit(130) from None
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     out.mkdir(parents=True, exist_ok=True)
     document = results_document(study)
     for method, result in study.designs.items():

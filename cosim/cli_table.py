@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from cosim.cli_common import output_path
+from cosim.cli_common import StartsBar, output_path
 from cosim.errors import BadInput
 
 
@@ -66,8 +66,6 @@ def _number(text: str, option: str, whole: str) -> float:
 def table_command(spec_file, final_time, distance, methods, output, workers, scheduler, rounds):
     """A lookup table of minimax designs over manoeuvres (final time, distance): one shaper per
     manoeuvre and method, all designed at once over the workers."""
-    from tqdm import tqdm
-
     from cosim.lookup import check_axis, design_table, write_table
     from cosim.spec import load_spec
 
@@ -80,25 +78,12 @@ def table_command(spec_file, final_time, distance, methods, output, workers, sch
         path = Path("out") / f"{spec.name}-table.toml"
         if path.parent.exists() and not path.parent.is_dir():
             raise BadInput(f"{path.parent}: exists and is not a folder")
-    bar = None
-
-    def progress(label, more=0):
-        nonlocal bar
-        if bar is None:  # the spec has passed its checks against the FMU: work begins
-            bar = tqdm(total=0, desc=f"table {spec.name}", unit="start", dynamic_ncols=True)
-        if more:
-            bar.total += more
-            bar.refresh()
-        if label is not None:
-            bar.set_postfix_str(label)
-            bar.update()
-
+    bar = StartsBar(f"table {spec.name}")
     try:
         table = design_table(spec, final_times, distances, methods or None, workers=workers,
-                             scheduler=scheduler, progress=progress, rounds=rounds)
+                             scheduler=scheduler, progress=bar, rounds=rounds)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     path.parent.mkdir(parents=True, exist_ok=True)
     write_table(table, path)
     click.echo(f"{spec.name}: {len(table.entries)} shapers for {len(table.final_times)} final "

@@ -172,6 +172,15 @@ class DesignResult:
     starts: list[StartResult] = field(default_factory=list)
     added_samples: list[dict[str, float]] = field(default_factory=list)  # by exchange rounds
 
+    def after(self, previous: DesignResult, added: list[dict[str, float]]) -> DesignResult:
+        """This design, solved again from ``previous`` with the ``added`` samples (an exchange
+        round), carrying the earlier starts and their effort along."""
+        self.starts = previous.starts + self.starts
+        self.runs += previous.runs
+        self.nfev += previous.nfev
+        self.added_samples = previous.added_samples + list(added)
+        return self
+
     def __str__(self) -> str:
         state = "converged" if self.success else "did not converge"
         return (f"{self.method}: worst cost {self.worst:.6g} ({state}: {self.message}; "

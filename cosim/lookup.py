@@ -275,12 +275,7 @@ def design_table(spec: Spec, final_times: Sequence[float],
                 problems.update(again)
                 for key, result in _solve(sessions, again, again_starts, progress, start_task,
                                           best_of).items():
-                    previous = designs[key]
-                    result.starts = previous.starts + result.starts
-                    result.runs += previous.runs
-                    result.nfev += previous.nfev
-                    result.added_samples = previous.added_samples + added[key]
-                    designs[key] = result
+                    designs[key] = result.after(designs[key], added[key])
     finally:
         for session in sessions.values():
             session.close()

@@ -435,12 +435,7 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
         problems = {**problems, **again}
         redone = session.design(again, starts, progress, checkpoint, f"exchange {round_ + 1}")
         for method, result in redone.items():
-            previous = designs[method]
-            result.starts = previous.starts + result.starts
-            result.runs += previous.runs
-            result.nfev += previous.nfev
-            result.added_samples = previous.added_samples + added[method]
-            designs[method] = result
+            designs[method] = result.after(designs[method], added[method])
     return designs
 
 

@@ -3,7 +3,6 @@
 import math
 import tomllib
 
-import click
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -21,8 +20,9 @@ from cosim.classic import (
     zvd,
     zvdd,
 )
+from cosim.cli import _Group as Group  # the main group's error handling
 from cosim.cli_shaper import shaper_command
-from cosim.errors import BadInput, CosimError
+from cosim.errors import BadInput
 from cosim.shaper import Shaper
 
 F = 2.0  # design frequency [Hz]
@@ -186,19 +186,8 @@ def test_bad_input_says_what_is_wrong(call, message):
     assert message in str(error.value)
 
 
-class _Group(click.Group):
-    """As the main group does: cosim's errors become one line and their exit status."""
-
-    def invoke(self, ctx):
-        try:
-            return super().invoke(ctx)
-        except CosimError as error:
-            click.echo(f"cosim: error: {error}", err=True)
-            ctx.exit(error.exit_code)
-
-
 def run(*args):
-    return CliRunner().invoke(_Group(commands=[shaper_command]), ["shaper", *args])
+    return CliRunner().invoke(Group(commands=[shaper_command]), ["shaper", *args])
 
 
 def test_cli_prints_the_shaper():
