@@ -16,14 +16,19 @@ def parse_assignments(assignments) -> dict[str, float]:
         name, value = name.strip(), value.strip()
         if not equals or not name:
             raise BadInput(f"--set expects NAME=VALUE, not {text!r}")
-        try:
-            number = float(value)
-        except ValueError:
-            raise BadInput(f"--set {name}: {value!r} is not a number") from None
-        if not math.isfinite(number):
-            raise BadInput(f"--set {name}: the value must be finite, not {value!r}")
-        values[name] = number
+        values[name] = parse_number(value, f"--set {name}")
     return values
+
+
+def parse_number(text: str, where: str) -> float:
+    """A finite number from the command line; ``where`` starts the message otherwise."""
+    try:
+        number = float(text)
+    except ValueError:
+        raise BadInput(f"{where}: {text.strip()!r} is not a number") from None
+    if not math.isfinite(number):
+        raise BadInput(f"{where}: the value must be finite, not {text.strip()!r}")
+    return number
 
 
 def output_path(path: str | None, suffixes: tuple[str, ...] = ()) -> Path | None:

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
 
-from cosim.cli_common import StartsBar, output_path
+from cosim.cli_common import StartsBar, output_path, parse_number
 from cosim.errors import BadInput
 
 
@@ -39,13 +38,7 @@ def parse_range(text: str, option: str) -> list[float]:
 
 
 def _number(text: str, option: str, whole: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise BadInput(f"{option} {whole!r}: {text.strip()!r} is not a number") from None
-    if not math.isfinite(value):
-        raise BadInput(f"{option} {whole!r}: {text.strip()!r} is not a finite number")
-    return value
+    return parse_number(text, f"{option} {whole!r}")
 
 
 @click.command("table")
