@@ -181,7 +181,3 @@ def make_executor(workers: int, scheduler: str | None = None) -> tuple[Executor,
         return executor, executor.workers
     pool = WorkerPool(workers)
     return pool, pool.workers
-
-
-def local_executor(workers: int) -> WorkerPool:
-    return WorkerPool(workers)
