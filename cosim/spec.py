@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import BadInput
+from cosim.expression import Expression, parse_expression
 from cosim.shaper import read_shaper
 
 METHODS = ("energy", "modal", "observability", "direct")
@@ -79,6 +80,16 @@ class Spec:
     @property
     def nominal(self) -> dict[str, float]:
         return {p.name: p.nominal for p in self.uncertain}
+
+    @property
+    def performance_expression(self) -> Expression:
+        """``performance`` parsed: one variable or an expression over variables and ``r``."""
+        return parse_expression(self.performance)
+
+    @property
+    def output_expression(self) -> Expression:
+        """``output`` parsed: one variable or an expression over variables and ``r``."""
+        return parse_expression(self.output)
 
 
 # The schema: table -> key -> (type, required, default). Types are checked as TOML gives them.
@@ -235,6 +246,12 @@ def load_spec(path: str | Path) -> Spec:
         if isinstance(value, bool) or not isinstance(value, _NUMBER) or not math.isfinite(value):
             reader.fail("parameters", key, f"must be a finite number, not {value!r}")
         parameters[key] = float(value)
+
+    for key in ("output", "performance"):
+        try:
+            parse_expression(plant[key])
+        except BadInput as error:
+            reader.fail("plant", key, str(error))
 
     fmu = (path.parent / plant["fmu"]).resolve()
     if not fmu.is_file():
@@ -395,8 +412,17 @@ def check_against(spec: Spec, plant) -> None:
             _ = plant.input  # the FMU's one real input, or a BadInput saying why not
         except BadInput as error:
             reader.fail("plant", None, f"{error}; name it with 'input'")
-    known("plant", "output", spec.output, "output")
-    known("plant", "performance", spec.performance, "output")
+    readable = [*plant.states, *(v.name for v in plant.outputs)]
+    for key, text in (("output", spec.output), ("performance", spec.performance)):
+        try:
+            expression = parse_expression(text)
+            for name in expression.plant_names:
+                if name in plant.variables and name not in readable:
+                    raise BadInput(f"{name!r} in {plant.name} is a "
+                                   f"{plant.variables[name].causality} variable, not output or state")
+            expression.check_names(readable, f"{plant.name}'s outputs and states")
+        except BadInput as error:
+            reader.fail("plant", key, str(error))
     if spec.energy is not None and spec.energy not in {v.name for v in plant.outputs}:
         if any(m in ("energy", "modal", "observability") for m in spec.methods):
             reader.fail("plant", "energy", f"{plant.path.name} has no output {spec.energy!r}; the "
