@@ -113,6 +113,11 @@ def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_fil
         raise BadInput(f"--stop-time must be positive, not {stop_time:g}")
     shaper = read_shaper(shaper_file) if shaper_file else Shaper.step()
     with _open(fmu, interface) as plant:
+        inputs = [n for n in values if n in plant.variables
+                  and plant.variables[n].causality == "input"]
+        if inputs:
+            raise BadInput(f"--set {inputs[0]}: {inputs[0]!r} is an input of {plant.name}; give "
+                           "the reference's final value with --final")
         plant.set_parameters(values)
         wanted = points if (csv_path or plot_path) else None
         result = plant.run(shaper, stop_time=stop_time, final=final, trajectory=wanted)

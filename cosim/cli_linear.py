@@ -1,56 +1,83 @@
 """``cosim linearize`` and ``cosim modes``: thin shells over cosim.linearize and cosim.modal.
 
-Registered on the ``cosim`` group by cosim.cli. Both linearize at the equilibrium of the
-reference input's start value, through the FMU's Model Exchange interface.
+Registered on the ``cosim`` group by cosim.cli. Both linearize at the equilibrium of a value of
+the input (``--reference``, default 0), through the FMU's Model Exchange interface; M and K come
+only from an energy output named with ``--energy``.
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import warnings
 
 import click
 import numpy as np
 
-from cosim.cli_common import parse_assignments
+from cosim.cli_common import parse_assignments, parse_number
+from cosim.errors import BadInput
 
 _SET = click.option(
     "--set", "assignments", multiple=True, metavar="NAME=VALUE",
     help="Set a parameter before linearizing (repeatable).",
 )
+_REFERENCE = click.option(
+    "--reference", "reference", default="0", show_default=True, metavar="R",
+    help="Linearize at the equilibrium of this value of the input.",
+)
+_ENERGY = click.option(
+    "--energy", "energy", metavar="NAME",
+    help="The closed loop's energy output; its Hessian gives M and K (Eq. 33).",
+)
 
 
-def _linear_model(fmu: str, assignments):
+def _linear_model(fmu: str, assignments, reference: str, energy: str | None,
+                  with_outputs: bool = False):
     # python-control takes a second to import: only the commands that need it pay for it
     from cosim.linearize import linear_model
     from cosim.plant import Plant
 
     values = parse_assignments(assignments)
+    r = parse_number(reference, "--reference")
     with Plant(fmu) as plant:
+        inputs = [n for n in values if n in plant.variables
+                  and plant.variables[n].causality == "input"]
+        if inputs:
+            raise BadInput(f"--set {inputs[0]}: {inputs[0]!r} is an input of {plant.name}; "
+                           f"linearize at another value of it with --reference")
+        if energy is not None:
+            outputs = [v.name for v in plant.outputs]
+            if energy not in outputs:
+                close = difflib.get_close_matches(energy, outputs, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else f"; outputs: {', '.join(outputs)}"
+                raise BadInput(f"--energy {energy}: {plant.name} has no output {energy!r}{hint}")
         plant.set_parameters(values)
-        model = plant.model_functions()
+        model = plant.model_functions(energy)
         try:
-            u = np.array([plant.input.start or 0.0])
+            u = np.array([r])
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                lin = linear_model(model, u)
+                lin = linear_model(model, u, energy=energy is not None)
+            y0 = model.output_values(lin.x, u) if with_outputs else None
         finally:
             model.close()
     for warning in caught:
         click.echo(f"cosim: warning: {warning.message}", err=True)
-    return lin
+    return (lin, y0, r) if with_outputs else lin
 
 
 @click.command("linearize")
 @click.argument("fmu")
 @_SET
-@click.option("--json", "as_json", is_flag=True, help="Print the contract's JSON object.")
-def linearize_command(fmu, assignments, as_json):
+@_REFERENCE
+@_ENERGY
+@click.option("--json", "as_json", is_flag=True, help="Print the state-space model as JSON.")
+def linearize_command(fmu, assignments, reference, energy, as_json):
     """State-space model of FMU at the equilibrium of its reference: eigenvalues, frequencies,
     damping ratios; with --json the matrices A, B, C, D (and M, K from the energy output)."""
     from cosim.linearize import contract_dict, eigenvalues
 
-    lin = _linear_model(fmu, assignments)
+    lin = _linear_model(fmu, assignments, reference, energy)
     if as_json:
         click.echo(json.dumps(contract_dict(lin), indent=2))
         return
@@ -80,12 +107,32 @@ def linearize_command(fmu, assignments, as_json):
 @click.command("modes")
 @click.argument("fmu")
 @click.option("--output", "output", required=True, metavar="NAME",
-              help="The output whose modal weights to compute (e.g. y).")
+              help="The output (or an expression over outputs and states) whose modes to show.")
 @_SET
-def modes_command(fmu, output, assignments):
-    """Modes of FMU at the equilibrium of its reference, seen from output NAME: each mode's
-    frequency, damping, modal weight alpha_i (Eq. 27) and observability gamma_i^2 (Eq. 30)."""
+@_REFERENCE
+@_ENERGY
+def modes_command(fmu, output, assignments, reference, energy):
+    """Modes of FMU at the equilibrium of the reference, seen from output NAME: each mode's
+    frequency and damping; with --energy also its modal weight alpha_i (Eq. 27) and
+    observability gamma_i^2 (Eq. 30), which need M."""
+    from cosim.costs import output_row
+    from cosim.expression import parse_expression
     from cosim.modal import modal_analysis
+    from cosim.output_modes import check_row, from_linearization
 
-    lin = _linear_model(fmu, assignments)
-    click.echo(str(modal_analysis(lin, output)))
+    expression = parse_expression(output)
+    lin, y0, r = _linear_model(fmu, assignments, reference, energy, with_outputs=True)
+    known = [*lin.states, *lin.outputs]
+    if expression.variable is not None and expression.variable not in lin.outputs:
+        raise BadInput(f"--output: {output!r} is not an output of the model; outputs: "
+                       f"{', '.join(lin.outputs)}")
+    expression.check_names(known, "the model's outputs and states")
+    row = output_row(lin, expression, y0, r)
+    check_row(row, np.asarray(lin.system.C, dtype=float), output)
+    if energy is not None:
+        click.echo(str(modal_analysis(lin, output, row=row)))
+        return
+    click.echo(str(from_linearization(np.asarray(lin.system.A, dtype=float), row, lin.states,
+                                      output)))
+    click.echo("(no --energy: the modal weights alpha_i and gamma_i^2 need M; the modal method "
+               "uses each mode's residual amplitude in the output instead)")

@@ -1,11 +1,13 @@
 """Design costs of a final state, one per method, at one uncertainty sample.
 
 - ``energy``: the residual energy of Eq. 17 (all modes weighted alike, Eq. 20);
-- ``modal``: Eq. 28, each mode's residual energy weighted by alpha_i of Eq. 27;
+- ``modal``: Eq. 28, each mode's residual energy weighted by alpha_i of Eq. 27; without an
+  energy output (no M), the same quantity from each mode's residual amplitude in the output
+  (cosim.output_modes);
 - ``observability``: Eq. 31, weighted by gamma_i^2 of Eq. 30;
-- ``direct``: the spec's performance index itself (an FMU output read at the final time, the
-  paper's F), plus the residual energy of Eq. 17 when the spec pairs them because the index
-  alone can be satisfied by not moving at all.
+- ``direct``: the spec's performance index itself (a variable or an expression read at the final
+  time, the paper's F), plus the residual energy of Eq. 17 when the spec pairs them because the
+  index alone can be satisfied by not moving at all.
 
 The modal quantities of every sample come from that sample's own linearization about the
 equilibrium of the final reference (cosim.linearize, cosim.modal), computed once per sample.
@@ -18,77 +20,164 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.errors import BadInput
+from cosim.expression import REFERENCE, Expression, parse_expression
 from cosim.linearize import linear_model
 from cosim.modal import Modes, modal_analysis
+from cosim.output_modes import OutputModes, check_row, from_linearization
+from cosim.spec import MASS_METHODS  # they need M; the modal method has a route without it
 
 MODAL_METHODS = ("energy", "modal", "observability")
+
+# Central differences on an expression: truncation ~h^2 against rounding ~eps/h.
+EXPRESSION_STEP = np.finfo(float).eps ** (1 / 3)
 
 
 @dataclass(frozen=True)
 class SampleModel:
-    """One sample's linear view: its modes seen from the output of interest, and the positions
-    of the equilibrium it should come to rest in."""
+    """One sample's linear view: its modes seen from the output of interest, and the equilibrium
+    it should come to rest in.
+
+    `modes` are the paper's mass-normalised modes (from an energy output's M and K), None without
+    one; `output_modes` are the modes as the output sees them (from A and C, or identified),
+    which the modal method uses where there is no M."""
 
     parameters: dict[str, float]
-    modes: Modes
+    modes: Modes | None
     rates: list[str]  # rates[i] is the rate state of modes.positions[i]
     target: np.ndarray  # equilibrium positions at the final reference, over modes.positions
     poles: np.ndarray  # eigenvalues of the linearization (root locus, Fig. 9)
+    output_modes: OutputModes | None = None
+    states: tuple[str, ...] = ()  # the linearization's states, the order of `equilibrium`
+    equilibrium: np.ndarray | None = None  # the state at rest at the final reference
+
+    @property
+    def route(self) -> str:
+        """Where the modal method's modes come from: "M, K" or the output modes' source."""
+        if self.modes is not None:
+            return "M, K"
+        return self.output_modes.source if self.output_modes is not None else "none"
+
+    def flexible_modes(self) -> list[tuple[float, float]]:
+        """(frequency [Hz], damping) of the oscillating modes, lowest first (classic shapers)."""
+        if self.modes is not None:
+            m = self.modes
+            picked = [i for i in np.argsort(m.frequencies) if not m.rigid[i]]
+        else:
+            m = self.output_modes
+            picked = [i for i in np.argsort(m.frequencies) if m.oscillatory[i]]
+        return [(m.frequencies[i] / (2 * np.pi), float(np.nan_to_num(m.damping[i], nan=0.0)))
+                for i in picked]
 
 
-def sample_model(plant, parameters: dict[str, float], output: str, final: float) -> SampleModel:
+def output_row(lin, expression: Expression, y0: np.ndarray, reference: float) -> np.ndarray:
+    """The row of C of ``expression`` over the states at the operating point: the chain rule over
+    the states and outputs it names, its partial derivatives by central differences (an
+    expression is smooth and cheap to evaluate)."""
+    n = len(lin.states)
+    C = np.asarray(lin.system.C, dtype=float)
+    rows = {name: np.eye(n)[i] for i, name in enumerate(lin.states)}
+    rows.update({name: C[i] for i, name in enumerate(lin.outputs)})
+    if expression.variable is not None:
+        return rows[expression.variable].copy()
+    point = {name: float(lin.x[i]) for i, name in enumerate(lin.states)}
+    point.update({name: float(y0[i]) for i, name in enumerate(lin.outputs)})
+    point[REFERENCE] = float(reference)
+    row = np.zeros(n)
+    for name in expression.plant_names:
+        h = EXPRESSION_STEP * max(1.0, abs(point[name]))
+        up, down = dict(point), dict(point)
+        up[name] += h
+        down[name] -= h
+        slope = float(expression.evaluate(up) - expression.evaluate(down)) / (2 * h)
+        row += slope * rows[name]
+    return row
+
+
+def sample_model(plant, parameters: dict[str, float], output: str, final: float,
+                 energy: str | None = None) -> SampleModel:
     """Linearize ``plant`` (a cosim.plant.Plant) at ``parameters`` about the equilibrium of the
-    final reference ``final`` and analyse its modes as seen from ``output``."""
+    final reference ``final`` and analyse its modes as seen from ``output`` (a variable or an
+    expression); with ``energy`` (an output's name) also the paper's M, K modes."""
+    expression = parse_expression(output)
     plant.set_parameters(parameters)
-    functions = plant.model_functions()
+    functions = plant.model_functions(energy)
     try:
-        lin = linear_model(functions, u=np.array([final]))
+        u = np.array([final])
+        lin = linear_model(functions, u=u, energy=energy is not None)
+        y0 = functions.output_values(lin.x, u)
     finally:
         functions.close()
-    modes = modal_analysis(lin, output)
+    row = output_row(lin, expression, y0, final)
+    check_row(row, np.asarray(lin.system.C, dtype=float), output)
+    A = np.asarray(lin.system.A, dtype=float)
+    seen = from_linearization(A, row, lin.states, output)
+    poles = np.linalg.eigvals(A)
+    x = np.asarray(lin.x, dtype=float)
+    if energy is None:
+        return SampleModel(dict(parameters), None, [], np.zeros(0), poles, seen,
+                           tuple(lin.states), x)
+    modes = modal_analysis(lin, output, row=row)
     index = {name: i for i, name in enumerate(lin.states)}
     target = np.array([lin.x[index[n]] for n in modes.positions])
     rates = [lin.rates[lin.positions.index(p)] for p in modes.positions]
-    return SampleModel(dict(parameters), modes, rates, target, np.linalg.eigvals(lin.system.A))
+    return SampleModel(dict(parameters), modes, rates, target, poles, seen, tuple(lin.states), x)
 
 
 class CostModel:
-    """Turns final values (as cosim.evaluation.Evaluator returns them) into design costs."""
+    """Turns final values (as cosim.evaluation.Evaluator returns them) into design costs.
+
+    ``performance`` is the spec's index: a variable or an expression over the values' names and
+    ``r``, the reference at the final time (``reference``)."""
 
     def __init__(self, names: list[str], performance: str, direct_with_energy: bool = False,
-                 samples: list[SampleModel] | None = None):
+                 samples: list[SampleModel] | None = None, reference: float = 1.0):
         self.names = names
-        self.performance = names.index(performance)
+        self.index = {name: i for i, name in enumerate(names)}
+        self.performance = parse_expression(performance)
+        self.reference = float(reference)
         self.direct_with_energy = direct_with_energy
         self.samples = samples or []
         if self.samples:
-            self._positions = [names.index(p) for p in self.samples[0].modes.positions]
-            self._rates = [names.index(r) for r in self.samples[0].rates]
+            first = self.samples[0]
+            if first.modes is not None:
+                self._positions = [self.index[p] for p in first.modes.positions]
+                self._rates = [self.index[r] for r in first.rates]
+            self._states = [self.index[s] for s in first.states]
+
+    def performance_values(self, values: np.ndarray) -> np.ndarray:
+        """The performance index of ``values[..., q]`` (the last axis over `names`)."""
+        def look(name):
+            return self.reference if name == REFERENCE else values[..., self.index[name]]
+        return np.broadcast_to(self.performance.evaluate(look), values.shape[:-1])
 
     def costs(self, values: np.ndarray, method: str) -> np.ndarray:
         """``values[..., j, q]`` -> cost of ``method`` at each sample j (trailing axes kept)."""
         if method == "direct":
-            index = values[..., self.performance]
+            index = self.performance_values(values)
             if self.direct_with_energy:
                 index = index + self.costs(values, "energy")
             return index
         if method not in MODAL_METHODS:
             raise BadInput(f"unknown method {method!r}")
         if not self.samples:
-            raise BadInput(f"the {method} method needs each sample's modes (an energy output and "
-                           "a Model Exchange interface)")
+            raise BadInput(f"the {method} method needs each sample's modes")
         out = np.empty(values.shape[:-1])
         for j, sample in enumerate(self.samples):
+            modes = sample.modes
+            if modes is None:
+                if method in MASS_METHODS:
+                    raise BadInput(f"the {method} method needs M, from an energy output")
+                error = values[..., j, self._states] - sample.equilibrium
+                out[..., j] = sample.output_modes.residual_cost(error)
+                continue
             q = values[..., j, self._positions]
             v = values[..., j, self._rates]
-            modes = sample.modes
             projection = modes.shapes.T @ modes.mass
             y = (q - sample.target) @ projection.T
             ydot = v @ projection.T
             energies = 0.5 * (ydot**2 + modes.frequencies**2 * y**2)
             out[..., j] = energies @ modes.weights[method]
         return out
-
 
 
 def sample_model_task(setup, parameters: dict[str, float], output: str) -> SampleModel:
@@ -98,4 +187,5 @@ def sample_model_task(setup, parameters: dict[str, float], output: str) -> Sampl
 
     plant = worker_runner(setup).plant
     with reporting(f"{_describe(parameters)} (linearizing)", setup.time_limit):
-        return sample_model(plant, {**setup.parameters, **parameters}, output, setup.final)
+        return sample_model(plant, {**setup.parameters, **parameters}, output, setup.final,
+                            setup.energy)

@@ -193,7 +193,8 @@ class _Problem:
     def __init__(self, runner: Runner, problem: Problem):
         self.runner = runner
         self.cost_model = CostModel(runner.names, problem.performance,
-                                    problem.direct_with_energy, list(problem.models or []))
+                                    problem.direct_with_energy, list(problem.models or []),
+                                    runner.setup.final)
         self.method = problem.method
         self.filter = filt = problem.filter
         self.samples = list(problem.samples)

@@ -44,6 +44,8 @@ class RunSetup:
     initial: float = 0.0
     final: float = 1.0
     time_limit: float = DEFAULT_TIME_LIMIT  # seconds one run may take
+    input: str | None = None  # the input the shaper drives (None: the FMU's one real input)
+    energy: str | None = None  # the energy output whose Hessian gives M and K, if any
 
     @classmethod
     def from_file(cls, path, **options) -> RunSetup:
@@ -53,7 +55,8 @@ class RunSetup:
     @property
     def key(self) -> tuple:
         return (self.fmu_hash, self.interface, self.tolerance,
-                tuple(sorted(self.parameters.items())), self.initial, self.final)
+                tuple(sorted(self.parameters.items())), self.initial, self.final, self.input,
+                self.energy)
 
 
 @dataclass(frozen=True)
@@ -74,7 +77,7 @@ class Runner:
 
         self.setup = setup
         self.plant = Plant(fmu_path, interface=setup.interface, tolerance=setup.tolerance,
-                           name=setup.fmu_name)
+                           name=setup.fmu_name, input=setup.input)
         self.plant.set_parameters(setup.parameters)
         self.states = list(self.plant.states)
         self.outputs = [v.name for v in self.plant.outputs]

@@ -302,7 +302,8 @@ def modal_weights_figure(study):
     models = _validation(study).models
     if not models:
         raise ValueError("the study has no modes (no modal method was designed)")
-    nominal = study.nominal.modes.frequencies if study.nominal is not None else None
+    nominal = (study.nominal.modes.frequencies
+               if study.nominal is not None and study.nominal.modes is not None else None)
     figure, axes = plt.subplots(1, 2, figsize=(10, 4.4), sharey=True)
     panels = [("modal", "alpha_i (Eq. 27)"), ("observability", "gamma_i^2 (Eq. 30)")]
     for axis, (method, title) in zip(axes, panels):

@@ -216,8 +216,10 @@ def observability(
     return gamma, values[index]
 
 
-def modal_analysis(lin, output: str) -> Modes:
-    """The `Modes` of a `cosim.linearize.LinearModel`, seen from the output named `output`.
+def modal_analysis(lin, output: str, row: np.ndarray | None = None) -> Modes:
+    """The `Modes` of a `cosim.linearize.LinearModel`, seen from the output named `output`
+    (or, given `row`, from that row of C over the states, such as an expression's, which
+    `output` then only labels).
 
     Raises BadInput when `output` is not an output, when the model has no M and K (no energy
     output or no second-order structure; the message says which), or when the output does not
@@ -227,7 +229,7 @@ def modal_analysis(lin, output: str) -> Modes:
     if lin.mass_stiffness is None:
         why = "; ".join(lin.notes) or "the model has no mass and stiffness matrices"
         raise BadInput(f"modal weights need M and K: {why}")
-    if output not in lin.outputs:
+    if row is None and output not in lin.outputs:
         raise BadInput(f"{output!r} is not an output of the model; outputs: {', '.join(lin.outputs)}")
     ms = lin.mass_stiffness
     states = lin.states
@@ -236,7 +238,7 @@ def modal_analysis(lin, output: str) -> Modes:
     A = np.asarray(lin.system.A, dtype=float)
     B = np.asarray(lin.system.B, dtype=float)
     C = np.asarray(lin.system.C, dtype=float)
-    row = C[lin.outputs.index(output)]
+    row = C[lin.outputs.index(output)] if row is None else np.asarray(row, dtype=float)
     size = np.max(np.abs(row), initial=0.0)
     # Finite differences leave ~1e-16 relative noise on a zero row (an energy's gradient at its
     # minimum); a row that small next to the other outputs' is zero.

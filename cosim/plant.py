@@ -100,10 +100,12 @@ class Plant:
     """
 
     def __init__(self, path, interface: str | None = None, tolerance: float | None = None,
-                 name: str | None = None):
-        """``name``: what messages call the FMU (default: its file name)."""
+                 name: str | None = None, input: str | None = None):
+        """``name``: what messages call the FMU (default: its file name); ``input``: the input
+        the shaper drives (default: the FMU's one real input)."""
         self.path = Path(path)
         self.name = name or self.path.name
+        self.input_name = input
         self._directory = _extract(self.path)
         # the folder goes when the plant is garbage collected or the interpreter exits
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._directory, True)
@@ -250,7 +252,10 @@ class Plant:
 
     @property
     def input(self) -> Variable:
-        """The plant's one real input, the reference the shaper drives."""
+        """The input the shaper drives: the one named at construction, else the FMU's one real
+        input."""
+        if self.input_name is not None:
+            return self.variable(self.input_name, "input")
         reals = [v for v in self.inputs if v.type in ("Real", "Float64")]
         if len(reals) != 1:
             names = ", ".join(v.name for v in reals) or "none"
@@ -510,7 +515,7 @@ class Plant:
 
     # -- Model Exchange view for linearization -----------------------------------------------
 
-    def model_functions(self, energy_output: str | None = "E") -> ModelFunctions:
+    def model_functions(self, energy_output: str | None = None) -> ModelFunctions:
         """The model's right-hand side and outputs as functions of states and inputs, through its
         Model Exchange interface, with the parameters set so far (cosim.linearize's protocol)."""
         if "ModelExchange" not in self.kinds:

@@ -87,14 +87,17 @@ def _figure_list(study) -> list[tuple[str, Callable, str]]:
           f"(paper: Figs. 7 and 14); the vertical line marks T = {T:g} s. The zoom's range is "
           "set by the shaped runs, so the unshaped step may leave it.")),
     ]
-    if study.sets["validation"].models or study.sets["design"].models:
-        count = len(study.sets["validation"].models or study.sets["design"].models)
+    models = study.sets["validation"].models or study.sets["design"].models
+    if models:
+        count = len(models)
+        if all(m.modes is not None for m in models):  # weights need M (an energy output)
+            items.append(
+                ("modal_weights", figures.modal_weights_figure,
+                 (f"Box plots of the modal weights over {count} samples (paper: Figs. 8 and "
+                  "15): alpha_i of Eq. 27 (modal displacement) and gamma_i^2 of Eq. 30 "
+                  "(observability), modes by increasing frequency, labelled with the nominal "
+                  "frequencies. Whiskers to the extremes.")))
         items += [
-            ("modal_weights", figures.modal_weights_figure,
-             (f"Box plots of the modal weights over {count} samples (paper: Figs. 8 and 15): "
-              "alpha_i of Eq. 27 (modal displacement) and gamma_i^2 of Eq. 30 (observability), "
-              "modes by increasing frequency, labelled with the nominal frequencies. Whiskers "
-              "to the extremes.")),
             ("zeros", figures.zeros_figure,
              ("Zeros of each time-delay filter, the roots of sum_i A_i exp(-s t_i) = 0 (Eq. 16), "
               f"against the root locus of the plant's poles over the {count} samples (dots) "
@@ -337,7 +340,7 @@ def _run_details(study) -> str:
               for k, v in rows]
     lines.append("</table>")
     notes = list(study.notes)
-    if study.nominal is not None:
+    if study.nominal is not None and study.nominal.modes is not None:
         notes += [f"nominal modes: {note}" for note in study.nominal.modes.notes]
     lines.append("<h2>Notes</h2>")
     if notes:

@@ -20,6 +20,7 @@ from cosim.expression import Expression, parse_expression
 from cosim.shaper import read_shaper
 
 METHODS = ("energy", "modal", "observability", "direct")
+MASS_METHODS = ("energy", "observability")  # they need M: an energy output (Eqs. 17, 31)
 SAMPLINGS = ("grid", "lhs", "sobol")
 DISTRIBUTIONS = ("uniform", "normal")
 
@@ -100,7 +101,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "input": (str, False, None),
         "output": (str, True, None),
         "performance": (str, True, None),
-        "energy": (str, False, "E"),
+        "energy": (str, False, None),
         "interface": (str, False, None),
         "tolerance": (_NUMBER, False, None),
     },
@@ -423,11 +424,17 @@ def check_against(spec: Spec, plant) -> None:
             expression.check_names(readable, f"{plant.name}'s outputs and states")
         except BadInput as error:
             reader.fail("plant", key, str(error))
-    if spec.energy is not None and spec.energy not in {v.name for v in plant.outputs}:
-        if any(m in ("energy", "modal", "observability") for m in spec.methods):
-            reader.fail("plant", "energy", f"{plant.path.name} has no output {spec.energy!r}; the "
-                        "energy, modal and observability methods need an energy output to "
-                        "recover M and K")
+    outputs = [v.name for v in plant.outputs]
+    if spec.energy is not None and spec.energy not in outputs:
+        close = difflib.get_close_matches(spec.energy, outputs, n=1)
+        hint = f"did you mean {close[0]!r}?" if close else "leave 'energy' out if there is none"
+        reader.fail("plant", "energy", f"{plant.name} has no output {spec.energy!r}; {hint}")
+    needs_mass = [m for m in spec.methods if m in MASS_METHODS]
+    if spec.energy is None and needs_mass:
+        reader.fail("design", "methods", f"the {' and '.join(needs_mass)} method"
+                    f"{'s need' if len(needs_mass) > 1 else ' needs'} M, which comes from an "
+                    f"energy output, and [plant] names none: name the closed loop's energy "
+                    "output with 'energy', or use modal or direct, which do without it")
     for name, value in spec.parameters.items():
         known("parameters", name, name, ("parameter",))
         try:

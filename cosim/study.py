@@ -106,7 +106,8 @@ class Session:
         """``executor``: an (executor, capacity) pair to share, which this session then neither
         makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``."""
         self.spec = spec
-        self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
+        self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance,
+                           input=spec.input)
         self.executor = None
         self._owns_executor = executor is None
         try:
@@ -116,7 +117,8 @@ class Session:
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
                                             initial=spec.initial, final=spec.final,
-                                            time_limit=spec.time_limit)
+                                            time_limit=spec.time_limit,
+                                            input=spec.input, energy=spec.energy)
             self.executor, self.capacity = executor or make_executor(workers or spec.workers,
                                                                      scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
@@ -143,7 +145,7 @@ class Session:
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
         return CostModel(self.evaluator.names, self.spec.performance,
-                         self.spec.direct_with_energy, models)
+                         self.spec.direct_with_energy, models, self.spec.final)
 
     def stop_time(self, shaper: Shaper) -> float:
         """Read at the manoeuvre's final time T, or at a shaper's last impulse if that is later."""
@@ -155,7 +157,7 @@ class Session:
         stops = [self.stop_time(s) for s in shapers]
         values = self.evaluator.final_values(shapers, list(sample_set.samples), stops)
         model = self.cost_model(sample_set.models)
-        performance = values[..., self.evaluator.index(self.spec.performance)]
+        performance = model.performance_values(values)
         costs = {m: model.costs(values, m) for m in methods
                  if m == "direct" or sample_set.models is not None}
         return {
@@ -293,9 +295,7 @@ def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, S
 
 def _flexible_modes(nominal: SampleModel) -> list[tuple[float, float]]:
     """(frequency [Hz], damping) of the nominal plant's flexible modes, lowest first."""
-    modes = nominal.modes
-    return [(modes.frequencies[i] / (2 * np.pi), float(np.nan_to_num(modes.damping[i], nan=0.0)))
-            for i in np.argsort(modes.frequencies) if not modes.rigid[i]]
+    return nominal.flexible_modes()
 
 
 def classic_starts(filt: Filter, nominal: SampleModel) -> list[tuple[str, Shaper]]:
@@ -341,7 +341,7 @@ def check_direct(session: Session) -> None:
     nominal = [spec.nominal]
     values = session.evaluator.final_values([wait, Shaper.step()], nominal,
                                             [spec.final_time, spec.final_time])
-    index = values[:, 0, session.evaluator.index(spec.performance)]
+    index = session.cost_model(None).performance_values(values)[:, 0]
     if abs(index[0]) <= NO_MOVE_FRACTION * abs(index[1]):
         raise BadInput(
             f"{spec.path}: [design] methods: the performance index {spec.performance!r} is "

@@ -6,6 +6,7 @@ TEMPLATE = """
 fmu = "{fmu}"
 output = "y"
 performance = "F"
+energy = "E"
 [parameters]
 kp = 5.0
 kd = 0.1

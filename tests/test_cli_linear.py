@@ -25,7 +25,7 @@ def order(values):
 
 
 def test_linearize_json_is_the_contracts_object():
-    result = cosim("linearize", OSCILLATOR, "--set", "k=1.4", "--json")
+    result = cosim("linearize", OSCILLATOR, "--set", "k=1.4", "--energy", "E", "--json")
     assert result.returncode == 0, result.stderr
     document = json.loads(result.stdout)
     assert document["states"] == ["x1", "x2", "x3", "v1", "v2", "v3"]
@@ -46,7 +46,7 @@ def test_linearize_table_and_modes():
     result = cosim("linearize", CRANE, "--set", "ratio=5")
     assert result.returncode == 0, result.stderr
     assert "omega [rad/s]" in result.stdout and "damping" in result.stdout
-    modes = cosim("modes", CRANE, "--output", "y", "--set", "ratio=5")
+    modes = cosim("modes", CRANE, "--output", "y", "--set", "ratio=5", "--energy", "E")
     assert modes.returncode == 0, modes.stderr
     rows = [line.split() for line in modes.stdout.splitlines() if line.strip()[:1].isdigit()]
     alpha = [float(row[5]) for row in rows]
