@@ -253,7 +253,7 @@ def _fmu_model(name, **parameters):
         pytest.skip(f"{path} not built")
     plant = plant_module.Plant(path)
     plant.set_parameters(parameters)
-    return plant, plant.model_functions()
+    return plant, plant.model_functions("E")
 
 
 @pytest.mark.parametrize(

@@ -154,7 +154,7 @@ def test_step_past_the_shaper_and_other_moves(oscillator):
 def test_model_functions_give_derivatives_and_structure():
     with Plant(OSCILLATOR) as plant:
         plant.set_parameters({"k": 1.4})
-        model = plant.model_functions()
+        model = plant.model_functions("E")
         A, B = oscillator_matrices(k=1.4)
         rng = np.random.default_rng(1)
         x, r = rng.normal(size=6), 0.3
