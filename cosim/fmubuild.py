@@ -22,7 +22,8 @@ from pathlib import Path
 from cosim.errors import BadInput
 
 #: the bundled models, built by ``python -m cosim.fmubuild``
-MODELS = ("ThreeMassOscillator", "DoublePendulumCrane")
+MODELS = ("ThreeMassOscillator", "DoublePendulumCrane", "ThreeMassOscillatorPlant",
+          "DoublePendulumCranePlant")
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _REPO = Path(__file__).resolve().parent.parent

@@ -15,7 +15,8 @@ from cosim.errors import BadInput
 
 REPO = Path(__file__).resolve().parent.parent
 SRC = REPO / "fmus" / "src"
-MODELS = ["ThreeMassOscillator", "DoublePendulumCrane"]
+MODELS = ["ThreeMassOscillator", "DoublePendulumCrane", "ThreeMassOscillatorPlant",
+          "DoublePendulumCranePlant"]
 
 
 def expected_sources(name):
@@ -42,7 +43,10 @@ def test_bundled_fmu_matches_repository_sources(name):
 
 
 def _run(fmu_path, fmi_type):
-    return fmpy.simulate_fmu(str(fmu_path), fmi_type=fmi_type, start_values={"r": 1.0},
+    """A step of the FMU's one input (the reference r, or the bare plants' force)."""
+    md = fmpy.read_model_description(str(fmu_path))
+    (name,) = [v.name for v in md.modelVariables if v.causality == "input"]
+    return fmpy.simulate_fmu(str(fmu_path), fmi_type=fmi_type, start_values={name: 1.0},
                              output_interval=0.5, relative_tolerance=1e-10)
 
 

@@ -394,8 +394,14 @@ def compare(t_mo, mo, t_fmu, fm, names):
     [
         (OSC_FMU, OSC_MO, "ThreeMassOscillator", OSC_DEFAULTS),
         (CRANE_FMU, CRANE_MO, "DoublePendulumCrane", CRANE_DEFAULTS),
+        (ROOT / "fmus" / "ThreeMassOscillatorPlant.fmu",
+         ROOT / "fmus" / "src" / "ThreeMassOscillatorPlant" / "ThreeMassOscillatorPlant.mo",
+         "ThreeMassOscillatorPlant", {k: OSC_DEFAULTS[k] for k in ("m1", "m2", "m3", "k")}),
+        (ROOT / "fmus" / "DoublePendulumCranePlant.fmu",
+         ROOT / "fmus" / "src" / "DoublePendulumCranePlant" / "DoublePendulumCranePlant.mo",
+         "DoublePendulumCranePlant", {k: v for k, v in CRANE_DEFAULTS.items() if k not in ("kp", "kd")}),
     ],
-    ids=["oscillator", "crane"],
+    ids=["oscillator", "crane", "oscillator-plant", "crane-plant"],
 )
 def test_fmu_interface_matches_modelica(session, path, mo_path, plant, defaults):
     assert path.is_file(), f"{path} is missing: the bundled FMU has not been built"
