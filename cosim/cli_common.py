@@ -43,30 +43,3 @@ def output_path(path: str | None, suffixes: tuple[str, ...] = ()) -> Path | None
     if path.is_dir():
         raise BadInput(f"{path}: is a folder, not a file")
     return path
-
-
-class StartsBar:
-    """A progress bar over optimizer starts, made when the first starts go out (so a spec that
-    fails its checks shows none) and grown when more go out. Call it as the progress callback
-    of cosim.study / cosim.lookup: ``bar(label)`` when a start is done, ``bar(None, more=n)``
-    when n more start."""
-
-    def __init__(self, description: str):
-        self.description = description
-        self.bar = None
-
-    def __call__(self, label, more: int = 0) -> None:
-        if more:
-            if self.bar is None:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=0, desc=self.description, unit="start", dynamic_ncols=True)
-            self.bar.total += more
-            self.bar.refresh()
-        if label is not None and self.bar is not None:
-            self.bar.set_postfix_str(label)
-            self.bar.update()
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()

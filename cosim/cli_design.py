@@ -3,35 +3,15 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import click
-import numpy as np
 
-from cosim.cli_common import StartsBar
 from cosim.errors import BadInput
-from cosim.files import write_atomically
+from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
+from cosim.progress import StartsBar
 
-RESULTS_FILE = "results.json"
 CHECKPOINT_FILE = "checkpoint.json"
-
-
-def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return [_jsonable(v) for v in value.tolist()]
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (np.floating, float)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, Path):
-        return str(value)
-    return value
 
 
 def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
@@ -55,66 +35,6 @@ def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
         raise BadInput(f"--out {out}: the folder {out.parent} does not exist")
 
 
-def _sample_rows(evaluation, sample_set, with_costs: bool) -> list[dict]:
-    rows = []
-    for j, parameters in enumerate(sample_set.samples):
-        row = {"parameters": parameters, "performance": float(evaluation.performance[j])}
-        if with_costs:
-            row["costs"] = {m: float(c[j]) for m, c in evaluation.costs.items()}
-        rows.append(row)
-    return rows
-
-
-def results_document(study) -> dict:
-    """The machine-readable results of a design: every shaper on both sample sets."""
-    shapers = []
-    for label, evaluation in study.evaluations["design"].items():
-        entry = {
-            "label": label,
-            "role": evaluation.role,
-            "method": evaluation.shaper.method,
-            "amplitudes": list(evaluation.shaper.amplitudes),
-            "times": list(evaluation.shaper.times),
-            "stop_time": evaluation.stop_time,
-        }
-        for set_name in ("design", "validation"):
-            e = study.evaluations[set_name][label]
-            entry[set_name] = {
-                "performance": e.summary(),
-                "costs": {m: e.summary(c) for m, c in e.costs.items()},
-                "samples": _sample_rows(e, study.sets[set_name], True),
-            }
-        shapers.append(entry)
-    designs = {
-        method: {
-            "worst_cost": d.worst,
-            "success": d.success,
-            "message": d.message,
-            "co_simulations": d.runs,
-            "added_samples": d.added_samples,
-            "starts": [{"start": s.start, "worst_cost": s.worst, "success": s.success,
-                        "message": s.message, "iterations": s.nit} for s in d.starts],
-        }
-        for method, d in study.designs.items()
-    }
-    spec = study.spec
-    return _jsonable({
-        "spec": str(spec.path.resolve()),
-        "fmu": str(spec.fmu),
-        "performance": spec.performance,
-        "output": spec.output,
-        "final_time": spec.final_time,
-        "uncertain": [{"name": p.name, "range": [p.low, p.high], "nominal": p.nominal}
-                      for p in spec.uncertain],
-        "samples": {name: len(s.samples) for name, s in study.sets.items()},
-        "designs": designs,
-        "shapers": shapers,
-        "elapsed_seconds": study.elapsed,
-        "co_simulations": study.runs,
-        "notes": study.notes,
-    })
-
-
 @click.command("design")
 @click.argument("spec_file", metavar="SPEC.toml")
 @click.option("--out", "out_dir", metavar="DIR", help="Where to write the shapers, results and "
@@ -131,7 +51,6 @@ def results_document(study) -> dict:
               "(an error or non-finite values) instead of stopping; the report lists them.")
 def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_failed_samples):
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
-    from cosim.shaper import write_shaper
     from cosim.spec import load_spec
     from cosim.study import Checkpoint, run_study
 
@@ -154,21 +73,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
         raise SystemExit(130) from None
     finally:
         bar.close()
-    out.mkdir(parents=True, exist_ok=True)
-    document = results_document(study)
-    for method, result in study.designs.items():
-        validation = study.evaluations["validation"][method]
-        write_shaper(result.shaper, out / f"shaper-{method}.toml",
-                     design={"spec": str(spec.path.resolve()), "fmu": str(spec.fmu),
-                             "final_time": spec.final_time, "worst_cost": result.worst,
-                             "converged": result.success, "message": result.message},
-                     performance={"index": spec.performance,
-                                  "validation_max": float(validation.performance.max()),
-                                  "validation_mean": float(validation.performance.mean())})
-    write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
-    from cosim.report import write_report
-
-    report = write_report(study, out)
+    report = write_design(study, out)
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
@@ -216,10 +121,10 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
             "method": evaluation.shaper.method,
             "performance_max": float(evaluation.performance.max()),
             "performance_mean": float(evaluation.performance.mean()),
-            "samples": _sample_rows(evaluation, sample_set, costs),
+            "samples": sample_rows(evaluation, sample_set, costs),
         })
     if as_json:
-        click.echo(json.dumps(_jsonable(document), indent=1))
+        click.echo(json.dumps(jsonable(document), indent=1))
         return
     names = ", ".join(samples.names)
     click.echo(f"{spec.performance} at the final time over {len(samples)} samples of {names}")

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import click
 
-from cosim.cli_common import StartsBar, output_path, parse_number
+from cosim.cli_common import output_path, parse_number
 from cosim.errors import BadInput
+from cosim.progress import StartsBar
 
 
 def parse_range(text: str, option: str) -> list[float]:

@@ -13,7 +13,8 @@ dies nor hangs with an FMU.
 from __future__ import annotations
 
 import concurrent.futures
-import multiprocessing
+import multiprocessing.context
+import multiprocessing.spawn
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -22,6 +23,42 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from cosim.errors import BadInput, SimulationFailed
+
+WORKER_NAME = "cosim-worker"
+
+
+class _WorkerProcess(multiprocessing.context.SpawnProcess):
+    """A spawned worker that does not run the caller's ``__main__`` again.
+
+    Spawn's rule is that a child first re-imports the parent's main script, so a script that
+    starts a design at top level (a notebook exported to a file, with no ``if __name__ ==
+    "__main__":`` guard) would start the design again in every worker. cosim's workers run only
+    cosim's own functions, so they need nothing from ``__main__``: their preparation data
+    leaves it out (see ``_preparation_data``)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.name = f"{WORKER_NAME}-{self.name}"
+
+
+class _WorkerContext(multiprocessing.context.SpawnContext):
+    Process = _WorkerProcess
+
+
+_stdlib_preparation_data = multiprocessing.spawn.get_preparation_data
+
+
+def _preparation_data(name):
+    """The standard spawn preparation data, without the main module for cosim's workers only
+    (every other process anyone spawns keeps the standard behaviour)."""
+    data = _stdlib_preparation_data(name)
+    if str(name).startswith(WORKER_NAME):
+        data.pop("init_main_from_path", None)
+        data.pop("init_main_from_name", None)
+    return data
+
+
+multiprocessing.spawn.get_preparation_data = _preparation_data
 
 
 class WorkerPool(Executor):
@@ -36,7 +73,7 @@ class WorkerPool(Executor):
     def _new_pool(self, workers: int) -> ProcessPoolExecutor:
         from cosim.evaluation import initialize_worker
 
-        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+        return ProcessPoolExecutor(workers, mp_context=_WorkerContext(),
                                    initializer=initialize_worker, initargs=(str(self._status),))
 
     def submit(self, fn, /, *args, **kwargs):
@@ -87,7 +124,10 @@ class WorkerPool(Executor):
                 results[i] = future.result()
             except BrokenProcessPool:
                 self._fail_if_hung()
-                running = [s for s in _statuses(self._status) if s.get("state") == "running"]
+                statuses = _statuses(self._status)
+                if not statuses:
+                    raise SimulationFailed(_NEVER_STARTED) from None
+                running = [s for s in statuses if s.get("state") == "running"]
                 what = running[0]["what"] if running else "a run it did not report"
                 raise SimulationFailed(
                     f"the FMU crashed its worker process at {what} (twice; the worker was "
@@ -121,6 +161,15 @@ class WorkerPool(Executor):
     def shutdown(self, wait=True, *, cancel_futures=False):
         self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
         shutil.rmtree(self._status, ignore_errors=True)
+
+
+# A worker that dies before its initializer ran never reached any FMU code: its start failed.
+_NEVER_STARTED = (
+    "cosim's worker processes exit while starting, before running any FMU code; the usual "
+    "cause is Python's spawn rule (each new process imports the main script again): if your "
+    "script starts worker processes of its own at import, put its top-level code under "
+    "`if __name__ == \"__main__\":`"
+)
 
 
 def _statuses(folder: Path) -> list[dict]:

@@ -6,6 +6,7 @@ page needs no network and no JavaScript. A thin shell over cosim.study and cosim
 
 from __future__ import annotations
 
+import base64
 import html
 import math
 from collections.abc import Callable
@@ -43,18 +44,24 @@ ul.summary li { margin: 0.25em 0; }
 
 
 def write_report(study, out_dir) -> Path:
-    """Write ``out_dir/report.html`` and its figures as ``out_dir/figures/*.png`` (each file
-    whole or not at all); returns the page's path."""
+    """Write ``out_dir/report.html`` with its figures inline (data: URIs, so the page can be
+    moved or mailed alone) and as ``out_dir/figures/*.png`` beside it, each file whole or not
+    at all; returns the page's path."""
     out_dir = Path(out_dir)
     (out_dir / FIGURE_FOLDER).mkdir(parents=True, exist_ok=True)
     shown = []
     for name, draw, caption in _figure_list(study):
-        path = out_dir / FIGURE_FOLDER / f"{name}.png"
-        write_atomically(path, figures.png_bytes(draw(study)))
-        shown.append((f"{FIGURE_FOLDER}/{name}.png", caption))
+        png = figures.png_bytes(draw(study))
+        write_atomically(out_dir / FIGURE_FOLDER / f"{name}.png", png)
+        shown.append((data_uri(png), caption))
     page = out_dir / "report.html"
     write_atomically(page, render(study, shown))
     return page
+
+
+def data_uri(png: bytes) -> str:
+    """A PNG as a data: URI, for an image the page carries itself."""
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
 def _figure_list(study) -> list[tuple[str, Callable, str]]:
@@ -123,7 +130,7 @@ def _number(value: float, digits: int = 4) -> str:
 
 
 def render(study, shown: list[tuple[str, str]]) -> str:
-    """The page's HTML, given the figures' relative paths and captions."""
+    """The page's HTML, given the figures' sources (data: URIs or paths) and captions."""
     spec = study.spec
     title = f"cosim report: {spec.name}"
     parts = [

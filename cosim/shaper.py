@@ -46,6 +46,17 @@ class Shaper:
         """The unshaped step: one impulse of unit amplitude at t = 0."""
         return cls((1.0,), (0.0,), method="step")
 
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> Shaper:
+        """The shaper in a shaper file (a ``[shaper]`` table of ``method``, ``amplitudes`` and
+        ``times``); BadInput naming the file if it cannot be used."""
+        return read_shaper(path)
+
+    def write(self, path: str | os.PathLike, **tables: dict) -> None:
+        """Write this shaper as a shaper file, with any further ``tables`` after ``[shaper]``;
+        the file is written whole or not at all."""
+        write_shaper(self, path, **tables)
+
     @property
     def final_time(self) -> float:
         """The time of the last impulse, the manoeuvre's final time T."""

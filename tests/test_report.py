@@ -3,6 +3,7 @@ filter-zero finder of cosim.figures against the closed-form zeros of two-impulse
 
 from __future__ import annotations
 
+import base64
 import os
 import re
 import shutil
@@ -102,12 +103,16 @@ def test_every_figure_is_a_png_of_sensible_size(report):
         assert path.stat().st_size > 10_000, name  # a drawn figure, not an empty canvas
 
 
-def test_the_page_references_every_figure_and_nothing_missing(report):
+def test_the_page_carries_every_figure_inline(report):
+    """Each image is a data: URI holding exactly the PNG written beside the page."""
     page = parse(report)
-    assert sorted(page.images) == sorted(f"{FIGURE_FOLDER}/{name}.png" for name in FIGURES)
-    for source in page.images:
-        assert (report.parent / source).is_file(), source
-    text = report.read_text(encoding="utf-8")
+    prefix = "data:image/png;base64,"
+    assert len(page.images) == len(FIGURES)
+    assert all(source.startswith(prefix) for source in page.images)
+    inline = sorted(base64.b64decode(source[len(prefix):]) for source in page.images)
+    assert inline == sorted((report.parent / FIGURE_FOLDER / f"{name}.png").read_bytes()
+                            for name in FIGURES)
+    text = re.sub(r'src="data:[^"]*"', 'src=""', report.read_text(encoding="utf-8"))
     for figure in ("Figs. 4 and 11", "Figs. 5 and 12", "Figs. 6 and 13", "Figs. 7 and 14",
                    "Figs. 8 and 15", "Fig. 9"):
         assert figure in text
@@ -147,9 +152,11 @@ def _chromium_or_skip() -> Path:
 
 def test_every_image_loads_in_headless_chromium(report, tmp_path):
     chromium = _chromium_or_skip()
-    # a copy beside the report (same relative figure paths) that puts the count of images
-    # decoded with a nonzero size into its title once everything has loaded
-    probe = report.parent / "probe.html"
+    # a copy of the page alone in a folder of its own (as if mailed: no figures folder) that
+    # puts the count of images decoded with a nonzero size into its title once loaded
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    probe = alone / "probe.html"
     script = ("<script>window.addEventListener('load', function () {"
               "var all = document.images, ok = 0;"
               "for (var i = 0; i < all.length; i++) { if (all[i].complete && "

@@ -1,0 +1,118 @@
+"""What a design writes into its folder: a shaper file per designed method, the
+machine-readable results of the evaluation, and the report. Shared by ``cosim design`` and
+``cosim.Study.write``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from cosim.files import write_atomically
+from cosim.shaper import write_shaper
+
+__all__ = ["RESULTS_FILE", "results_document", "write_design"]
+
+RESULTS_FILE = "results.json"
+
+
+def jsonable(value):
+    if isinstance(value, np.ndarray):
+        return [jsonable(v) for v in value.tolist()]
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def sample_rows(evaluation, sample_set, with_costs: bool) -> list[dict]:
+    rows = []
+    for j, parameters in enumerate(sample_set.samples):
+        row = {"parameters": parameters, "performance": float(evaluation.performance[j])}
+        if with_costs:
+            row["costs"] = {m: float(c[j]) for m, c in evaluation.costs.items()}
+        rows.append(row)
+    return rows
+
+
+def results_document(study) -> dict:
+    """The machine-readable results of a design: every shaper on both sample sets."""
+    shapers = []
+    for label, evaluation in study.evaluations["design"].items():
+        entry = {
+            "label": label,
+            "role": evaluation.role,
+            "method": evaluation.shaper.method,
+            "amplitudes": list(evaluation.shaper.amplitudes),
+            "times": list(evaluation.shaper.times),
+            "stop_time": evaluation.stop_time,
+        }
+        for set_name in ("design", "validation"):
+            e = study.evaluations[set_name][label]
+            entry[set_name] = {
+                "performance": e.summary(),
+                "costs": {m: e.summary(c) for m, c in e.costs.items()},
+                "samples": sample_rows(e, study.sets[set_name], True),
+            }
+        shapers.append(entry)
+    designs = {
+        method: {
+            "worst_cost": d.worst,
+            "success": d.success,
+            "message": d.message,
+            "co_simulations": d.runs,
+            "added_samples": d.added_samples,
+            "starts": [{"start": s.start, "worst_cost": s.worst, "success": s.success,
+                        "message": s.message, "iterations": s.nit} for s in d.starts],
+        }
+        for method, d in study.designs.items()
+    }
+    spec = study.spec
+    return jsonable({
+        "spec": str(spec.path.resolve()),
+        "fmu": str(spec.fmu),
+        "performance": spec.performance,
+        "output": spec.output,
+        "final_time": spec.final_time,
+        "uncertain": [{"name": p.name, "range": [p.low, p.high], "nominal": p.nominal}
+                      for p in spec.uncertain],
+        "samples": {name: len(s.samples) for name, s in study.sets.items()},
+        "designs": designs,
+        "shapers": shapers,
+        "elapsed_seconds": study.elapsed,
+        "co_simulations": study.runs,
+        "notes": study.notes,
+    })
+
+
+def write_design(study, out_dir) -> Path:
+    """Write ``out_dir/shaper-<method>.toml`` for each designed method, ``out_dir/results.json``
+    and ``out_dir/report.html`` (made as needed), each file whole or not at all; returns the
+    report's path."""
+    from cosim.report import write_report
+
+    out = Path(out_dir)
+    spec = study.spec
+    out.mkdir(parents=True, exist_ok=True)
+    document = results_document(study)
+    for method, result in study.designs.items():
+        validation = study.evaluations["validation"][method]
+        write_shaper(result.shaper, out / f"shaper-{method}.toml",
+                     design={"spec": str(spec.path.resolve()), "fmu": str(spec.fmu),
+                             "final_time": spec.final_time, "worst_cost": result.worst,
+                             "converged": result.success, "message": result.message},
+                     performance={"index": spec.performance,
+                                  "validation_max": float(validation.performance.max()),
+                                  "validation_mean": float(validation.performance.mean())})
+    write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
+    return write_report(study, out)

@@ -1,0 +1,148 @@
+"""The Python API (cosim.api, re-exported by cosim): the README's example run as a plain script
+with no main guard, the same shapers and performance as the command line, and its bad input."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from small_spec import small_spec
+
+import cosim
+from cosim.errors import BadInput
+
+ROOT = Path(__file__).resolve().parents[1]
+OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
+
+
+def readme_example() -> str:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## From Python"):]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def run_script(folder: Path, code: str, timeout=600) -> subprocess.CompletedProcess:
+    script = folder / "example.py"
+    script.write_text(code, encoding="utf-8")
+    return subprocess.run([sys.executable, str(script)], cwd=folder, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def cli(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_the_public_names_are_declared_and_importable():
+    for name in cosim.__all__:
+        assert getattr(cosim, name) is not None, name
+    assert {"load_spec", "design", "evaluate", "Shaper", "Plant", "Study"} <= set(cosim.__all__)
+    assert cosim.Shaper is __import__("cosim.shaper").shaper.Shaper
+    with pytest.raises(AttributeError):
+        cosim.run_study  # noqa: B018  internals stay internal
+
+
+def test_the_readme_example_runs_as_a_plain_script(tmp_path):
+    """As written, from a copy of the repository's specs and FMUs, with no main guard: the
+    design's workers must not run the script again (each line printed once) and it writes what
+    ``cosim design`` writes."""
+    shutil.copytree(ROOT / "specs", tmp_path / "specs")
+    (tmp_path / "fmus").mkdir()
+    for fmu in (ROOT / "fmus").glob("*.fmu"):
+        shutil.copy(fmu, tmp_path / "fmus")
+    code = readme_example()
+    assert "__main__" not in code
+    result = run_script(tmp_path, code)
+    assert result.returncode == 0, result.stderr[-3000:]
+    lines = result.stdout.splitlines()
+    for method in ("energy", "modal", "observability", "direct"):
+        assert sum(line.startswith(method + " ") for line in lines) == 1, result.stdout
+    out = tmp_path / "out" / "oscillator"
+    for method in ("energy", "modal", "observability", "direct"):
+        shaper = cosim.Shaper.read(out / f"shaper-{method}.toml")
+        assert shaper.gain == pytest.approx(1.0, abs=1e-9)  # rest to rest, Eq. 16
+        assert shaper.final_time == pytest.approx(12.0)
+    assert (out / "report.html").is_file() and (out / "results.json").is_file()
+    [worst] = [line for line in lines if line.startswith("worst F over 17 samples")]
+    ours, paper = map(float, re.findall(r"(?:ours|paper) ([0-9.eE+-]+)", worst))
+    assert 0 < ours < 0.2 and 0 < paper < 0.2  # F of Eq. 38 for a unit move: well under 0.5
+    assert "designing oscillator" in result.stderr  # the progress bar, on stderr
+
+
+def test_the_api_designs_the_same_shapers_as_the_command_line(tmp_path):
+    spec_path = tmp_path / "small.toml"
+    spec_path.write_text(small_spec(OSCILLATOR.as_posix(), starts=2, iterations=8))
+    result = cli("design", spec_path, "--out", tmp_path / "cli", "--workers", "2")
+    assert result.returncode == 0, result.stderr
+    study = cosim.design(cosim.load_spec(spec_path), workers=1, progress=False)
+    assert list(study.shapers) == ["modal", "direct"]
+    for method, shaper in study.shapers.items():
+        written = cosim.Shaper.read(tmp_path / "cli" / f"shaper-{method}.toml")
+        assert shaper.amplitudes == written.amplitudes and shaper.times == written.times
+    study.write(tmp_path / "api")
+    for method in study.shapers:
+        assert cosim.Shaper.read(tmp_path / "api" / f"shaper-{method}.toml") == \
+            cosim.Shaper.read(tmp_path / "cli" / f"shaper-{method}.toml")
+    cli_results = json.loads((tmp_path / "cli" / "results.json").read_text())
+    api_results = json.loads((tmp_path / "api" / "results.json").read_text())
+    assert [s["design"]["performance"] for s in cli_results["shapers"]] == \
+        [s["design"]["performance"] for s in api_results["shapers"]]
+
+    # evaluate: in the order given, the same numbers as `cosim evaluate --json`
+    files = [tmp_path / "cli" / "shaper-direct.toml", tmp_path / "cli" / "shaper-modal.toml"]
+    evaluations = cosim.evaluate(spec_path, files, samples=5)
+    printed = cli("evaluate", spec_path, *files, "--samples", "5", "--json")
+    assert printed.returncode == 0, printed.stderr
+    for evaluation, entry in zip(evaluations, json.loads(printed.stdout)["shapers"]):
+        assert evaluation.label == entry["file"]
+        assert evaluation.performance.tolist() == [s["performance"] for s in entry["samples"]]
+        assert evaluation.samples == [s["parameters"] for s in entry["samples"]]
+    # explicit points: the spec's uncertain parameter at values of one's choosing
+    step = cosim.Shaper.step()
+    [at] = cosim.evaluate(spec_path, step, samples=[{"k": 0.7}, {"k": 1.3}])
+    assert at.samples == [{"k": 0.7}, {"k": 1.3}] and at.performance.shape == (2,)
+    assert np.all(at.performance > 0.05)  # the unshaped step leaves the masses swinging
+
+
+def test_bad_input_to_the_api_is_one_clear_error(tmp_path):
+    spec_path = tmp_path / "small.toml"
+    spec_path.write_text(small_spec(OSCILLATOR.as_posix()))
+    spec = cosim.load_spec(spec_path)
+    with pytest.raises(BadInput, match="samples must be at least 2"):
+        cosim.evaluate(spec, cosim.Shaper.step(), samples=1)
+    with pytest.raises(BadInput, match="exactly the uncertain parameters k"):
+        cosim.evaluate(spec, cosim.Shaper.step(), samples=[{"kp": 1.0}])
+    with pytest.raises(BadInput, match="expected Shaper objects or shaper file paths"):
+        cosim.evaluate(spec, [42])
+    with pytest.raises(BadInput, match="shaper file not found"):
+        cosim.evaluate(spec, tmp_path / "missing.toml")
+    with pytest.raises(BadInput, match="spec file not found"):
+        cosim.load_spec(tmp_path / "nothing.toml")
+
+
+def test_a_worker_start_that_fails_says_what_to_add_and_never_blames_the_fmu(tmp_path):
+    """With the standard spawn preparation put back (workers re-import the script), a script
+    that designs at top level makes every worker die while starting: the message names the
+    main guard and not the FMU."""
+    spec_path = tmp_path / "small.toml"
+    spec_path.write_text(small_spec(OSCILLATOR.as_posix()))
+    code = (
+        "import multiprocessing.spawn\n"
+        "import cosim\n"
+        "import cosim.executors as executors\n"
+        "multiprocessing.spawn.get_preparation_data = executors._stdlib_preparation_data\n"
+        "try:\n"
+        f"    cosim.design({str(spec_path)!r}, workers=1, progress=False)\n"
+        "except cosim.SimulationFailed as error:\n"
+        "    print('FAILED:', error)\n"
+    )
+    result = run_script(tmp_path, code, timeout=300)
+    [line] = [line for line in result.stdout.splitlines() if line.startswith("FAILED:")]
+    assert 'if __name__ == "__main__":' in line
+    assert "FMU crashed" not in line and "before running any FMU code" in line
