@@ -459,3 +459,39 @@ def test_crane_fmu_step_mid_run(crane_step):
         j = 1 if n in ("F", "E") else 0
         err = np.abs(fm[n][i + j:] - mo[n][j:]).max()
         assert err < TOL_FMU_CRANE_PER_M, (n, err)
+
+
+# ---------------------------------------------------------------------------------------------
+# (d) the bare plants (no controller): fmus/src/*Plant/*.mo against their FMUs
+# ---------------------------------------------------------------------------------------------
+
+BARE = {
+    "ThreeMassOscillatorPlant": (OSC_STATES, {"k": 1.4}, 0.0),
+    "DoublePendulumCranePlant": (CRANE_STATES, {"ratio": 2.0}, 1.0),  # friction a = 1
+}
+
+
+@pytest.mark.parametrize("plant", list(BARE))
+def test_bare_plant_push_matches_fmu_and_balances_work(plant):
+    """A constant push f on the driven body from rest: rumoca's solution of the .mo against the
+    FMU (both at 1e-10; measured <= 4.4e-9 over 6 s), and the plant's own energy E gains exactly
+    the work of the push less the friction's, dE/dt = (f - a v) v (no controller spring in E)."""
+    states, params, friction = BARE[plant]
+    mo_path = ROOT / "fmus" / "src" / plant / f"{plant}.mo"
+    model = rumoca.Session().load(str(mo_path), model=f"{plant}Push")
+    f, t_end, dt = 2.0, 6.0, 0.01
+    res = model.simulate(t=(0, t_end), dt=dt, params={**params, "f_push": f}, config=tight())
+    names = states + ["y", "drive_pos", "drive_vel", "E"]
+    mo = columns(res, names)
+    fm = fmpy.simulate_fmu(str(ROOT / "fmus" / f"{plant}.fmu"), fmi_type="CoSimulation",
+                           start_values={**params, "force": f}, output=names, stop_time=t_end,
+                           output_interval=dt, relative_tolerance=1e-10)
+    assert len(fm) == len(mo["E"])
+    for n in names:
+        assert np.abs(mo[n] - fm[n]).max() < 1e-7 * max(1.0, np.abs(fm[n]).max()), n
+    np.testing.assert_array_equal(mo["drive_pos"], mo[states[0]])
+    np.testing.assert_array_equal(mo["drive_vel"], mo[states[3]])
+    v = mo["drive_vel"]
+    work = simpson((f - friction * v) * v, x=np.asarray(res.time))
+    assert mo["E"][0] == 0.0 and mo["E"][-1] > 1.0
+    assert mo["E"][-1] == pytest.approx(work, abs=TOL_ENERGY_BALANCE * max(1.0, mo["E"][-1]))

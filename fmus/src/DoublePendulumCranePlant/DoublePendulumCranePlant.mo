@@ -14,6 +14,11 @@
 // with the constants c11 ... c34 of Eqs. (39)-(41); for small angles and rates
 // they are exactly Eqs. (39)-(41) with `force` in place of the control law.
 //
+// A second class, DoublePendulumCranePlantPush = extends DoublePendulumCranePlant(force = f_push), holds
+// the force at a parameter: from rest, the response to a constant push on the trolley.
+// It exists because rumoca 0.10.2 cannot drive a time-varying input, so tests
+// simulate this class (tests/test_modelica.py).
+//
 // All quantities SI.
 model DoublePendulumCranePlant "Double-pendulum gantry crane, nonlinear, drive force on the trolley (Sect. 6.2, Eqs. 39-46)"
   parameter Real m = 8 "trolley mass";
@@ -82,3 +87,8 @@ equation
     + c12*cos(theta1)*v*w1 + c13*cos(theta2)*v*w2 + c23*cos(theta1 - theta2)*w1*w2
     + m1*g*l1*(1 - cos(theta1)) + m2*g*(L*(1 - cos(theta1)) + l2*(1 - cos(theta2)));
 end DoublePendulumCranePlant;
+
+model DoublePendulumCranePlantPush "DoublePendulumCranePlant pushed by a constant force f_push from t = 0"
+  parameter Real f_push = 1 "drive force held from t = 0";
+  extends DoublePendulumCranePlant(force = f_push);
+end DoublePendulumCranePlantPush;

@@ -4,6 +4,11 @@
 // controller (the paper's collocated PD of Sect. 5) is closed by the importer;
 // fmus/ThreeMassOscillator.fmu is the same plant with that PD compiled in.
 //
+// A second class, ThreeMassOscillatorPlantPush = extends ThreeMassOscillatorPlant(force = f_push), holds
+// the force at a parameter: from rest, the response to a constant push on mass 1.
+// It exists because rumoca 0.10.2 cannot drive a time-varying input, so tests
+// simulate this class (tests/test_modelica.py).
+//
 // All quantities SI.
 model ThreeMassOscillatorPlant "Three unit masses, two springs k, force input on mass 1 (Eq. 8)"
   parameter Real m1 = 1 "mass 1 (driven)";
@@ -39,3 +44,8 @@ equation
   // 1/2 xd' M xd + 1/2 x' K x: Eq. (33) without the controller term kp (x - x_r)' D D' (x - x_r)
   E = 0.5*(m1*v1^2 + m2*v2^2 + m3*v3^2) + 0.5*k*((x1 - x2)^2 + (x2 - x3)^2);
 end ThreeMassOscillatorPlant;
+
+model ThreeMassOscillatorPlantPush "ThreeMassOscillatorPlant pushed by a constant force f_push from t = 0"
+  parameter Real f_push = 1 "drive force held from t = 0";
+  extends ThreeMassOscillatorPlant(force = f_push);
+end ThreeMassOscillatorPlantPush;
