@@ -78,7 +78,9 @@ def test_the_readme_example_runs_as_a_plain_script(tmp_path):
 def test_the_api_designs_the_same_shapers_as_the_command_line(tmp_path):
     spec_path = tmp_path / "small.toml"
     spec_path.write_text(small_spec(OSCILLATOR.as_posix(), starts=2, iterations=8))
-    result = cli("design", spec_path, "--out", tmp_path / "cli", "--workers", "2")
+    # one worker each: this is about the API and the command line doing the same work (that the
+    # worker count changes nothing is the executors' tests' business)
+    result = cli("design", spec_path, "--out", tmp_path / "cli", "--workers", "1")
     assert result.returncode == 0, result.stderr
     study = cosim.design(cosim.load_spec(spec_path), workers=1, progress=False)
     assert list(study.shapers) == ["modal", "direct"]
