@@ -97,7 +97,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
 @click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster.")
 def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
-    from cosim.costs import MASS_METHODS, MODAL_METHODS
+    from cosim.costs import MODAL_METHODS
     from cosim.sampling import design_samples, validation_samples
     from cosim.shaper import read_shaper
     from cosim.spec import load_spec
@@ -108,9 +108,9 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
     if count is not None and count < (2 if spec.sampling == "grid" else 1):
         raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    if spec.energy is None:  # energy and observability need M, from an energy output
-        methods = tuple(m for m in methods if m not in MASS_METHODS)
-    with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
+    with Session(spec, workers, need_modes=costs, scheduler=scheduler,
+                 methods=("modal", "direct") if costs else ("direct",)) as session:
+        methods = session.available(methods)
         samples = design_samples(spec) if count is None else validation_samples(spec, count)
         sample_set = session.sample_set("evaluate", samples)
         labelled = [(path, "given", shaper) for path, shaper in zip(shaper_files, shapers)]

@@ -13,6 +13,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import scipy.optimize
 
+from cosim.expression import REFERENCE
+
 
 def trajectory_figure(trajectory: np.ndarray, input_name: str, outputs: list[str], title: str):
     """The reference and each output over time, one panel each, sharing the time axis."""
@@ -271,7 +273,10 @@ def response_figure(study):
     for label, trajectory in study.responses.items():
         style = _line(styles[label])
         name = display_name(label, shapers[label].role)
-        time, y = trajectory["time"], trajectory[output]
+        time = trajectory["time"]
+        values = {n: spec.final if n == REFERENCE else trajectory[n]
+                  for n in spec.output_expression.names}
+        y = np.broadcast_to(spec.output_expression.evaluate(values), time.shape)
         whole.plot(time, y, **style, label=name)
         zoom.plot(time, y, **style)
         window = time >= 0.8 * T

@@ -396,8 +396,10 @@ def load_spec(path: str | Path) -> Spec:
     )
 
 
-def check_against(spec: Spec, plant) -> None:
-    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant)."""
+def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> None:
+    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant), and
+    that the plant gives what ``methods`` (default: the spec's) need."""
+    methods = spec.methods if methods is None else methods
     reader = _Reader(spec.path, spec.extra.get("text", ""))
 
     def known(table, key, name, causality):
@@ -429,7 +431,14 @@ def check_against(spec: Spec, plant) -> None:
         close = difflib.get_close_matches(spec.energy, outputs, n=1)
         hint = f"did you mean {close[0]!r}?" if close else "leave 'energy' out if there is none"
         reader.fail("plant", "energy", f"{plant.name} has no output {spec.energy!r}; {hint}")
-    needs_mass = [m for m in spec.methods if m in MASS_METHODS]
+    modal = [m for m in methods if m in ("energy", "modal", "observability")]
+    if modal and "ModelExchange" not in plant.kinds:
+        verb = "methods need" if len(modal) > 1 else "method needs"
+        reader.fail("design", "methods", f"the {', '.join(modal)} {verb} each sample's modes, "
+                    "from a linearization through Model Exchange, and "
+                    f"{plant.name} offers Co-Simulation only: use direct, or export the FMU "
+                    "with Model Exchange")
+    needs_mass = [m for m in methods if m in MASS_METHODS]
     if spec.energy is None and needs_mass:
         reader.fail("design", "methods", f"the {' and '.join(needs_mass)} method"
                     f"{'s need' if len(needs_mass) > 1 else ' needs'} M, which comes from an "

@@ -36,7 +36,7 @@ from cosim.files import write_atomically
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.shaper import Shaper, read_shaper
-from cosim.spec import Spec, check_against
+from cosim.spec import MASS_METHODS, Spec, check_against
 
 # An index is "satisfied by not moving" when waiting until T gives less than this fraction of
 # what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
@@ -102,16 +102,21 @@ class Session:
     description and directs the work."""
 
     def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True,
-                 scheduler: str | None = None, executor: tuple[Executor, int] | None = None):
+                 scheduler: str | None = None, executor: tuple[Executor, int] | None = None,
+                 methods: tuple[str, ...] | None = None):
         """``executor``: an (executor, capacity) pair to share, which this session then neither
-        makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``."""
+        makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``.
+        ``methods``: those whose needs the plant is checked for (default: the spec's where
+        modes are needed, else direct alone)."""
         self.spec = spec
         self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance,
                            input=spec.input)
         self.executor = None
         self._owns_executor = executor is None
         try:
-            check_against(spec, self.plant)
+            if methods is None:
+                methods = spec.methods if need_modes else ("direct",)
+            check_against(spec, self.plant, methods)
             self.need_modes = need_modes
             self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
                                             tolerance=spec.tolerance,
@@ -139,6 +144,13 @@ class Session:
                                           for key in missing])
         self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
+
+    def available(self, methods: tuple[str, ...]) -> tuple[str, ...]:
+        """``methods`` without those this plant cannot give: energy and observability need M,
+        from an energy output."""
+        if self.spec.energy is None:
+            return tuple(m for m in methods if m not in MASS_METHODS)
+        return methods
 
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
         return SampleSet(name, samples, self.models(samples))

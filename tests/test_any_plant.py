@@ -62,6 +62,10 @@ def test_without_an_energy_output_the_mass_methods_are_refused_in_one_line(tmp_p
     spec = spec_file(tmp_path, methods=("observability",), energy=None)
     one_line(cosim("design", spec, "--out", out), 2, "observability method needs M")
     assert not out.exists()
+    # nothing else is refused for it: evaluating shapers needs no M
+    result = cosim("evaluate", spec, STEP, "--json")
+    assert result.returncode == 0, result.stderr
+    assert len(json.loads(result.stdout)["shapers"][0]["samples"]) == 4
 
 
 def test_a_misspelled_energy_name_is_named_with_the_closest_output(tmp_path):
