@@ -9,15 +9,26 @@ import sys
 
 import click
 
-from cosim.cli_common import output_path, parse_assignments
+from cosim.cli_common import FINITE, output_path, parse_assignments
 from cosim.errors import BadInput, CosimError
+from cosim.files import is_utf8, shown
 
 
 class _Group(click.Group):
     """Turns cosim's errors into one line on stderr and the contract's exit status."""
 
+    def parse_args(self, ctx, args):
+        # an argument that is not UTF-8 (a path in another encoding) is refused before any
+        # command runs: cosim prints and writes the paths it is given
+        ctx.meta["cosim.not_utf8"] = next((a for a in args if not is_utf8(a)), None)
+        return super().parse_args(ctx, args)
+
     def invoke(self, ctx):
         try:
+            bad = ctx.meta.get("cosim.not_utf8")
+            if bad is not None:
+                raise BadInput(f"the argument {shown(bad)} is not UTF-8; give paths and names "
+                               "in UTF-8 (rename the file or folder)")
             return super().invoke(ctx)
         except CosimError as error:
             click.echo(f"cosim: error: {error}", err=True)
@@ -91,9 +102,9 @@ def info(fmu):
 @click.option("--set", "assignments", multiple=True, metavar="NAME=VALUE",
               help="Set a parameter (repeatable).")
 @click.option("--shaper", "shaper_file", metavar="S.toml", help="Drive the input with this shaper.")
-@click.option("--stop-time", type=float, help="End of the run [s] (default: the shaper's final "
+@click.option("--stop-time", type=FINITE, help="End of the run [s] (default: the shaper's final "
               "time, or the FMU's default stop time for a step).")
-@click.option("--final", "final", type=float, default=1.0, show_default=True,
+@click.option("--final", "final", type=FINITE, default=1.0, show_default=True,
               help="Final value of the reference (the step's height).")
 @click.option("--interface", type=click.Choice(["CoSimulation", "ModelExchange"]),
               help="Which FMI interface to run (default: Co-Simulation where there is one).")
@@ -105,12 +116,15 @@ def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_fil
     """One run of FMU: an unshaped step of the input, or the reference shaped by --shaper."""
     from cosim.files import write_atomically
     from cosim.shaper import Shaper, read_shaper
+    from cosim.spec import MAX_SECONDS
 
     values = parse_assignments(assignments)
     csv_path = output_path(csv_file, (".csv",))
     plot_path = output_path(plot_file, (".png",))
     if stop_time is not None and not stop_time > 0:
         raise BadInput(f"--stop-time must be positive, not {stop_time:g}")
+    if stop_time is not None and stop_time > MAX_SECONDS:
+        raise BadInput(f"--stop-time must be at most {MAX_SECONDS:g} s, not {stop_time:g}")
     shaper = read_shaper(shaper_file) if shaper_file else Shaper.step()
     with _open(fmu, interface) as plant:
         plant.set_parameters(values)

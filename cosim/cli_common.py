@@ -5,7 +5,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import click
+
 from cosim.errors import BadInput
+from cosim.files import check_writable_folder, shown
 
 
 def parse_assignments(assignments) -> dict[str, float]:
@@ -31,17 +34,34 @@ def parse_number(text: str, where: str) -> float:
     return number
 
 
+class FiniteFloat(click.ParamType):
+    """A float option that refuses nan and inf (click's float takes both)."""
+
+    name = "number"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, float) and math.isfinite(value):
+            return value
+        where = max(param.opts, key=len) if param is not None and param.opts else "the value"
+        return parse_number(str(value), where)
+
+
+FINITE = FiniteFloat()
+
+
 def output_path(path: str | None, suffixes: tuple[str, ...] = ()) -> Path | None:
-    """Check before any work that ``path`` can be written: its folder exists, its suffix fits."""
+    """Check before any work that ``path`` can be written: its folder exists and takes new
+    files (not /proc, not a read-only mount), it is not a folder itself, its suffix fits."""
     if path is None:
         return None
     path = Path(path)
     if suffixes and path.suffix.lower() not in suffixes:
-        raise BadInput(f"{path}: expected a file ending in {' or '.join(suffixes)}")
+        raise BadInput(f"{shown(path)}: expected a file ending in {' or '.join(suffixes)}")
     if not path.parent.is_dir():
-        raise BadInput(f"{path}: the folder {path.parent} does not exist")
+        raise BadInput(f"{shown(path)}: the folder {shown(path.parent)} does not exist")
     if path.is_dir():
-        raise BadInput(f"{path}: is a folder, not a file")
+        raise BadInput(f"{shown(path)}: is a folder, not a file")
+    check_writable_folder(path.parent, shown(path))
     return path
 
 

@@ -9,9 +9,11 @@ from pathlib import Path
 import click
 import numpy as np
 
+from cosim import workload
 from cosim.cli_common import StartsBar
 from cosim.errors import BadInput
-from cosim.files import write_atomically
+from cosim.files import DOCUMENT_LIMIT, check_writable_folder, read_text, shown, write_atomically
+from cosim.spec import METHODS
 
 RESULTS_FILE = "results.json"
 CHECKPOINT_FILE = "checkpoint.json"
@@ -34,25 +36,73 @@ def _jsonable(value):
     return value
 
 
-def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
-    """An existing --out folder is reused only for the same spec, or with --force."""
+def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = True,
+                   resume: bool = False) -> dict:
+    """Refuse, before any work, an --out folder that cannot be written, or whose contents the
+    design would destroy: another spec's results, another spec's interrupted design (its
+    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.Checkpoint), files that
+    are not cosim's. ``--force`` overrides the latter three. Returns the results the folder
+    already holds (an empty dict if none)."""
+    where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
-        raise BadInput(f"--out {out}: exists and is not a folder")
-    results = out / RESULTS_FILE
-    if out.is_dir() and not results.is_file() and any(out.iterdir()) and not force and not (
-            out / CHECKPOINT_FILE).is_file():
-        raise BadInput(f"--out {out} is a folder that holds other files; choose another folder "
-                       "or pass --force to write into it")
-    if out.is_dir() and results.is_file() and not force:
-        try:
-            previous = json.loads(results.read_text()).get("spec")
-        except (OSError, ValueError):
-            previous = None
-        if previous != str(spec.path.resolve()):
-            raise BadInput(f"--out {out} holds the results of another spec ({previous}); choose "
-                           "another folder or pass --force to overwrite them")
+        raise BadInput(f"{where}: exists and is not a folder")
     if explicit and not out.parent.is_dir():  # the default out/<spec name> is made as needed
-        raise BadInput(f"--out {out}: the folder {out.parent} does not exist")
+        raise BadInput(f"{where}: the folder {shown(out.parent)} does not exist")
+    check_writable_folder(out, where)
+    if not out.is_dir():
+        return {}
+    previous = _cosim_document(out / RESULTS_FILE, "results", force)
+    if previous and previous.get("spec") != str(spec.path.resolve()) and not force:
+        raise BadInput(f"{where} holds the results of another spec ({previous.get('spec')}); "
+                       "choose another folder or pass --force to overwrite them")
+    checkpoint = _cosim_document(out / CHECKPOINT_FILE, "checkpoint", force)
+    if checkpoint and checkpoint.get("digest") != digest and not force and not resume:
+        owner = checkpoint.get("spec") or "another spec or FMU, or this spec before it changed"
+        raise BadInput(f"{where} holds an interrupted design of {owner} ({CHECKPOINT_FILE}); "
+                       "resume it with that spec, choose another folder, or pass --force to "
+                       "discard it")
+    if not previous and not checkpoint and any(out.iterdir()) and not force:
+        raise BadInput(f"{where} is a folder that holds other files; choose another folder "
+                       "or pass --force to write into it")
+    return previous or {}
+
+
+def _cosim_document(path: Path, what: str, force: bool) -> dict | None:
+    """The JSON object cosim wrote at ``path``, None if there is no such file; one that is not
+    such an object is refused (or, with ``force``, taken as none)."""
+    if not path.exists():
+        return None
+    try:
+        document = json.loads(read_text(path, what, DOCUMENT_LIMIT), parse_constant=_no_constant)
+    except (BadInput, ValueError) as error:
+        if force:
+            return None
+        raise BadInput(f"{shown(path)}: not a {what} file cosim wrote ({_first_line(error)}); "
+                       "choose another folder or pass --force to overwrite it") from None
+    if not isinstance(document, dict):
+        if force:
+            return None
+        raise BadInput(f"{shown(path)}: not a {what} file cosim wrote (it holds a JSON "
+                       f"{type(document).__name__}, not an object); choose another folder or "
+                       "pass --force to overwrite it")
+    return document
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def _first_line(error: Exception) -> str:
+    return str(error).splitlines()[0] if str(error) else type(error).__name__
+
+
+def _stale_shapers(out: Path, previous: dict, methods) -> list[Path]:
+    """The shaper files of methods the folder's previous results listed and this design does
+    not: they would be left beside results that no longer mention them."""
+    listed = previous.get("designs")
+    if not isinstance(listed, dict):
+        return []
+    return [out / f"shaper-{m}.toml" for m in listed if m in METHODS and m not in methods]
 
 
 def _sample_rows(evaluation, sample_set, with_costs: bool) -> list[dict]:
@@ -137,9 +187,10 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
-    _check_out_dir(out, spec, force, explicit=out_dir is not None)
-    bar = StartsBar(f"designing {spec.name}")
+    previous = _check_out_dir(out, spec, Checkpoint.digest_of(spec), force,
+                              explicit=out_dir is not None, resume=resume)
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
+    bar = StartsBar(f"designing {spec.name}")
     try:
         study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                           checkpoint=checkpoint,
@@ -147,10 +198,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     except KeyboardInterrupt:
         bar.close()
         saved = len(checkpoint.done)
-        where = f"{saved} finished starts are saved in {checkpoint.path}" if saved else \
-            "no start had finished"
-        click.echo(f"cosim: interrupted; {where}: continue with cosim design {spec_file} "
-                   f"--out {out} --resume", err=True)
+        if saved:
+            click.echo(f"cosim: interrupted; {saved} finished starts are saved in "
+                       f"{checkpoint.path}: continue with cosim design {spec_file} --out {out} "
+                       "--resume", err=True)
+        else:
+            click.echo("cosim: interrupted before any start had finished; nothing was saved, "
+                       "so run the design again to start it", err=True)
         raise SystemExit(130) from None
     finally:
         bar.close()
@@ -166,6 +220,8 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
                                   "validation_max": float(validation.performance.max()),
                                   "validation_mean": float(validation.performance.mean())})
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
+    for stale in _stale_shapers(out, previous, study.designs):
+        stale.unlink(missing_ok=True)
     from cosim.report import write_report
 
     report = write_report(study, out)
@@ -202,8 +258,17 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
     shapers = [read_shaper(path) for path in shaper_files]
     if count is not None and count < (2 if spec.sampling == "grid" else 1):
         raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
+    if count is not None and workload.points(spec.sampling, count, len(spec.uncertain)) > \
+            spec.max_samples:
+        points = workload.points(spec.sampling, count, len(spec.uncertain))
+        raise BadInput(f"--samples {count}: {workload.largest(points)} samples exceed "
+                       f"[execution] max_samples = {spec.max_samples:,} of {shown(spec.path)}; "
+                       "give fewer, or raise max_samples there")
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
+    points = workload.points(spec.sampling, spec.samples if count is None else count,
+                             len(spec.uncertain))
+    with Session(spec, workers, need_modes=costs, scheduler=scheduler, samples=points,
+                 shapers=len(shapers)) as session:
         samples = design_samples(spec) if count is None else validation_samples(spec, count)
         sample_set = session.sample_set("evaluate", samples)
         labelled = [(path, "given", shaper) for path, shaper in zip(shaper_files, shapers)]

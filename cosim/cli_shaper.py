@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import click
 
-from cosim.cli_common import output_path
+from cosim.cli_common import FINITE, output_path
 from cosim.errors import BadInput
+
+FREQUENCIES = (1e-6, 1e6)  # Hz: delays from half a microsecond to about six days
 
 
 @click.command("shaper")
 @click.argument("name")
-@click.option("--frequency", "frequencies", type=float, multiple=True, required=True,
+@click.option("--frequency", "frequencies", type=FINITE, multiple=True, required=True,
               metavar="HZ", help="Natural frequency of a mode [Hz]; repeat for several modes.")
-@click.option("--damping", "dampings", type=float, multiple=True, metavar="Z",
+@click.option("--damping", "dampings", type=FINITE, multiple=True, metavar="Z",
               help="Damping ratio: one for all modes or one per --frequency (default 0).")
 @click.option("-o", "--output", metavar="S.toml", help="Write the shaper file (default: print it).")
 def shaper_command(name, frequencies, dampings, output):
@@ -22,6 +24,10 @@ def shaper_command(name, frequencies, dampings, output):
     from cosim.shaper import write_shaper
 
     path = output_path(output, (".toml",))
+    for frequency in frequencies:
+        if not FREQUENCIES[0] <= frequency <= FREQUENCIES[1]:
+            raise BadInput(f"--frequency {frequency:g}: must lie between {FREQUENCIES[0]:g} and "
+                           f"{FREQUENCIES[1]:g} Hz (a shaper's delays are about 1/(2f))")
     if not dampings:
         dampings = (0.0,) * len(frequencies)
     elif len(dampings) == 1:

@@ -9,6 +9,8 @@ import click
 from cosim.cli_common import StartsBar, output_path, parse_number
 from cosim.errors import BadInput
 
+MAX_COUNT = 1000  # values of one axis; the table's whole work is bounded by [execution] max_work
+
 
 def parse_range(text: str, option: str) -> list[float]:
     """``START:STOP:COUNT`` -> COUNT values from START to STOP inclusive (as numpy.linspace), or a
@@ -26,6 +28,9 @@ def parse_range(text: str, option: str) -> list[float]:
                        "number") from None
     if count < 1:
         raise BadInput(f"{option} {text!r}: COUNT must be at least 1, not {count}")
+    if count > MAX_COUNT:
+        raise BadInput(f"{option} {text!r}: COUNT must be at most {MAX_COUNT:,} (each value "
+                       "is a design of its own)")
     if count == 1 and start != stop:
         raise BadInput(f"{option} {text!r}: COUNT 1 would drop STOP; give a single number")
     if count > 1 and start == stop:
@@ -59,8 +64,9 @@ def _number(text: str, option: str, whole: str) -> float:
 def table_command(spec_file, final_time, distance, methods, output, workers, scheduler, rounds):
     """A lookup table of minimax designs over manoeuvres (final time, distance): one shaper per
     manoeuvre and method, all designed at once over the workers."""
+    from cosim.files import check_writable_folder
     from cosim.lookup import check_axis, design_table, write_table
-    from cosim.spec import load_spec
+    from cosim.spec import MAX_SECONDS, load_spec
 
     final_times = check_axis("--final-time", parse_range(final_time, "--final-time"), True)
     distances = (None if distance is None else
@@ -71,6 +77,9 @@ def table_command(spec_file, final_time, distance, methods, output, workers, sch
         path = Path("out") / f"{spec.name}-table.toml"
         if path.parent.exists() and not path.parent.is_dir():
             raise BadInput(f"{path.parent}: exists and is not a folder")
+        check_writable_folder(path.parent, str(path))
+    if final_times[-1] > MAX_SECONDS:
+        raise BadInput(f"--final-time: must be at most {MAX_SECONDS:g} s, not {final_times[-1]:g}")
     bar = StartsBar(f"table {spec.name}")
     try:
         table = design_table(spec, final_times, distances, methods or None, workers=workers,

@@ -87,6 +87,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import sys
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -95,8 +96,9 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from cosim import workload
 from cosim.errors import BadInput
-from cosim.files import write_atomically
+from cosim.files import read_text, shown, write_atomically
 from cosim.shaper import Shaper
 from cosim.spec import METHODS, Spec
 
@@ -212,6 +214,15 @@ def design_table(spec: Spec, final_times: Sequence[float],
                            f"not fit (at least {spec.min_spacing * (n - 1):g} s)")
     if rounds < 0:
         raise BadInput("rounds must not be negative")
+    design_points = workload.points(spec.sampling, spec.samples, len(spec.uncertain))
+    work = workload.design_work(design_points, spec.starts,
+                                len(final_times) * len(distances) * len(methods), n)
+    if work > spec.max_work:
+        raise BadInput(f"the table's work, {len(final_times)} final times x {len(distances)} "
+                       f"distances x {len(methods)} methods x {design_points:,} samples x "
+                       f"{spec.starts} starts x {n} impulses = {workload.largest(work)}, exceeds "
+                       f"[execution] max_work = {spec.max_work:,} of {shown(spec.path)}; give "
+                       "fewer final times or distances, or raise max_work there")
     base = dataclasses.replace(spec, methods=methods)
     need_modes = any(m in MODAL_METHODS for m in methods)
     executor, capacity = make_executor(workers or spec.workers, scheduler)
@@ -456,7 +467,8 @@ def write_table(table: LookupTable, path) -> None:
 
 
 def _number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and abs(value) <= sys.float_info.max)
 
 
 def _numbers(value) -> bool:
@@ -466,19 +478,14 @@ def _numbers(value) -> bool:
 def read_table(path) -> LookupTable:
     """Read and check a table file; BadInput naming the file and what is wrong."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput(f"{path}: table file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise BadInput(f"{path}: cannot read the table ({error})") from None
+    text = read_text(path, "table")
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise BadInput(f"{path}: not valid TOML: {error}") from None
+        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
 
     def fail(message):
-        raise BadInput(f"{path}: {message}")
+        raise BadInput(f"{shown(path)}: {message}")
 
     header = document.get("table")
     if not isinstance(header, dict):

@@ -991,7 +991,7 @@ def _extract(path: Path) -> Path:
             if (
                 name.startswith(("/", "\\"))
                 or "\\" in name
-                or ":" in pure.parts[0]
+                or ":" in "".join(pure.parts[:1])  # "./" has no parts: the folder itself
                 or ".." in pure.parts
             ):
                 raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} would land "

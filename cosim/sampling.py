@@ -11,6 +11,7 @@ from scipy import stats
 from scipy.stats import qmc
 
 from cosim.spec import Spec, UncertainParameter
+from cosim.workload import validation_count
 
 
 @dataclass(frozen=True)
@@ -57,12 +58,14 @@ def make_samples(parameters: tuple[UncertainParameter, ...], sampling: str, coun
 
 
 def _weights(parameters, values: np.ndarray) -> np.ndarray:
-    """Relative probability density at each sample, largest 1 (uniform: all 1)."""
-    density = np.ones(len(values))
+    """Relative probability density at each sample, largest 1 (uniform: all 1). Summed as
+    logarithms, so that densities too small for a double (a mean outside the range) still
+    compare."""
+    log_density = np.zeros(len(values))
     for i, p in enumerate(parameters):
         if p.distribution == "normal":
-            density *= stats.norm.pdf(values[:, i], loc=p.mean, scale=p.std)
-    return density / density.max()
+            log_density += stats.norm.logpdf(values[:, i], loc=p.mean, scale=p.std)
+    return np.exp(log_density - log_density.max())
 
 
 def design_samples(spec: Spec) -> Samples:
@@ -78,9 +81,10 @@ def validation_samples(spec: Spec, count: int | None = None) -> Samples:
         if spec.sampling == "grid":
             return make_samples(spec.uncertain, "grid", count)
         return make_samples(spec.uncertain, spec.sampling, count, spec.sampling_seed + 1)
+    finer = validation_count(spec.sampling, spec.samples, factor)
     if spec.sampling == "grid":
-        return make_samples(spec.uncertain, "grid", factor * (spec.samples - 1) + 1)
-    return make_samples(spec.uncertain, spec.sampling, factor * spec.samples, spec.sampling_seed + 1)
+        return make_samples(spec.uncertain, "grid", finer)
+    return make_samples(spec.uncertain, spec.sampling, finer, spec.sampling_seed + 1)
 
 
 def nominal_samples(spec: Spec) -> Samples:

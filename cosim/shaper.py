@@ -12,6 +12,7 @@ import functools
 import itertools
 import math
 import os
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +21,10 @@ import numpy as np
 import tomli_w
 
 from cosim.errors import BadInput
-from cosim.files import write_atomically
+from cosim.files import read_text, shown, write_atomically
+
+# Far more than any design or convolution of classic shapers gives; a run switches at each.
+MAX_IMPULSES = 10_000
 
 
 @dataclass(frozen=True)
@@ -96,31 +100,31 @@ def read_shaper(path: str | os.PathLike) -> Shaper:
     """Read a shaper file (CONTRACT: a ``[shaper]`` table with ``method``, ``amplitudes``,
     ``times``); tables other than ``[shaper]`` are kept in ``extra`` and otherwise ignored."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput(f"{path}: shaper file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise BadInput(f"{path}: cannot read shaper file ({error})") from None
+    text = read_text(path, "shaper")
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise BadInput(f"{path}: not valid TOML: {error}") from None
+        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
     table = document.get("shaper")
     if not isinstance(table, dict):
-        raise BadInput(f"{path}: no [shaper] table")
+        raise BadInput(f"{shown(path)}: no [shaper] table")
     for key in ("amplitudes", "times"):
         values = table.get(key)
         if not isinstance(values, list) or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
         ):
-            raise BadInput(f"{path}: [shaper] {key} must be a list of numbers")
+            raise BadInput(f"{shown(path)}: [shaper] {key} must be a list of numbers")
+        if len(values) > MAX_IMPULSES:
+            raise BadInput(f"{shown(path)}: [shaper] {key} has {len(values):,} values, more "
+                           f"than the {MAX_IMPULSES:,} impulses a shaper file may hold")
     method = table.get("method", "custom")
     if not isinstance(method, str):
-        raise BadInput(f"{path}: [shaper] method must be a string")
+        raise BadInput(f"{shown(path)}: [shaper] method must be a string")
+    if not all(abs(v) <= sys.float_info.max for v in table["amplitudes"] + table["times"]):
+        raise BadInput(f"{shown(path)}: amplitudes and times must be finite numbers")
     problem = _problem(tuple(map(float, table["amplitudes"])), tuple(map(float, table["times"])))
     if problem:
-        raise BadInput(f"{path}: {problem}")
+        raise BadInput(f"{shown(path)}: {problem}")
     extra = {k: v for k, v in document.items() if k != "shaper"}
     return Shaper(tuple(table["amplitudes"]), tuple(table["times"]), method, extra)
 

@@ -15,12 +15,23 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cosim import workload
 from cosim.errors import BadInput
+from cosim.files import is_utf8, read_text, shown
 from cosim.shaper import read_shaper
 
 METHODS = ("energy", "modal", "observability", "direct")
 SAMPLINGS = ("grid", "lhs", "sobol")
 DISTRIBUTIONS = ("uniform", "normal")
+
+# Hard bounds of keys with no use beyond them (the work they cause has its own, raisable limits).
+SEED_LIMIT = 2**63 - 1  # numpy's and scipy's generators take seeds from 0 to here
+MAX_IMPULSES = 1000
+MAX_ITERATIONS = 1_000_000
+MAX_SECONDS = 1e6  # final_time and time_limit: 11.6 days
+# A normal distribution's mean may lie outside the range, but not so far that every sample's
+# probability density is negligible (beyond about 38 std it is 0 in double precision).
+MEAN_REACH = 10.0
 
 
 @dataclass(frozen=True)
@@ -70,6 +81,9 @@ class Spec:
     time_limit: float
     skip_failed_samples: bool
     superposition: str
+    max_samples: int = workload.MAX_SAMPLES
+    max_work: int = workload.MAX_WORK
+    max_memory: int = workload.MAX_MEMORY
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -125,6 +139,9 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "time_limit": (_NUMBER, False, 60.0),
         "skip_failed_samples": (bool, False, False),
         "superposition": (str, False, "auto"),
+        "max_samples": (int, False, workload.MAX_SAMPLES),
+        "max_work": (int, False, workload.MAX_WORK),
+        "max_memory": (int, False, workload.MAX_MEMORY),
     },
 }
 _UNCERTAIN_KEYS = {"range": (list, True, None), "nominal": (_NUMBER, False, None),
@@ -166,7 +183,13 @@ class _Reader:
         where = f"[{table}]" if key is None else f"{table}.{key}"
         line = self.line_of(table, key)
         at = f" (line {line})" if line else ""
-        raise BadInput(f"{self.path}: {where}{at}: {message}")
+        raise BadInput(f"{shown(self.path)}: {where}{at}: {message}")
+
+    def between(self, table: str, key: str, value, low, high, unit: str = "") -> None:
+        """Refuse ``value`` outside [low, high], naming the bound it passes."""
+        if not low <= value <= high:
+            bound = f"at least {low:g}" if value < low else f"at most {high:g}"
+            self.fail(table, key, f"must be {bound}{unit}, not {_short(value)}")
 
     def table(self, raw, name: str, schema: dict) -> dict:
         """Check the table ``raw`` (called ``name`` in messages) against ``schema``."""
@@ -189,8 +212,8 @@ class _Reader:
                 self.fail(name, key, f"must be {_kind_name(kind)}, not a boolean")
             if not isinstance(value, kind):
                 self.fail(name, key, f"must be {_kind_name(kind)}, not {value!r}")
-            if isinstance(value, float) and not math.isfinite(value):
-                self.fail(name, key, f"must be finite, not {value!r}")
+            if kind == _NUMBER and not _finite(value):
+                self.fail(name, key, f"must be a finite number, not {_short(value)}")
             values[key] = value
         return values
 
@@ -201,19 +224,42 @@ def _kind_name(kind) -> str:
     return "a number" if kind == _NUMBER else names.get(kind, str(kind))
 
 
-def load_spec(path: str | Path) -> Spec:
-    """Read and check a spec file on its own (not yet against its FMU)."""
-    path = Path(path)
+def _finite(value) -> bool:
+    """A finite number that converts to a double (an integer beyond 1.8e308 does not)."""
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput(f"{path}: spec file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise BadInput(f"{path}: cannot read the spec ({error})") from None
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _short(value) -> str:
+    """A number as a message shows it: whole while short, in powers of ten beyond."""
+    if isinstance(value, int) and abs(value) >= 10**12:
+        return f"{'-' if value < 0 else ''}about 1e{len(str(abs(value))) - 1}"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Read and check a spec file on its own (not yet against its FMU).
+
+    Every key is checked for its type and its bounds, and the work the spec asks for is
+    estimated against the ``[execution]`` limits (cosim.workload), so that a spec that cannot
+    run, or would run out of memory or time, is refused before any work starts.
+
+    Raises
+    ------
+    BadInput
+        naming the file, the key and its line, for anything that cannot be used.
+    """
+    path = Path(path)
+    if not is_utf8(path.resolve()):
+        raise BadInput(f"{shown(path.resolve())}: the spec's path is not UTF-8; cosim writes it "
+                       "into its results, so rename the folder or the file")
+    text = read_text(path, "spec")
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise BadInput(f"{path}: not valid TOML: {error}") from None
+        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
     reader = _Reader(path, text)
     for name in document:
         if name not in _SCHEMA:
@@ -232,13 +278,13 @@ def load_spec(path: str | Path) -> Spec:
         reader.fail("parameters", None, "must be a table of NAME = VALUE")
     parameters = {}
     for key, value in fixed.items():
-        if isinstance(value, bool) or not isinstance(value, _NUMBER) or not math.isfinite(value):
-            reader.fail("parameters", key, f"must be a finite number, not {value!r}")
+        if isinstance(value, bool) or not isinstance(value, _NUMBER) or not _finite(value):
+            reader.fail("parameters", key, f"must be a finite number, not {_short(value)}")
         parameters[key] = float(value)
 
     fmu = (path.parent / plant["fmu"]).resolve()
     if not fmu.is_file():
-        reader.fail("plant", "fmu", f"FMU file {fmu} not found")
+        reader.fail("plant", "fmu", f"FMU file {shown(fmu)} not found")
     if plant["interface"] not in (None, "CoSimulation", "ModelExchange"):
         reader.fail("plant", "interface", "must be \"CoSimulation\" or \"ModelExchange\"")
     if plant["tolerance"] is not None and not 0 < plant["tolerance"] < 1:
@@ -252,12 +298,14 @@ def load_spec(path: str | Path) -> Spec:
         values = reader.table(entry, table, _UNCERTAIN_KEYS)
         bounds = values["range"]
         if len(bounds) != 2 or not all(
-            isinstance(b, _NUMBER) and not isinstance(b, bool) and math.isfinite(b) for b in bounds
+            isinstance(b, _NUMBER) and not isinstance(b, bool) and _finite(b) for b in bounds
         ):
             reader.fail(table, "range", f"must be [low, high], two finite numbers, not {bounds!r}")
         low, high = float(bounds[0]), float(bounds[1])
         if not low < high:
             reader.fail(table, "range", f"low must be below high, not {bounds!r}")
+        if not math.isfinite(high - low):
+            reader.fail(table, "range", f"{bounds!r} is wider than a double can hold")
         nominal = values["nominal"] if values["nominal"] is not None else 0.5 * (low + high)
         if not low <= nominal <= high:
             reader.fail(table, "nominal", f"{nominal:g} lies outside the range [{low:g}, {high:g}]")
@@ -269,6 +317,15 @@ def load_spec(path: str | Path) -> Spec:
             mean = nominal if mean is None else float(mean)
             if std is None or not std > 0:
                 reader.fail(table, "std", "a normal distribution needs a positive std")
+            outside = max(low - mean, mean - high, 0.0) / std
+            if outside > MEAN_REACH:
+                reader.fail(table, "mean", f"{mean:g} lies {outside:.3g} std outside the range "
+                            f"[{low:g}, {high:g}], so every sample would be all but impossible "
+                            f"(at most {MEAN_REACH:g} std outside)")
+        else:
+            for key in ("mean", "std"):
+                if values[key] is not None:
+                    reader.fail(table, key, 'applies to distribution = "normal" only')
         if name in parameters:
             reader.fail(table, None, f"{name!r} is also given a fixed value in [parameters]")
         uncertain.append(UncertainParameter(name, low, high, float(nominal), distribution,
@@ -283,19 +340,31 @@ def load_spec(path: str | Path) -> Spec:
         reader.fail("uncertainty", "samples", f"must be at least {minimum_samples}")
     if uncertainty["validation_factor"] < 1:
         reader.fail("uncertainty", "validation_factor", "must be at least 1")
+    reader.between("uncertainty", "seed", uncertainty["seed"], 0, SEED_LIMIT)
+    for key in ("max_samples", "max_work", "max_memory"):
+        if execution[key] < 1:
+            reader.fail("execution", key, "must be at least 1")
+    _check_samples(reader, uncertainty, len(uncertain), execution["max_samples"])
 
     final_time = float(manoeuvre["final_time"])
     if not final_time > 0:
         reader.fail("manoeuvre", "final_time", f"must be positive, not {final_time:g}")
+    reader.between("manoeuvre", "final_time", final_time, 0.0, MAX_SECONDS, " s")
     if manoeuvre["initial"] == manoeuvre["final"]:
         reader.fail("manoeuvre", "final", "equals the initial reference: there is no move to shape")
+    if not math.isfinite(float(manoeuvre["final"]) - float(manoeuvre["initial"])):
+        reader.fail("manoeuvre", "final", f"the move from {manoeuvre['initial']:g} to "
+                    f"{manoeuvre['final']:g} is larger than a double can hold")
 
     impulses = filter_["impulses"]
     if impulses < 2:
         reader.fail("filter", "impulses", f"a time-delay filter needs at least two impulses, not {impulses}")
+    reader.between("filter", "impulses", impulses, 2, MAX_IMPULSES)
     bounds = filter_["amplitude_bounds"]
-    if len(bounds) != 2 or not all(isinstance(b, _NUMBER) and not isinstance(b, bool) for b in bounds):
-        reader.fail("filter", "amplitude_bounds", f"must be [low, high], not {bounds!r}")
+    if len(bounds) != 2 or not all(isinstance(b, _NUMBER) and not isinstance(b, bool)
+                                   and _finite(b) for b in bounds):
+        reader.fail("filter", "amplitude_bounds", f"must be [low, high], two finite numbers, "
+                    f"not {bounds!r}")
     a_low, a_high = float(bounds[0]), float(bounds[1])
     if not (a_low < a_high and a_low * impulses <= 1.0 <= a_high * impulses):
         reader.fail("filter", "amplitude_bounds",
@@ -332,8 +401,22 @@ def load_spec(path: str | Path) -> Spec:
     for key in ("starts", "max_iterations"):
         if design[key] < 1:
             reader.fail("design", key, "must be at least 1")
+    reader.between("design", "max_iterations", design["max_iterations"], 1, MAX_ITERATIONS)
+    reader.between("design", "seed", design["seed"], 0, SEED_LIMIT)
     if not 0 < design["tolerance"] < 1:
         reader.fail("design", "tolerance", "must lie between 0 and 1")
+    design_points = workload.points(uncertainty["sampling"], uncertainty["samples"],
+                                    len(uncertain))
+    work = workload.design_work(design_points, design["starts"], len(methods), impulses)
+    if work > execution["max_work"]:
+        key = max(("starts", "impulses", "samples"), key=lambda k: {
+            "starts": design["starts"], "impulses": impulses, "samples": design_points}[k])
+        table = {"starts": "design", "impulses": "filter", "samples": "uncertainty"}[key]
+        reader.fail(table, key, f"the design's work, {workload.largest(design_points)} samples "
+                    f"x {workload.largest(design['starts'])} starts x {len(methods)} methods x "
+                    f"{workload.largest(impulses)} impulses = {workload.largest(work)}, exceeds "
+                    f"[execution] max_work = {execution['max_work']:,}; lower it, or raise "
+                    "max_work to run it anyway")
     if execution["workers"] < 1:
         reader.fail("execution", "workers", "must be at least 1")
     if execution["superposition"] not in ("auto", "off"):
@@ -341,6 +424,7 @@ def load_spec(path: str | Path) -> Spec:
                     'the linearity check) or "off"')
     if not execution["time_limit"] > 0:
         reader.fail("execution", "time_limit", "must be a positive number of seconds")
+    reader.between("execution", "time_limit", execution["time_limit"], 0.0, MAX_SECONDS, " s")
 
     return Spec(
         path=path,
@@ -374,8 +458,29 @@ def load_spec(path: str | Path) -> Spec:
         time_limit=float(execution["time_limit"]),
         skip_failed_samples=execution["skip_failed_samples"],
         superposition=execution["superposition"],
+        max_samples=execution["max_samples"],
+        max_work=execution["max_work"],
+        max_memory=execution["max_memory"],
         extra={"text": text},
     )
+
+
+def _check_samples(reader: _Reader, uncertainty: dict, dimensions: int, limit: int) -> None:
+    """The design and validation sets within ``[execution] max_samples`` points each."""
+    sampling, samples = uncertainty["sampling"], uncertainty["samples"]
+    design = workload.points(sampling, samples, dimensions)
+    grid = f" ({samples} per parameter, {dimensions} parameters)" if sampling == "grid" else ""
+    if design > limit:
+        reader.fail("uncertainty", "samples", f"{workload.largest(design)} design samples"
+                    f"{grid} exceed [execution] max_samples = {limit:,}; lower it, or raise "
+                    "max_samples to run it anyway")
+    factor = uncertainty["validation_factor"]
+    count = workload.validation_count(sampling, samples, factor)
+    validation = workload.points(sampling, count, dimensions)
+    if validation > limit:
+        reader.fail("uncertainty", "validation_factor", f"{factor:,} times finer gives "
+                    f"{workload.largest(validation)} validation samples, more than [execution] "
+                    f"max_samples = {limit:,}; lower it, or raise max_samples to run it anyway")
 
 
 def check_against(spec: Spec, plant) -> None:

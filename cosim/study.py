@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import classic
+from cosim import classic, workload
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
 from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.errors import BadInput, SimulationFailed
@@ -32,7 +33,7 @@ from cosim.evaluation import (
     trajectory_task,
 )
 from cosim.executors import make_executor
-from cosim.files import write_atomically
+from cosim.files import DOCUMENT_LIMIT, read_text, shown, write_atomically
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.shaper import Shaper, read_shaper
@@ -102,16 +103,24 @@ class Session:
     description and directs the work."""
 
     def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True,
-                 scheduler: str | None = None, executor: tuple[Executor, int] | None = None):
+                 scheduler: str | None = None, executor: tuple[Executor, int] | None = None,
+                 samples: int | None = None, shapers: int | None = None):
         """``executor``: an (executor, capacity) pair to share, which this session then neither
-        makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``."""
+        makes nor shuts down; otherwise one is made from ``workers`` (capped to the work,
+        cosim.workload.useful_workers) or ``scheduler``. ``samples`` and ``shapers``: the
+        largest sample set and the number of shapers it will evaluate (default: the spec's
+        design), whose memory is checked against ``[execution] max_memory`` before any work."""
         self.spec = spec
         self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
         self.executor = None
         self._owns_executor = executor is None
+        self.notes: list[str] = []
         try:
             check_against(spec, self.plant)
             self.need_modes = need_modes
+            self._check_memory(samples, shapers)
+            if executor is None and not scheduler:
+                workers = self._useful_workers(workers or spec.workers)
             self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
@@ -124,6 +133,36 @@ class Session:
             self.close()
             raise
         self._models: dict[tuple, SampleModel] = {}
+
+    def _check_memory(self, samples: int | None, shapers: int | None) -> None:
+        spec = self.spec
+        if samples is None:
+            samples = max(workload.points(spec.sampling, spec.samples, len(spec.uncertain)),
+                          _validation_points(spec))
+        if shapers is None:
+            shapers = len(spec.methods) + len(spec.baselines) + 4  # step, zv, zvd, ei
+        states = len(self.plant.states)
+        quantities = states + len(self.plant.outputs)
+        need = workload.memory_bytes(samples, shapers, quantities, states, self.need_modes)
+        if need > spec.max_memory * 2**20:
+            raise BadInput(f"{shown(spec.path)}: [execution] max_memory: {workload.largest(samples)} "
+                           f"samples x {shapers} shapers of {self.plant.name} ({quantities} "
+                           f"outputs and states) need about {workload.mebibytes(need)}, more "
+                           f"than max_memory = {spec.max_memory:,} MiB; use fewer samples, or "
+                           "raise max_memory to run it anyway")
+
+    def _useful_workers(self, requested: int) -> int:
+        """``requested`` capped to the largest batch of tasks the design sends at once: its
+        starts, or the samples it linearizes."""
+        spec = self.spec
+        tasks = max(spec.starts * len(spec.methods),
+                    _validation_points(spec) if self.need_modes else 1)
+        workers = workload.useful_workers(requested, tasks)
+        if workers < requested:
+            self.notes.append(f"{workers} worker processes, not the {requested} asked for: "
+                              f"more would find no work (at most {tasks} tasks at once) or "
+                              "no CPU of their own")
+        return workers
 
     def models(self, samples: Samples) -> list[SampleModel] | None:
         """Each sample's modes, linearized once per parameter point (in the workers) and
@@ -235,21 +274,48 @@ class Checkpoint:
 
     def __init__(self, path: Path, spec: Spec, resume: bool):
         self.path = Path(path)
-        digest = hashlib.sha256(spec.extra.get("text", "").encode())
-        digest.update(Path(spec.fmu).read_bytes())
-        self.digest = digest.hexdigest()
+        self.spec = str(spec.path.resolve())
+        self.digest = self.digest_of(spec)
         self.done: dict[str, dict] = {}
         if resume:
-            if not self.path.is_file():
-                raise BadInput(f"--resume: there is no checkpoint {self.path} to resume from")
-            try:
-                document = json.loads(self.path.read_text())
-            except (OSError, ValueError) as error:
-                raise BadInput(f"--resume: {self.path} is not a readable checkpoint ({error})") from None
-            if document.get("digest") != self.digest:
-                raise BadInput(f"--resume: {self.path} belongs to another spec or FMU (or this "
-                               "spec changed since); start afresh without --resume")
-            self.done = document.get("starts", {})
+            self.done = self._read()
+
+    @staticmethod
+    def digest_of(spec: Spec) -> str:
+        """What ties a checkpoint to its design: the spec's text and the FMU's bytes."""
+        digest = hashlib.sha256(spec.extra.get("text", "").encode())
+        with open(spec.fmu, "rb") as stream:
+            for block in iter(lambda: stream.read(2**20), b""):
+                digest.update(block)
+        return digest.hexdigest()
+
+    def _read(self) -> dict[str, dict]:
+        """The finished starts of the checkpoint to resume from, each checked whole: one that
+        is empty, incomplete or holds a non-finite number is refused before any work."""
+        where = f"--resume: {shown(self.path)}"
+        if not self.path.is_file():
+            raise BadInput(f"--resume: there is no checkpoint {shown(self.path)} to resume "
+                           "from (none is written until a start has finished)")
+        text = read_text(self.path, "checkpoint", DOCUMENT_LIMIT)
+
+        def constant(name):
+            raise ValueError(f"{name} is not a number JSON allows")
+
+        try:
+            document = json.loads(text, parse_constant=constant)
+        except ValueError as error:
+            raise BadInput(f"{where} is not a readable checkpoint ({error})") from None
+        if not isinstance(document, dict) or not isinstance(document.get("starts"), dict):
+            raise BadInput(f"{where} is not a checkpoint cosim wrote (no table of starts)")
+        if document.get("digest") != self.digest:
+            raise BadInput(f"{where} belongs to another spec or FMU (or this spec changed "
+                           "since); start afresh without --resume")
+        for key, entry in document["starts"].items():
+            problem = _entry_problem(entry)
+            if problem:
+                raise BadInput(f"{where}: start {key!r} {problem}; start afresh without "
+                               "--resume")
+        return document["starts"]
 
     def get(self, key: str) -> StartResult | None:
         entry = self.done.get(key)
@@ -270,10 +336,43 @@ class Checkpoint:
             "runs": result.runs,
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomically(self.path, json.dumps({"digest": self.digest, "starts": self.done}))
+        write_atomically(self.path, json.dumps({"digest": self.digest, "spec": self.spec,
+                                                "starts": self.done}))
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+
+# What a finished start in a checkpoint holds: key -> the types its value may have.
+_ENTRY = {"start": (str,), "method": (str,), "amplitudes": (list,), "times": (list,),
+          "worst": (int, float, type(None)), "costs": (list,), "success": (bool,),
+          "message": (str,), "nit": (int,), "nfev": (int,), "runs": (int,)}
+
+
+def _entry_problem(entry) -> str | None:
+    """What makes ``entry`` no finished start of Checkpoint.put, or None."""
+    if not isinstance(entry, dict) or not entry:
+        return "is empty" if entry in ({}, None, []) else "is not a table"
+    for key, kinds in _ENTRY.items():
+        if key not in entry:
+            return f"lacks {key!r}"
+        value = entry[key]
+        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
+            return f"has a {key!r} of the wrong kind ({type(value).__name__})"
+    numbers = entry["amplitudes"] + entry["times"] + entry["costs"]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+               and abs(v) <= sys.float_info.max for v in numbers):
+        return "holds amplitudes, times or costs that are not finite numbers"
+    try:
+        Shaper(entry["amplitudes"], entry["times"], entry["method"])
+    except BadInput as error:
+        return f"holds {error}"
+    return None
+
+
+def _validation_points(spec: Spec) -> int:
+    count = workload.validation_count(spec.sampling, spec.samples, spec.validation_factor)
+    return workload.points(spec.sampling, count, len(spec.uncertain))
 
 
 def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, Shaper]]:
@@ -364,7 +463,7 @@ def run_study(spec: Spec, workers: int | None = None,
         check_direct(session)
         if progress:
             progress(None)
-        notes = []
+        notes = list(session.notes)
         design_points, validation_points = design_samples(spec), validation_samples(spec)
         if skip_failed_samples:
             design_points, dropped = _drop_failed(session, design_points, "design")
