@@ -225,7 +225,11 @@ def design_table(spec: Spec, final_times: Sequence[float],
                        "fewer final times or distances, or raise max_work there")
     base = dataclasses.replace(spec, methods=methods)
     need_modes = any(m in MODAL_METHODS for m in methods)
-    executor, capacity = make_executor(workers or spec.workers, scheduler)
+    requested = workers or spec.workers
+    if not scheduler:  # no more processes than the starts that go out at once, or the CPUs
+        requested = workload.useful_workers(requested, len(final_times) * len(distances)
+                                            * len(methods) * spec.starts)
+    executor, capacity = make_executor(requested, scheduler)
     sessions: dict[float, Session] = {}
     try:
         for d in distances:
