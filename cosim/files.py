@@ -4,6 +4,7 @@ at all; paths that cosim can name in its messages and write into its results."""
 from __future__ import annotations
 
 import errno
+import json
 import os
 import stat
 import tempfile
@@ -65,6 +66,19 @@ def read_text(path: str | os.PathLike, what: str, limit: int = TEXT_LIMIT) -> st
         return data.decode("utf-8")
     except UnicodeDecodeError as error:
         raise BadInput(f"{name}: the {what} file is not UTF-8 text (byte {error.start})") from None
+
+
+def read_json(path: str | os.PathLike, what: str, limit: int = DOCUMENT_LIMIT):
+    """The JSON value in the ``what`` file ``path``, read as ``read_text`` reads; NaN and
+    Infinity, which Python's json takes and JSON does not, are refused like any bad JSON."""
+    def constant(name):
+        raise ValueError(f"{name} is not a number JSON allows")
+
+    try:
+        return json.loads(read_text(path, what, limit), parse_constant=constant)
+    except ValueError as error:
+        reason = str(error).splitlines()[0] if str(error) else "empty"
+        raise BadInput(f"{shown(path)}: not a {what} file cosim wrote ({reason})") from None
 
 
 def check_writable_folder(folder: str | os.PathLike, what: str) -> None:

@@ -10,6 +10,9 @@ import numpy as np
 from scipy import stats
 from scipy.stats import qmc
 
+from cosim import workload
+from cosim.errors import BadInput
+from cosim.files import shown
 from cosim.spec import Spec, UncertainParameter
 from cosim.workload import validation_count
 
@@ -78,6 +81,7 @@ def validation_samples(spec: Spec, count: int | None = None) -> Samples:
     seed), or ``count`` points spread over the box when given."""
     factor = spec.validation_factor
     if count is not None:
+        check_count(spec, count)
         if spec.sampling == "grid":
             return make_samples(spec.uncertain, "grid", count)
         return make_samples(spec.uncertain, spec.sampling, count, spec.sampling_seed + 1)
@@ -85,6 +89,17 @@ def validation_samples(spec: Spec, count: int | None = None) -> Samples:
     if spec.sampling == "grid":
         return make_samples(spec.uncertain, "grid", finer)
     return make_samples(spec.uncertain, spec.sampling, finer, spec.sampling_seed + 1)
+
+
+def check_count(spec: Spec, count: int, where: str = "samples") -> int:
+    """The points ``count`` samples of ``spec`` make (count**d on a grid); BadInput, starting
+    with ``where``, beyond ``[execution] max_samples``."""
+    points = workload.points(spec.sampling, count, len(spec.uncertain))
+    if points > spec.max_samples:
+        raise BadInput(f"{where} {count}: {workload.largest(points)} samples exceed [execution] "
+                       f"max_samples = {spec.max_samples:,} of {shown(spec.path)}; give fewer, "
+                       "or raise max_samples there")
+    return points
 
 
 def nominal_samples(spec: Spec) -> Samples:

@@ -33,7 +33,7 @@ from cosim.evaluation import (
     trajectory_task,
 )
 from cosim.executors import make_executor
-from cosim.files import DOCUMENT_LIMIT, read_text, shown, write_atomically
+from cosim.files import read_json, shown, write_atomically
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.shaper import Shaper, read_shaper
@@ -296,15 +296,10 @@ class Checkpoint:
         if not self.path.is_file():
             raise BadInput(f"--resume: there is no checkpoint {shown(self.path)} to resume "
                            "from (none is written until a start has finished)")
-        text = read_text(self.path, "checkpoint", DOCUMENT_LIMIT)
-
-        def constant(name):
-            raise ValueError(f"{name} is not a number JSON allows")
-
         try:
-            document = json.loads(text, parse_constant=constant)
-        except ValueError as error:
-            raise BadInput(f"{where} is not a readable checkpoint ({error})") from None
+            document = read_json(self.path, "checkpoint")
+        except BadInput as error:
+            raise BadInput(f"--resume: {error}") from None
         if not isinstance(document, dict) or not isinstance(document.get("starts"), dict):
             raise BadInput(f"{where} is not a checkpoint cosim wrote (no table of starts)")
         if document.get("digest") != self.digest:
