@@ -58,7 +58,9 @@ def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
 def _sample_rows(evaluation, sample_set, with_costs: bool) -> list[dict]:
     rows = []
     for j, parameters in enumerate(sample_set.samples):
-        row = {"parameters": parameters, "performance": float(evaluation.performance[j])}
+        row = {"parameters": parameters, "performance": float(evaluation.performance[j]),
+               "residual": float(evaluation.residual[j]),
+               "settling_time": float(evaluation.settling_time[j])}
         if with_costs:
             row["costs"] = {m: float(c[j]) for m, c in evaluation.costs.items()}
         rows.append(row)
@@ -81,6 +83,7 @@ def results_document(study) -> dict:
             e = study.evaluations[set_name][label]
             entry[set_name] = {
                 "performance": e.summary(),
+                "residual": e.summary(e.residual),
                 "costs": {m: e.summary(c) for m, c in e.costs.items()},
                 "samples": _sample_rows(e, study.sets[set_name], True),
             }
@@ -104,6 +107,8 @@ def results_document(study) -> dict:
         "performance": spec.performance,
         "output": spec.output,
         "final_time": spec.final_time,
+        "settle_band": spec.settle_band,
+        "settle_windows": {name: [w.duration for w in s.windows] for name, s in study.sets.items()},
         "uncertain": [{"name": p.name, "range": [p.low, p.high], "nominal": p.nominal}
                       for p in spec.uncertain],
         "samples": {name: len(s.samples) for name, s in study.sets.items()},
@@ -164,7 +169,9 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
                              "converged": result.success, "message": result.message},
                      performance={"index": spec.performance,
                                   "validation_max": float(validation.performance.max()),
-                                  "validation_mean": float(validation.performance.mean())})
+                                  "validation_mean": float(validation.performance.mean()),
+                                  "residual_max": float(validation.residual.max()),
+                                  "residual_mean": float(validation.residual.mean())})
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
     from cosim.report import write_report
 
@@ -172,11 +179,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
-    header = f"  {'shaper':<24} {'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}"
-    click.echo(header + "   (validation samples)")
+    header = (f"  {'shaper':<24} {'max residual':>12} {'mean residual':>13} "
+              f"{'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}")
+    click.echo(header + "   (validation samples; residual: peak |y - y_f| after T)")
     for label, evaluation in study.evaluations["validation"].items():
-        s = evaluation.summary()
-        click.echo(f"  {label:<24} {s['max']:>12.5g} {s['mean']:>12.5g}")
+        s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
+        click.echo(f"  {label:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+                   f"{s['mean']:>12.5g}")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
 
 
@@ -216,6 +225,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
             "method": evaluation.shaper.method,
             "performance_max": float(evaluation.performance.max()),
             "performance_mean": float(evaluation.performance.mean()),
+            "residual_max": float(evaluation.residual.max()),
+            "residual_mean": float(evaluation.residual.mean()),
             "samples": _sample_rows(evaluation, sample_set, costs),
         })
     if as_json:
@@ -228,6 +239,9 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
         s = evaluation.summary()
         click.echo(f"  {Path(path).name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
+        r = evaluation.summary(evaluation.residual)
+        click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
+                   f"{r['median']:>10.5g} {r['q1']:>10.5g} {r['q3']:>10.5g}")
         for method, values in evaluation.costs.items():
             c = evaluation.summary(values)
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.settle import RESIDUAL, SETTLING_TIME, Window, measure
 from cosim.shaper import Shaper
 
 DEFAULT_TIME_LIMIT = 60.0  # seconds one run may take before its worker is stopped
@@ -58,12 +59,14 @@ class RunSetup:
 
 @dataclass(frozen=True)
 class Job:
-    """One run: the sample's parameters and the shaper, read at ``stop_time``."""
+    """One run: the sample's parameters and the shaper, read at ``stop_time``, then continued
+    over the sample's settle ``window`` (None: the run ends at ``stop_time``)."""
 
     parameters: dict[str, float]
     amplitudes: tuple[float, ...]
     times: tuple[float, ...]
     stop_time: float
+    window: Window | None = None
 
 
 class Runner:
@@ -78,11 +81,20 @@ class Runner:
         self.plant.set_parameters(setup.parameters)
         self.states = list(self.plant.states)
         self.outputs = [v.name for v in self.plant.outputs]
-        self.names = self.states + self.outputs
+        # the residual and settling time of the settle window travel as two more quantities
+        self.names = self.states + self.outputs + [RESIDUAL, SETTLING_TIME]
         self.runs = 0
 
+    def _put(self, row: np.ndarray, result) -> None:
+        n, m = len(self.states), len(self.outputs)
+        row[:n] = [result.states[name] for name in self.states]
+        row[n:n + m] = [result.outputs[name] for name in self.outputs]
+        residual = result.residual
+        row[n + m:] = (residual.peak, residual.settling_time) if residual else (np.nan, np.nan)
+
     def run(self, jobs: list[Job]) -> np.ndarray:
-        """``values[job, quantity]``: the states and outputs at the end of each job's run."""
+        """``values[job, quantity]``: the states and outputs at the end of each job's run, and
+        its residual and settling time (nan without a window)."""
         plant, setup = self.plant, self.setup
         values = np.empty((len(jobs), len(self.names)))
         parameters = None
@@ -95,46 +107,62 @@ class Runner:
                 else:
                     _STATUS.restart_clock()
                 result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
-                                   initial=setup.initial, final=setup.final)
-                values[row, : len(self.states)] = [result.states[n] for n in self.states]
-                values[row, len(self.states):] = [result.outputs[n] for n in self.outputs]
+                                   initial=setup.initial, final=setup.final, window=job.window)
+                self._put(values[row], result)
         finally:
             _STATUS.idle()
         self.runs += len(jobs)
         return values
 
     def family_values(self, base: Shaper, variants: list[Shaper], samples: list[dict[str, float]],
-                      stop_time: float) -> np.ndarray:
+                      stop_time: float, windows: list[Window] | None = None) -> np.ndarray:
         """``values[c, j, q]`` for shaper c of [base, *variants] at sample j, the variants
-        restarted from the base run's saved states (cosim.plant.Plant.run_family)."""
+        restarted from the base run's saved states (cosim.plant.Plant.run_family), each run
+        continued over the sample's window of ``windows``."""
         plant, setup = self.plant, self.setup
         values = np.empty((1 + len(variants), len(samples), len(self.names)))
-        for j, sample in enumerate(samples):
+        windows = windows or [None] * len(samples)
+        for j, (sample, window) in enumerate(zip(samples, windows)):
             plant.set_parameters(sample)
             _STATUS.running(_describe(sample), setup.time_limit * (1 + len(variants)))
-            results = plant.run_family(base, variants, stop_time, setup.initial, setup.final)
+            results = plant.run_family(base, variants, stop_time, setup.initial, setup.final,
+                                       window)
             _STATUS.idle()
             for c, result in enumerate(results):
-                values[c, j, : len(self.states)] = [result.states[n] for n in self.states]
-                values[c, j, len(self.states):] = [result.outputs[n] for n in self.outputs]
+                self._put(values[c, j], result)
         self.runs += values.shape[0] * len(samples)
         return values
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float]) -> np.ndarray:
+                     stop_times: list[float], windows: list[Window] | None = None) -> np.ndarray:
         """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``."""
-        jobs = _jobs(shapers, samples, stop_times)
+        jobs = _jobs(shapers, samples, stop_times, windows)
         return _by_shaper(self.run(jobs), len(shapers), len(samples))
+
+    def window_trajectory(self, shaper: Shaper, parameters: dict[str, float], stop_time: float,
+                          window: Window) -> tuple[np.ndarray, np.ndarray]:
+        """One run of ``shaper`` at ``parameters`` continued over ``window``: the fine times
+        past ``stop_time`` (seconds after it) and y - y_f there (y itself where the window has
+        no target; every point co-simulated where it has no linear increments)."""
+        plant, setup = self.plant, self.setup
+        plant.set_parameters(parameters)
+        with reporting(f"{_describe(parameters)} (settle window)", setup.time_limit):
+            result = plant.run(shaper, stop_time=stop_time, initial=setup.initial,
+                               final=setup.final, window=window)
+        self.runs += 1
+        return result.residual.times, result.residual.values
 
     def close(self) -> None:
         self.plant.close()
 
 
-def _jobs(shapers, samples, stop_times) -> list[Job]:
+def _jobs(shapers, samples, stop_times, windows=None) -> list[Job]:
     """Every shaper at every sample, sample by sample (a worker sets a sample's parameters
-    once for all the shapers run there)."""
-    return [Job(sample, shaper.amplitudes, shaper.times, stop)
-            for sample in samples for shaper, stop in zip(shapers, stop_times)]
+    once for all the shapers run there), each continued over its sample's window."""
+    windows = windows or [None] * len(samples)
+    return [Job(sample, shaper.amplitudes, shaper.times, stop, window)
+            for sample, window in zip(samples, windows)
+            for shaper, stop in zip(shapers, stop_times)]
 
 
 def _by_shaper(flat: np.ndarray, shapers: int, samples: int) -> np.ndarray:
@@ -275,6 +303,14 @@ def names_task(setup: RunSetup) -> list[str]:
     return worker_runner(setup).names
 
 
+def window_trajectory_task(setup: RunSetup, shaper: Shaper, parameters: dict[str, float],
+                           stop_time: float, window: Window) -> tuple[np.ndarray, np.ndarray]:
+    """A task for an executor: ``Runner.window_trajectory`` in this worker (times past
+    ``stop_time`` and y - y_f over the settle window)."""
+    return worker_runner(setup).window_trajectory(shaper, {**setup.parameters, **parameters},
+                                                  stop_time, window)
+
+
 def trajectory_task(setup: RunSetup, shaper: Shaper, parameters: dict[str, float],
                     stop_time: float, points: int = 601) -> np.ndarray:
     """A task for an executor: one run recording its trajectory."""
@@ -305,12 +341,14 @@ class Evaluator:
         return self.names.index(name)
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float] | None = None) -> np.ndarray:
+                     stop_times: list[float] | None = None,
+                     windows: list[Window] | None = None) -> np.ndarray:
         """``values[c, j, q]``: quantity ``names[q]`` at the end of shaper c's run at sample j;
-        shaper c's run ends at ``stop_times[c]`` (default: its final time)."""
+        shaper c's run ends at ``stop_times[c]`` (default: its final time), then continues over
+        ``windows[j]`` for the residual and settling time (cosim.settle)."""
         if stop_times is None:
             stop_times = [s.final_time for s in shapers]
-        jobs = _jobs(shapers, samples, stop_times)
+        jobs = _jobs(shapers, samples, stop_times, windows)
         self.runs += len(jobs)
         chunks = [c for c in np.array_split(np.arange(len(jobs)), self.chunks) if len(c)]
         flat = np.concatenate(self.executor.run_tasks(
@@ -329,13 +367,16 @@ class SuperposedRunner:
     scaled: x(T) = x_0 + sum_i A_i (s(T - t_i) - x_0), exact for a linear time-invariant plant
     at rest (and only there: use it where ``linearity_check`` passed). s is interpolated with
     cubic splines through ``STEP_POINTS`` co-simulated points; the outputs at T are the FMU's,
-    read through Model Exchange at the superposed state and the final input."""
+    read through Model Exchange at the superposed state and the final input. The settle window
+    is propagated from the superposed state at T by the window's linear increments, which for
+    such a plant is what the co-simulated window gives."""
 
     def __init__(self, runner: Runner, samples: tuple[dict[str, float], ...], stop_time: float):
         from scipy.interpolate import CubicSpline
 
         plant, setup = runner.plant, runner.setup
-        self.names, self.states = runner.names, runner.states
+        self.names, self.states, self.outputs = runner.names, runner.states, runner.outputs
+        self._whole: dict[tuple, np.ndarray] = {}
         self.setup = setup
         self.runs = 0  # co-simulations: the step responses
         self.superposed = 0  # final states found by superposition instead
@@ -353,13 +394,16 @@ class SuperposedRunner:
             self._functions[key] = plant.model_functions(energy_output=None)
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float]) -> np.ndarray:
+                     stop_times: list[float], windows: list[Window] | None = None) -> np.ndarray:
         setup = self.setup
         values = np.empty((len(shapers), len(samples), len(self.names)))
-        n = len(self.states)
-        for j, sample in enumerate(samples):
+        n, m = len(self.states), len(self.outputs)
+        windows = windows or [None] * len(samples)
+        for j, (sample, window) in enumerate(zip(samples, windows)):
             key = tuple(sorted(sample.items()))
             spline, start, functions = self._splines[key], self._start[key], self._functions[key]
+            if window is not None and (key, window) not in self._whole:
+                self._whole[key, window] = window.whole()
             for c, (shaper, stop) in enumerate(zip(shapers, stop_times)):
                 times = np.asarray(shaper.times)
                 amplitudes = np.asarray(shaper.amplitudes)
@@ -367,13 +411,20 @@ class SuperposedRunner:
                 x = start + amplitudes[active] @ spline(stop - times[active])
                 r = setup.initial + (setup.final - setup.initial) * amplitudes[active].sum()
                 values[c, j, :n] = x
-                values[c, j, n:] = functions.output_values(x, np.array([r]))
+                values[c, j, n:n + m] = outputs = functions.output_values(x, np.array([r]))
+                values[c, j, n + m:] = np.nan
+                if window is not None:
+                    y = outputs[self.outputs.index(window.output)]
+                    e = y - window.target + self._whole[key, window] @ (x - window.equilibrium)
+                    residual = measure(window.step * np.arange(len(e)), e, window.band)
+                    values[c, j, n + m:] = residual.peak, residual.settling_time
         self.superposed += len(shapers) * len(samples)
         return values
 
-    def family_values(self, base: Shaper, variants: list[Shaper], samples, stop_time: float):
+    def family_values(self, base: Shaper, variants: list[Shaper], samples, stop_time: float,
+                      windows: list[Window] | None = None):
         shapers = [base, *variants]
-        return self.final_values(shapers, samples, [stop_time] * len(shapers))
+        return self.final_values(shapers, samples, [stop_time] * len(shapers), windows)
 
 
 _SUPERPOSED: dict[tuple, SuperposedRunner] = {}

@@ -26,6 +26,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from cosim.errors import BadInput, SimulationFailed
+from cosim.settle import Residual, Window, measure
 from cosim.shaper import Shaper
 
 DEFAULT_TOLERANCE = 1e-8
@@ -81,6 +82,7 @@ class RunResult:
     states: dict[str, float]
     outputs: dict[str, float]
     trajectory: np.ndarray | None = field(default=None, repr=False)
+    residual: Residual | None = None  # what the run did in its settle window past ``time``
 
     def __getitem__(self, name: str) -> float:
         if name in self.outputs:
@@ -308,6 +310,7 @@ class Plant:
         initial: float = 0.0,
         final: float = 1.0,
         trajectory: np.ndarray | int | None = None,
+        window: Window | None = None,
     ) -> RunResult:
         """Drive the input with ``shaper``'s staircase from ``initial`` to ``final`` and return the
         state and outputs at ``stop_time`` (default: the shaper's final time, or the FMU's default
@@ -315,6 +318,8 @@ class Plant:
 
         ``trajectory``: output times (an array) or their number (an int, evenly spaced) at which to
         record the reference, outputs and states; these become extra communication points.
+        ``window``: then continue the same run over this settle window with the input held, and
+        put what the output did there in ``result.residual`` (cosim.settle).
         """
         shaper = shaper or Shaper.step()
         if stop_time is None:
@@ -333,7 +338,7 @@ class Plant:
                 record = np.asarray(trajectory, dtype=float)
                 record = record[(record >= 0) & (record <= stop_time)]
             points = sorted(set(points) | {t for t in record if t > 0})
-        instance = self._begin(stop_time, initial)
+        instance = self._begin(stop_time + (window.duration if window else 0.0), initial)
         rows = []
         wanted = set(record) if record is not None else set()
 
@@ -342,24 +347,65 @@ class Plant:
                 rows.append((point, r, *self._outputs_now(instance), *self._states_now(instance)))
 
         t, r = self._drive(instance, shaper, 0.0, points, initial, final, sample)
-        result = self._result(instance, stop_time, t, r)
+        result = self._ended(instance, stop_time, t, r, window)
         if record is not None:
             names = ["time", self.input.name, *(v.name for v in self.outputs), *self.states]
             result.trajectory = np.array(rows, dtype=[(n, float) for n in names])
         return result
 
+    def _settle(self, instance: _Instance, window: Window, t: float,
+                result: RunResult) -> Residual:
+        """Continue a run from its end ``t`` (its ``result``) over ``window`` with the input held
+        at its last value: the output at every fine point of the window, from the co-simulated
+        state at each communication point and the window's linear increments between them."""
+        output_vr = self.variable(window.output).value_reference
+        state_vrs = [self.variables[n].value_reference for n in self.states]
+        target = 0.0 if window.target is None else window.target
+        y, x = result.outputs[window.output], np.array([result.states[n] for n in self.states])
+        blocks = []
+        try:
+            for point in window.communication_points:
+                if window.increments is None:
+                    blocks.append([y - target])
+                else:
+                    blocks.append(y - target + window.increments @ (x - window.equilibrium))
+                end = result.time + point
+                instance.advance(t, end - t)
+                t = end
+                if window.increments is None:
+                    [y] = instance.get_real([output_vr])
+                else:
+                    *x, y = instance.get_real(state_vrs + [output_vr])
+                    x = np.array(x)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(f"{message} (in the settle window after T)") from None
+        if not math.isfinite(y) or not np.all(np.isfinite(x)):
+            raise SimulationFailed(f"{self.name} returned non-finite values in the settle window "
+                                   f"after T with {self._describe_parameters()}")
+        blocks.append([y - target])
+        values = np.concatenate(blocks)
+        times = window.step * np.arange(len(values))
+        if window.target is None:  # y_f unknown: the values are y itself, for a fit of y_f
+            return Residual(math.nan, math.nan, times, values)
+        return measure(times, values, window.band)
+
     def run_family(self, base: Shaper, variants: list[Shaper], stop_time: float,
-                   initial: float = 0.0, final: float = 1.0) -> list[RunResult]:
+                   initial: float = 0.0, final: float = 1.0,
+                   window: Window | None = None) -> list[RunResult]:
         """The runs of ``base`` and of each of ``variants`` to ``stop_time``, such as an
         optimizer's point and its finite-difference neighbours. A variant restarts from the FMU
         state the base run saved at the last switching time up to which the two agree, so only
         what differs is integrated again. The results are those of separate runs, bit for bit:
         a fresh run reaches exactly the restored state there. Without get/set FMU state (or
-        through Model Exchange) the runs are simply separate."""
+        through Model Exchange) the runs are simply separate. ``window``: each run continues
+        over it, as in ``run``."""
         stop_time = float(stop_time)
         if not self._can_restore():
-            return [self.run(s, stop_time, initial, final) for s in [base, *variants]]
-        instance = self._begin(stop_time, initial)
+            return [self.run(s, stop_time, initial, final, window=window)
+                    for s in [base, *variants]]
+        instance = self._begin(stop_time + (window.duration if window else 0.0), initial)
         saved: dict[float, tuple] = {}
         try:
             saved[0.0] = (instance.get_state(), 0.0)
@@ -369,7 +415,7 @@ class Plant:
 
             points = _points(base, stop_time)
             t, r = self._drive(instance, base, 0.0, points, initial, final, save_state=save)
-            results = [self._result(instance, stop_time, t, r)]
+            results = [self._ended(instance, stop_time, t, r, window)]
             for variant in variants:
                 restart = _restart_point(base, variant, stop_time, initial, final)
                 if restart is None:
@@ -384,7 +430,7 @@ class Plant:
                     instance.set_real([self.input.value_reference], [r])
                 t, r = self._drive(instance, variant, t, later, initial, final,
                                    first=(restart == 0.0))
-                results.append(self._result(instance, stop_time, t, r))
+                results.append(self._ended(instance, stop_time, t, r, window))
             return results
         except _FmuFailed as failure:
             message = self._failure_message(failure)
@@ -394,6 +440,13 @@ class Plant:
             if self._instance is not None:
                 for state, _ in saved.values():
                     self._instance.free_state(state)
+
+    def _ended(self, instance: _Instance, stop_time: float, t: float, r: float,
+               window: Window | None) -> RunResult:
+        result = self._result(instance, stop_time, t, r)
+        if window is not None:
+            result.residual = self._settle(instance, window, t, result)
+        return result
 
     def _can_restore(self) -> bool:
         element = self._md.coSimulation

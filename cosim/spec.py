@@ -56,6 +56,8 @@ class Spec:
     initial: float
     final: float
     final_time: float
+    settle_window: float | None  # seconds past T; None: three periods of the slowest mode
+    settle_band: float  # fraction of the move
     impulses: int
     amplitude_bounds: tuple[float, float]
     min_spacing: float
@@ -105,6 +107,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "initial": (_NUMBER, False, 0.0),
         "final": (_NUMBER, False, 1.0),
         "final_time": (_NUMBER, True, None),
+        "settle_window": (_NUMBER, False, None),
+        "settle_band": (_NUMBER, False, 0.02),
     },
     "filter": {
         "impulses": (int, True, None),
@@ -287,6 +291,16 @@ def load_spec(path: str | Path) -> Spec:
     final_time = float(manoeuvre["final_time"])
     if not final_time > 0:
         reader.fail("manoeuvre", "final_time", f"must be positive, not {final_time:g}")
+    settle_window = manoeuvre["settle_window"]
+    if settle_window is not None:
+        settle_window = float(settle_window)
+        if not (settle_window > 0 and math.isfinite(settle_window)):
+            reader.fail("manoeuvre", "settle_window", f"must be a positive number of seconds, "
+                        f"not {settle_window:g}")
+    settle_band = float(manoeuvre["settle_band"])
+    if not 0 < settle_band < 1:
+        reader.fail("manoeuvre", "settle_band", f"must lie between 0 and 1 (a fraction of the "
+                    f"move), not {settle_band:g}")
     if manoeuvre["initial"] == manoeuvre["final"]:
         reader.fail("manoeuvre", "final", "equals the initial reference: there is no move to shape")
 
@@ -360,6 +374,8 @@ def load_spec(path: str | Path) -> Spec:
         initial=float(manoeuvre["initial"]),
         final=float(manoeuvre["final"]),
         final_time=final_time,
+        settle_window=settle_window,
+        settle_band=settle_band,
         impulses=impulses,
         amplitude_bounds=(a_low, a_high),
         min_spacing=spacing,

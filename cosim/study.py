@@ -35,6 +35,7 @@ from cosim.executors import make_executor
 from cosim.files import write_atomically
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
+from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import Spec, check_against
 
@@ -61,6 +62,8 @@ class Evaluation:
     stop_time: float
     performance: np.ndarray
     costs: dict[str, np.ndarray] = field(default_factory=dict)
+    residual: np.ndarray | None = None  # peak |y - y_f| over each sample's settle window
+    settling_time: np.ndarray | None = None  # seconds after T into the settle band (inf: not)
 
     def summary(self, values: np.ndarray | None = None) -> dict[str, float]:
         values = self.performance if values is None else values
@@ -75,6 +78,7 @@ class SampleSet:
     name: str  # "design" or "validation"
     samples: Samples
     models: list[SampleModel] | None  # None where the methods need no modes
+    windows: list[Window] | None = None  # each sample's settle window after T
 
 
 @dataclass
@@ -124,6 +128,7 @@ class Session:
             self.close()
             raise
         self._models: dict[tuple, SampleModel] = {}
+        self._windows: dict[tuple, Window] = {}
 
     def models(self, samples: Samples) -> list[SampleModel] | None:
         """Each sample's modes, linearized once per parameter point (in the workers) and
@@ -138,8 +143,29 @@ class Session:
         self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
 
+    def windows(self, samples: Samples) -> list[Window]:
+        """Each sample's settle window after T (cosim.settle), from its linearization about the
+        final equilibrium where the FMU has Model Exchange (made once per parameter point, in
+        the workers), else from the spec's settle_window alone."""
+        spec = self.spec
+        band = spec.settle_band * abs(spec.final - spec.initial)
+        keys = [tuple(sorted(p.items())) for p in samples]
+        missing = list(dict.fromkeys(key for key in keys if key not in self._windows))
+        if "ModelExchange" in self.plant.kinds:
+            models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
+                                                                   spec.output))
+                                              for key in missing])
+        else:
+            models = [None] * len(missing)
+        for key, model in zip(missing, models):
+            try:
+                self._windows[key] = window_for(model, spec.output, band, spec.settle_window)
+            except BadInput as error:
+                raise BadInput(f"{spec.path}: {error}") from None
+        return [self._windows[key] for key in keys]
+
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
-        return SampleSet(name, samples, self.models(samples))
+        return SampleSet(name, samples, self.models(samples), self.windows(samples))
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
         return CostModel(self.evaluator.names, self.spec.performance,
@@ -153,14 +179,17 @@ class Session:
                  methods: tuple[str, ...]) -> dict[str, Evaluation]:
         shapers = [s for _, _, s in labelled]
         stops = [self.stop_time(s) for s in shapers]
-        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops)
+        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops,
+                                             sample_set.windows)
         model = self.cost_model(sample_set.models)
         performance = values[..., self.evaluator.index(self.spec.performance)]
+        residual = values[..., self.evaluator.index(RESIDUAL)]
+        settling = values[..., self.evaluator.index(SETTLING_TIME)]
         costs = {m: model.costs(values, m) for m in methods
                  if m == "direct" or sample_set.models is not None}
         return {
             label: Evaluation(label, role, shaper, stop, performance[c],
-                              {m: v[c] for m, v in costs.items()})
+                              {m: v[c] for m, v in costs.items()}, residual[c], settling[c])
             for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
         }
 

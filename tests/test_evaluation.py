@@ -16,6 +16,7 @@ from cosim.evaluation import (
     linearity_task,
 )
 from cosim.executors import WorkerPool
+from cosim.settle import RESIDUAL, settle_model, window_for
 from cosim.shaper import read_shaper
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,18 +65,21 @@ def test_the_linearity_check_passes_the_oscillator_and_fails_the_crane():
 
 
 def test_the_evaluator_over_two_workers_equals_one_runner():
+    """Bit for bit, final values and the residual and settling time of the settle window."""
     setup = RunSetup.from_file(CRANE)
     shapers = random_shapers(4, 6.0)
     samples = [{"ratio": r} for r in (2.0, 3.5, 5.0, 8.0)]
+    runner = Runner(setup, CRANE)
+    windows = [window_for(settle_model(runner.plant, s, "y", 1.0), "y", 0.02) for s in samples]
     pool = WorkerPool(2)
     try:
         evaluator = Evaluator(setup, pool, chunks=2)
-        values = evaluator.final_values(shapers, samples, [6.0] * 4)
+        values = evaluator.final_values(shapers, samples, [6.0] * 4, windows)
         assert evaluator.runs == 16
     finally:
         pool.shutdown()
-    runner = Runner(setup, CRANE)
-    assert (values == runner.final_values(shapers, samples, [6.0] * 4)).all()
+    assert (values == runner.final_values(shapers, samples, [6.0] * 4, windows)).all()
+    assert np.isfinite(values[..., runner.names.index(RESIDUAL)]).all()
     runner.close()
     assert evaluator.names == runner.names
 

@@ -96,6 +96,10 @@ BAD = [
     ("SWAP:workers = 2:workers = 0", r"execution.workers \(line \d+\): must be at least 1"),
     ("SWAP:kp = 5.0:kp = true", r"parameters.kp \(line \d+\): must be a finite number"),
     ('SWAP:"paper/table1-energy.toml":"paper/none.toml"', r"design.baselines \(line \d+\): .*not found"),
+    ("SWAP:final_time = 12.0:final_time = 12.0\nsettle_window = 0", r"manoeuvre.settle_window \(line \d+\): must be a positive number of seconds"),
+    ("SWAP:final_time = 12.0:final_time = 12.0\nsettle_window = 'long'", r"manoeuvre.settle_window \(line \d+\): must be a number"),
+    ("SWAP:final_time = 12.0:final_time = 12.0\nsettle_band = 1.5", r"manoeuvre.settle_band \(line \d+\): must lie between 0 and 1"),
+    ("SWAP:final_time = 12.0:final_time = 12.0\nsettle_band = 0", r"manoeuvre.settle_band \(line \d+\): must lie between 0 and 1"),
 ]
 
 
