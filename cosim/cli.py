@@ -142,12 +142,14 @@ def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_fil
 
 
 from cosim.cli_design import design_command, evaluate_command  # noqa: E402
+from cosim.cli_export import export_command  # noqa: E402
 from cosim.cli_linear import linearize_command, modes_command  # noqa: E402
 from cosim.cli_shaper import shaper_command  # noqa: E402
 from cosim.cli_table import lookup_command, table_command  # noqa: E402
 
 main.add_command(design_command)
 main.add_command(evaluate_command)
+main.add_command(export_command)
 main.add_command(linearize_command)
 main.add_command(modes_command)
 main.add_command(shaper_command)
