@@ -212,7 +212,8 @@ class Evaluation:
 
 
 def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bool = False,
-             workers: int | None = None, scheduler: str | None = None) -> list[Evaluation]:
+             cycle_time: float | None = None, workers: int | None = None,
+             scheduler: str | None = None) -> list[Evaluation]:
     """The performance of given shapers over the spec's uncertainty, as ``cosim evaluate``.
 
     Parameters
@@ -227,6 +228,10 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
     costs : bool
         Also compute each design method's cost at every sample (Eqs. 17, 28, 31 of [1]_;
         this linearizes every sample).
+    cycle_time : float, optional
+        Evaluate each shaper as a controller of this cycle time [s] runs it: its impulse times
+        rounded to whole cycles (``cosim.export.round_to_cycles``, as ``cosim export`` writes
+        it); ``Evaluation.shaper`` is then the rounded shaper.
     workers, scheduler
         Where the runs go, as for ``design``.
 
@@ -245,6 +250,10 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
 
     spec = _spec(spec)
     labelled = _labelled(shapers)
+    if cycle_time is not None:
+        from cosim.export import round_to_cycles
+
+        labelled = [(label, round_to_cycles(s, cycle_time).shaper) for label, s in labelled]
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
     with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
         points = _samples(spec, samples)

@@ -92,12 +92,18 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
               "uncertainty instead of the spec's own.")
 @click.option("--costs", is_flag=True, help="Add each design method's cost at every sample "
               "(linearizes every sample).")
-@click.option("--json", "as_json", is_flag=True, help="Print the contract's JSON object.")
+@click.option("--json", "as_json", is_flag=True, help="Print the results as one JSON object.")
+@click.option("--cycle-time", "cycle_time", metavar="TS", help="Evaluate each shaper as a "
+              "controller of cycle time TS seconds runs it: impulse times rounded to whole "
+              "cycles (as cosim export --cycle-time writes them).")
 @click.option("--workers", type=click.IntRange(1, 256), help="Worker processes.")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster.")
-def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, scheduler):
+def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time, workers,
+                     scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
+    from cosim.cli_common import parse_number
     from cosim.costs import MODAL_METHODS
+    from cosim.export import round_to_cycles
     from cosim.sampling import design_samples, validation_samples
     from cosim.shaper import read_shaper
     from cosim.spec import load_spec
@@ -105,6 +111,10 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
 
     spec = load_spec(spec_file)
     shapers = [read_shaper(path) for path in shaper_files]
+    rounded = []
+    if cycle_time is not None:
+        rounded = [round_to_cycles(s, parse_number(cycle_time, "--cycle-time")) for s in shapers]
+        shapers = [r.shaper for r in rounded]
     if count is not None and count < (2 if spec.sampling == "grid" else 1):
         raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
@@ -123,11 +133,16 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
             "performance_mean": float(evaluation.performance.mean()),
             "samples": sample_rows(evaluation, sample_set, costs),
         })
+    for entry, r in zip(document["shapers"], rounded):
+        entry.update(cycle_time=r.cycle_time, largest_shift=r.largest_shift,
+                     times=list(r.shaper.times))
     if as_json:
         click.echo(json.dumps(jsonable(document), indent=1))
         return
     names = ", ".join(samples.names)
     click.echo(f"{spec.performance} at the final time over {len(samples)} samples of {names}")
+    for path, r in zip(shaper_files, rounded):
+        click.echo(f"  {Path(path).name}: {r.describe()}")
     click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")
     for path, evaluation in zip(shaper_files, evaluations):
         s = evaluation.summary()

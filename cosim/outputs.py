@@ -92,6 +92,13 @@ def results_document(study) -> dict:
         "elapsed_seconds": study.elapsed,
         "co_simulations": study.runs,
         "notes": study.notes,
+        "cycle_time": spec.cycle_time,
+        "at_cycle_time": {
+            method: {"amplitudes": list(rounded.shaper.amplitudes),
+                     "times": list(rounded.shaper.times), "cycles": list(rounded.delays),
+                     "largest_shift": rounded.largest_shift,
+                     "validation": {"performance": evaluation.summary()}}
+            for method, (rounded, evaluation) in study.at_cycle.items()},
     })
 
 

@@ -148,7 +148,8 @@ def render(study, shown: list[tuple[str, str]]) -> str:
     for number, (source, caption) in enumerate(shown, start=1):
         parts.append(f'<figure><img src="{_e(source)}" alt="{_e(caption[:120])}">'
                      f"<figcaption><b>Figure {number}.</b> {_e(caption)}</figcaption></figure>")
-    parts += [_shaper_table(study), _cost_table(study), _design_details(study),
+    parts += [_shaper_table(study), _cycle_table(study), _cost_table(study),
+              _design_details(study),
               _run_details(study), "</body></html>"]
     return "\n".join(parts)
 
@@ -261,6 +262,33 @@ def _shaper_table(study) -> str:
         lines.append(f'<tr><td class="name">A_{i}, t_{i}</td>{"".join(cells)}</tr>')
     sums = "".join(f"<td>{amplitude_text(e.shaper.gain)}</td>" for e in shapers.values())
     lines.append(f'<tr><td class="name">sum A_i</td>{sums}</tr></table></div>')
+    return "\n".join(lines)
+
+
+def _cycle_table(study) -> str:
+    """Each design as the machine runs it: rounded to the spec's controller cycle time."""
+    if not study.at_cycle:
+        return ""
+    spec = study.spec
+    F = spec.performance
+    validation = study.evaluations["validation"]
+    lines = [f"<h2>At the controller's cycle time ({spec.cycle_time:g} s)</h2>",
+             ("<p>Each designed shaper with its impulse times rounded to whole cycles of "
+              f"{spec.cycle_time:g} s, as <code>cosim export --cycle-time {spec.cycle_time:g}"
+              "</code> writes it (impulses on one cycle merged, the sum of the amplitudes "
+              "kept), evaluated again on the validation samples.</p>"),
+             '<div class="wide"><table id="cycle-table"><tr><th class="name">shaper</th>'
+             "<th>largest shift [s]</th><th>impulses</th>"
+             f"<th>worst {_e(F)}<br>as designed</th><th>worst {_e(F)}<br>rounded</th>"
+             f"<th>mean {_e(F)}<br>rounded</th></tr>"]
+    for method, (rounded, evaluation) in study.at_cycle.items():
+        lines.append(
+            f'<tr><td class="name">{_e(method)}</td><td>{rounded.largest_shift:.3g}</td>'
+            f"<td>{len(rounded.delays)}</td>"
+            f"<td>{_number(float(np.max(validation[method].performance)))}</td>"
+            f"<td>{_number(float(np.max(evaluation.performance)))}</td>"
+            f"<td>{_number(float(np.mean(evaluation.performance)))}</td></tr>")
+    lines.append("</table></div>")
     return "\n".join(lines)
 
 

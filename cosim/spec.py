@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import BadInput
+from cosim.export import MAX_HISTORY
 from cosim.expression import Expression, parse_expression
 from cosim.shaper import read_shaper
 
@@ -72,6 +73,7 @@ class Spec:
     skip_failed_samples: bool
     superposition: str
     extra: dict = field(default_factory=dict, repr=False, compare=False)
+    cycle_time: float | None = None  # the machine controller's cycle [s], where it runs shapers
 
     @property
     def name(self) -> str:
@@ -116,6 +118,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "initial": (_NUMBER, False, 0.0),
         "final": (_NUMBER, False, 1.0),
         "final_time": (_NUMBER, True, None),
+        "cycle_time": (_NUMBER, False, None),
     },
     "filter": {
         "impulses": (int, True, None),
@@ -304,6 +307,14 @@ def load_spec(path: str | Path) -> Spec:
     final_time = float(manoeuvre["final_time"])
     if not final_time > 0:
         reader.fail("manoeuvre", "final_time", f"must be positive, not {final_time:g}")
+    cycle_time = manoeuvre["cycle_time"]
+    if cycle_time is not None and not 0 < cycle_time <= final_time:
+        reader.fail("manoeuvre", "cycle_time", f"must be a positive number of seconds no longer "
+                    f"than the final time {final_time:g} s, not {cycle_time:g}")
+    if cycle_time is not None and final_time / cycle_time >= MAX_HISTORY:
+        reader.fail("manoeuvre", "cycle_time", f"{cycle_time:g} s makes the final time "
+                    f"{final_time / cycle_time:.0f} cycles, more than the {MAX_HISTORY - 1} an "
+                    "exported filter keeps")
     if manoeuvre["initial"] == manoeuvre["final"]:
         reader.fail("manoeuvre", "final", "equals the initial reference: there is no move to shape")
 
@@ -392,6 +403,7 @@ def load_spec(path: str | Path) -> Spec:
         skip_failed_samples=execution["skip_failed_samples"],
         superposition=execution["superposition"],
         extra={"text": text},
+        cycle_time=None if cycle_time is None else float(cycle_time),
     )
 
 

@@ -90,6 +90,9 @@ class Study:
     elapsed: float = 0.0
     runs: int = 0
     notes: list[str] = field(default_factory=list)
+    # at the spec's [manoeuvre] cycle_time: method -> (the design rounded to whole cycles, its
+    # evaluation on the validation samples)
+    at_cycle: dict[str, tuple] = field(default_factory=dict)
 
     def shapers(self) -> dict[str, Evaluation]:
         return self.evaluations["design"]
@@ -392,13 +395,29 @@ def run_study(spec: Spec, workers: int | None = None,
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
                        for s in (design, validation)}
         responses = session.responses(labelled, spec.nominal)
+        at_cycle = at_cycle_time(session, designs, validation)
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes)
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
+
+
+def at_cycle_time(session: Session, designs: dict[str, DesignResult],
+                  validation: SampleSet) -> dict[str, tuple]:
+    """Each design rounded to the spec's controller cycle (cosim.export.round_to_cycles) and
+    evaluated on the validation samples: what the machine gets when it runs the filter."""
+    cycle_time = session.spec.cycle_time
+    if cycle_time is None:
+        return {}
+    from cosim.export import round_to_cycles
+
+    rounded = {m: round_to_cycles(d.shaper, cycle_time) for m, d in designs.items()}
+    labelled = [(m, "rounded", r.shaper) for m, r in rounded.items()]
+    evaluations = session.evaluate(labelled, validation, ())
+    return {m: (rounded[m], evaluations[m]) for m in rounded}
 
 
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],

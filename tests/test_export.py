@@ -247,3 +247,46 @@ def test_bad_export_input_is_one_line_and_status_2(tmp_path, args, message):
     assert not list(tmp_path.iterdir())
     missing = cosim("export", tmp_path / "none.toml", "--format", "csv")
     assert missing.returncode == 2 and "shaper file not found" in missing.stderr
+
+
+def test_evaluate_at_a_cycle_time_is_the_rounded_shaper(tmp_path):
+    """``evaluate --cycle-time`` gives exactly the numbers of the exported, rounded shaper."""
+    spec = ROOT / "specs" / "oscillator.toml"
+    shaper_file = tmp_path / "odd.toml"
+    Shaper(ODD.amplitudes, tuple(2 * t for t in ODD.times), "odd").write(shaper_file)
+    exported = json.loads(cosim("export", shaper_file, "--format", "json", "--cycle-time",
+                                "0.05").stdout)
+    rounded_file = tmp_path / "rounded.toml"
+    Shaper(exported["amplitudes"], exported["times"], "odd").write(rounded_file)
+    at_cycle = cosim("evaluate", spec, shaper_file, "--cycle-time", "0.05", "--samples", "3",
+                     "--json", "--workers", "1")
+    assert at_cycle.returncode == 0, at_cycle.stderr
+    plain = cosim("evaluate", spec, rounded_file, "--samples", "3", "--json", "--workers", "1")
+    [a], [b] = json.loads(at_cycle.stdout)["shapers"], json.loads(plain.stdout)["shapers"]
+    assert [s["performance"] for s in a["samples"]] == [s["performance"] for s in b["samples"]]
+    assert a["largest_shift"] == pytest.approx(exported["largest_shift"], abs=1e-15)
+    assert a["times"] == exported["times"]
+    printed = cosim("evaluate", spec, shaper_file, "--cycle-time", "0", "--samples", "3")
+    assert printed.returncode == 2 and "--cycle-time must be a positive" in printed.stderr
+
+
+@pytest.mark.parametrize("value, message", [
+    ("-0.01", "must be a positive number of seconds"),
+    ("20.0", "no longer than the final time 12 s"),
+    ("1e-6", "more than the 999999 an exported filter keeps"),
+    ('"fast"', "must be a number"),
+])
+def test_a_bad_cycle_time_in_the_spec_names_the_key(tmp_path, value, message):
+    from cosim.errors import BadInput
+    from cosim.spec import load_spec
+
+    text = (ROOT / "specs" / "oscillator.toml").read_text()
+    text = text.replace("final_time = 12.0", f"final_time = 12.0\ncycle_time = {value}")
+    text = text.replace('fmu = "../fmus/', f'fmu = "{ROOT.as_posix()}/fmus/')
+    text = text.replace('baselines = ["paper/', f'baselines = ["{ROOT.as_posix()}/specs/paper/')
+    text = text.replace('"paper/table1', f'"{ROOT.as_posix()}/specs/paper/table1')
+    path = tmp_path / "spec.toml"
+    path.write_text(text)
+    with pytest.raises(BadInput, match="manoeuvre.cycle_time") as error:
+        load_spec(path)
+    assert message in str(error.value)

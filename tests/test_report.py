@@ -38,6 +38,7 @@ def small_spec(folder: Path) -> Path:
         (r"workers = \d+", "workers = 1"),
         (r"methods = \[.*\]", 'methods = ["energy", "modal", "direct"]'),
         (r"baselines = \[.*\]\n", ""),
+        (r"final_time = 12.0", "final_time = 12.0\ncycle_time = 0.25"),
     ]
     for pattern, replacement in replacements:
         text, count = re.subn(pattern, replacement, text)
@@ -140,6 +141,20 @@ def test_the_summary_states_worst_cases_and_ratios(study, report):
     design = parse(report).tables["design-table"]
     for method, result in study.designs.items():
         assert method in design and result.message in design
+
+
+def test_the_report_gives_each_design_at_the_cycle_time(study, report):
+    """The spec's [manoeuvre] cycle_time: every design rounded to whole cycles (a shift of at
+    most half a cycle, the sum of amplitudes kept) and its worst F there."""
+    assert set(study.at_cycle) == set(study.designs)
+    table = parse(report).tables["cycle-table"]
+    for method, (rounded, evaluation) in study.at_cycle.items():
+        assert rounded.largest_shift <= 0.125 + 1e-12
+        assert all(abs(t / 0.25 - round(t / 0.25)) < 1e-9 for t in rounded.shaper.times)
+        assert rounded.shaper.gain == pytest.approx(study.designs[method].shaper.gain, abs=1e-15)
+        assert f"{float(np.max(evaluation.performance)):.4g}" in table
+        assert f"{rounded.largest_shift:.3g}" in table
+    assert "At the controller's cycle time (0.25 s)" in report.read_text(encoding="utf-8")
 
 
 def _chromium_or_skip() -> Path:
