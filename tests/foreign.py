@@ -2,7 +2,8 @@
 physics (Kumar & Singh 2010, Eq. 8 with the collocated PD of Eq. 35).
 
 - ``CartChain``: Co-Simulation only, written in Python with pythonfmu (tests/fmus/python/
-  cart_chain.py); RK4 sub-steps inside; no FMU state, no energy output.
+  cart_chain.py); each communication step exact for the held input (eigendecomposition of the
+  linear closed loop); no FMU state, no energy output.
 - ``LoadLine``: Model Exchange and Co-Simulation in hand-written C with its own FMI layer
   (tests/fmus/src/LoadLine/sources/LoadLine.c, sparse value references), no energy output, no
   directional derivatives, no FMU state.

@@ -55,10 +55,11 @@ def test_loads_with_its_own_names(foreign_fmus, name):
 @pytest.mark.parametrize("name,interface", CASES)
 def test_shaped_trajectory_matches_the_bundled_oscillator(foreign_fmus, name, interface):
     """The same shaped move at both ends of the spec's stiffness range: the output trajectory and
-    the states at T agree with the bundled FMU run at tolerance 1e-10. CartChain and LoadLine
-    integrate by RK4 with sub-steps of 5 ms and 2 ms: h*w <= 0.014 for the fastest mode
-    (2.7 rad/s), a global error ~1e-9 over 12 s; Model Exchange runs under cosim's integrator at
-    1e-10; so 1e-7 leaves a margin above all of them."""
+    the states at T agree with the bundled FMU run at tolerance 1e-10. CartChain steps exactly
+    (the held input's solution through the eigendecomposition, rounding ~1e-14); LoadLine
+    integrates by RK4 on 2 ms sub-steps: h*w <= 0.006 for the fastest mode (2.7 rad/s), a
+    global error ~1e-11 over 12 s; Model Exchange runs under cosim's integrator at 1e-10; so 1e-7
+    leaves a margin above all of them (measured: at most 2.2e-10)."""
     with (Plant(foreign_fmus[name], interface=interface, tolerance=1e-10) as plant,
           Plant(OSCILLATOR, interface="CoSimulation", tolerance=1e-10) as bundled):
         for k in (0.6, 1.4):

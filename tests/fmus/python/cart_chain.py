@@ -2,18 +2,20 @@
 equal springs, the first cart held on a setpoint by a spring-damper servo.
 
 The physics is the bundled three-mass oscillator's (Kumar & Singh 2010, Eq. 8 with the collocated
-PD of Eq. 35), under names of its own; its integrator is classical fourth-order Runge-Kutta with
-equal sub-steps of at most MAX_SUBSTEP inside each communication step, the setpoint held. No
-model exchange, no FMU state access, no energy output: a black box.
+PD of Eq. 35), under names of its own. The equations are linear and the setpoint u is held over a
+communication step, so a step of length h is exact:
+    s <- exp(A h) s + A^-1 (exp(A h) - I) b u,
+with exp(A h) = V diag(exp(lambda h)) V^-1 from the eigendecomposition A = V diag(lambda) V^-1
+(numpy), kept per parameter set (A is invertible and its eigenvalues distinct for positive gains).
+No model exchange, no FMU state access, no energy output: a black box.
 """
 
-import math
-
+import numpy as np
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
-#: longest Runge-Kutta sub-step (s). The fastest mode of the default carts is ~2.7 rad/s, so
-#: h*w <= 0.014 and RK4's relative phase error over 12 s stays below 1e-8.
-MAX_SUBSTEP = 0.005
+#: eigendecompositions by parameter set, shared by the instances of a process (fmi2Reset makes a
+#: new instance)
+_MODES = {}
 
 
 class CartChain(Fmi2Slave):
@@ -33,7 +35,7 @@ class CartChain(Fmi2Slave):
         self.tip = 0.0
         self.tip_speed = 0.0
         # positions and speeds of the three carts
-        self._state = [0.0] * 6
+        self._state = np.zeros(6)
         for name in ("cart_mass_1", "cart_mass_2", "cart_mass_3", "coupling"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                         variability=Fmi2Variability.fixed))
@@ -44,31 +46,31 @@ class CartChain(Fmi2Slave):
         self.register_variable(Real("tip", causality=Fmi2Causality.output))
         self.register_variable(Real("tip_speed", causality=Fmi2Causality.output))
 
-    def _rates(self, s):
-        p1, p2, p3, s1, s2, s3 = s
-        c = self.coupling
-        push = self.servo_stiffness * (self.setpoint - p1) - self.servo_damping * s1
-        return (s1, s2, s3,
-                (c * (p2 - p1) + push) / self.cart_mass_1,
-                c * (p1 - 2.0 * p2 + p3) / self.cart_mass_2,
-                c * (p2 - p3) / self.cart_mass_3)
-
-    def _rk4(self, s, h):
-        k1 = self._rates(s)
-        k2 = self._rates([a + 0.5 * h * b for a, b in zip(s, k1)])
-        k3 = self._rates([a + 0.5 * h * b for a, b in zip(s, k2)])
-        k4 = self._rates([a + h * b for a, b in zip(s, k3)])
-        return [a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+    def _modes(self):
+        key = (self.cart_mass_1, self.cart_mass_2, self.cart_mass_3, self.coupling,
+               self.servo_stiffness, self.servo_damping)
+        found = _MODES.get(key)
+        if found is None:
+            m1, m2, m3, c, kp, kd = key
+            a = np.zeros((6, 6))
+            a[0:3, 3:6] = np.eye(3)
+            a[3, 0:4] = [-(c + kp) / m1, c / m1, 0.0, -kd / m1]
+            a[4, 0:3] = [c / m2, -2.0 * c / m2, c / m2]
+            a[5, 1:3] = [c / m3, -c / m3]
+            b = np.zeros(6)
+            b[3] = kp / m1
+            lam, v = np.linalg.eig(a)
+            v_inv = np.linalg.inv(v)
+            found = (lam, v, v_inv, v_inv @ b)
+            _MODES[key] = found
+        return found
 
     def do_step(self, current_time, step_size):
         if step_size > 0.0:
-            n = max(1, math.ceil(step_size / MAX_SUBSTEP - 1e-9))
-            h = step_size / n
-            s = self._state
-            for _ in range(n):
-                s = self._rk4(s, h)
-            self._state = s
-        self.tip = self._state[2]
-        self.tip_speed = self._state[5]
+            lam, v, v_inv, b_modal = self._modes()
+            grow = np.exp(lam * step_size)
+            modal = grow * (v_inv @ self._state) + (grow - 1.0) / lam * b_modal * self.setpoint
+            self._state = (v @ modal).real
+        self.tip = float(self._state[2])
+        self.tip_speed = float(self._state[5])
         return True
