@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import BadInput
+from cosim.export import MAX_HISTORY
 from cosim.expression import Expression, parse_expression
 from cosim.shaper import read_shaper
 
@@ -74,6 +75,7 @@ class Spec:
     skip_failed_samples: bool
     superposition: str
     extra: dict = field(default_factory=dict, repr=False, compare=False)
+    cycle_time: float | None = None  # the machine controller's cycle [s], where it runs shapers
 
     @property
     def name(self) -> str:
@@ -120,6 +122,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "final_time": (_NUMBER, True, None),
         "settle_window": (_NUMBER, False, None),
         "settle_band": (_NUMBER, False, 0.02),
+        "cycle_time": (_NUMBER, False, None),
     },
     "filter": {
         "impulses": (int, True, None),
@@ -318,6 +321,14 @@ def load_spec(path: str | Path) -> Spec:
     if not 0 < settle_band < 1:
         reader.fail("manoeuvre", "settle_band", f"must lie between 0 and 1 (a fraction of the "
                     f"move), not {settle_band:g}")
+    cycle_time = manoeuvre["cycle_time"]
+    if cycle_time is not None and not 0 < cycle_time <= final_time:
+        reader.fail("manoeuvre", "cycle_time", f"must be a positive number of seconds no longer "
+                    f"than the final time {final_time:g} s, not {cycle_time:g}")
+    if cycle_time is not None and final_time / cycle_time >= MAX_HISTORY:
+        reader.fail("manoeuvre", "cycle_time", f"{cycle_time:g} s makes the final time "
+                    f"{final_time / cycle_time:.0f} cycles, more than the {MAX_HISTORY - 1} an "
+                    "exported filter keeps")
     if manoeuvre["initial"] == manoeuvre["final"]:
         reader.fail("manoeuvre", "final", "equals the initial reference: there is no move to shape")
 
@@ -408,6 +419,7 @@ def load_spec(path: str | Path) -> Spec:
         skip_failed_samples=execution["skip_failed_samples"],
         superposition=execution["superposition"],
         extra={"text": text},
+        cycle_time=None if cycle_time is None else float(cycle_time),
     )
 
 
