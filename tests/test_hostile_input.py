@@ -142,6 +142,11 @@ KEYS = [
     ("workers = 2", "workers = 2\nmax_samples = 0", "execution.max_samples", ()),
     ("workers = 2", "workers = 2\nmax_work = 0", "execution.max_work", ()),
     ("workers = 2", "workers = 2\nmax_memory = -5", "execution.max_memory", ()),
+    ("final_time = 12.0", "final_time = 12.0\nsettle_window = 1e300", "manoeuvre.settle_window",
+     ("at most",)),
+    ("final_time = 12.0", "final_time = 12.0\nsettle_band = 0", "manoeuvre.settle_band", ()),
+    ("final_time = 12.0", "final_time = 12.0\ncycle_time = 1e-300", "manoeuvre.cycle_time",
+     ("cycles",)),
     ("workers = 2", "workers = 2\nmax_work = 100", "uncertainty.samples",
      ("9 samples x 6 starts x 4 methods x 6 impulses = 1,296", "max_work = 100")),
 ]
@@ -266,6 +271,8 @@ FILE_ARGUMENTS = {
     "table SPEC": (lambda f, spec, shaper, out: ("table", f, "--final-time", "6", "-o",
                                                  out / "t.toml"), "spec"),
     "lookup TABLE": (lambda f, spec, shaper, out: ("lookup", f, "--final-time", "6"), "table"),
+    "export SHAPER": (lambda f, spec, shaper, out: ("export", f, "--format", "csv", "-o",
+                                                    out / "x.csv"), "shaper"),
 }
 
 
@@ -408,6 +415,8 @@ OUTPUTS = {
                                                    where / "x.csv"),
     "simulate --plot": lambda spec, shaper, where: ("simulate", OSCILLATOR, "--plot",
                                                     where / "x.png"),
+    "export -o": lambda spec, shaper, where: ("export", shaper, "--format", "csv", "-o",
+                                              where / "x.csv"),
 }
 
 
