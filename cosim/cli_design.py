@@ -7,32 +7,58 @@ from pathlib import Path
 
 import click
 
+from cosim import workload
 from cosim.errors import BadInput
+from cosim.files import check_writable_folder, read_json, shown
 from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
 from cosim.progress import StartsBar
 
 CHECKPOINT_FILE = "checkpoint.json"
 
 
-def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
-    """An existing --out folder is reused only for the same spec, or with --force."""
+def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = True,
+                   resume: bool = False) -> None:
+    """Refuse, before any work, an --out folder that cannot be written, or whose contents the
+    design would destroy: another spec's results, another spec's interrupted design (its
+    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.Checkpoint), files that
+    are not cosim's. ``--force`` overrides the latter three."""
+    where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
-        raise BadInput(f"--out {out}: exists and is not a folder")
-    results = out / RESULTS_FILE
-    if out.is_dir() and not results.is_file() and any(out.iterdir()) and not force and not (
-            out / CHECKPOINT_FILE).is_file():
-        raise BadInput(f"--out {out} is a folder that holds other files; choose another folder "
-                       "or pass --force to write into it")
-    if out.is_dir() and results.is_file() and not force:
-        try:
-            previous = json.loads(results.read_text()).get("spec")
-        except (OSError, ValueError):
-            previous = None
-        if previous != str(spec.path.resolve()):
-            raise BadInput(f"--out {out} holds the results of another spec ({previous}); choose "
-                           "another folder or pass --force to overwrite them")
+        raise BadInput(f"{where}: exists and is not a folder")
     if explicit and not out.parent.is_dir():  # the default out/<spec name> is made as needed
-        raise BadInput(f"--out {out}: the folder {out.parent} does not exist")
+        raise BadInput(f"{where}: the folder {shown(out.parent)} does not exist")
+    check_writable_folder(out, where)
+    if not out.is_dir() or force:
+        return
+    previous = _cosim_document(out / RESULTS_FILE, "results")
+    if previous and previous.get("spec") != str(spec.path.resolve()):
+        raise BadInput(f"{where} holds the results of another spec ({previous.get('spec')}); "
+                       "choose another folder or pass --force to overwrite them")
+    checkpoint = _cosim_document(out / CHECKPOINT_FILE, "checkpoint")
+    if checkpoint and checkpoint.get("digest") != digest and not resume:
+        owner = checkpoint.get("spec") or "another spec or FMU, or this spec before it changed"
+        raise BadInput(f"{where} holds an interrupted design of {owner} ({CHECKPOINT_FILE}); "
+                       "resume it with that spec, choose another folder, or pass --force to "
+                       "discard it")
+    if previous is None and checkpoint is None and any(out.iterdir()):
+        raise BadInput(f"{where} is a folder that holds other files; choose another folder "
+                       "or pass --force to write into it")
+
+
+def _cosim_document(path: Path, what: str) -> dict | None:
+    """The JSON object cosim wrote at ``path``, None if there is no such file; anything else
+    there is refused."""
+    if not path.exists():
+        return None
+    try:
+        document = read_json(path, what)
+    except BadInput as error:
+        raise BadInput(f"{error}; choose another folder or pass --force to overwrite it") from None
+    if not isinstance(document, dict):
+        raise BadInput(f"{shown(path)}: not a {what} file cosim wrote (it holds a JSON "
+                       f"{type(document).__name__}, not an object); choose another folder or "
+                       "pass --force to overwrite it")
+    return document
 
 
 @click.command("design")
@@ -56,9 +82,10 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
-    _check_out_dir(out, spec, force, explicit=out_dir is not None)
-    bar = StartsBar(f"designing {spec.name}")
+    _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, explicit=out_dir is not None,
+                   resume=resume)
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
+    bar = StartsBar(f"designing {spec.name}")
     try:
         study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                           checkpoint=checkpoint,
@@ -66,10 +93,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     except KeyboardInterrupt:
         bar.close()
         saved = len(checkpoint.done)
-        where = f"{saved} finished starts are saved in {checkpoint.path}" if saved else \
-            "no start had finished"
-        click.echo(f"cosim: interrupted; {where}: continue with cosim design {spec_file} "
-                   f"--out {out} --resume", err=True)
+        if saved:
+            click.echo(f"cosim: interrupted; {saved} finished starts are saved in "
+                       f"{checkpoint.path}: continue with cosim design {spec_file} --out {out} "
+                       "--resume", err=True)
+        else:
+            click.echo("cosim: interrupted before any start had finished; nothing was saved, "
+                       "so run the design again to start it", err=True)
         raise SystemExit(130) from None
     finally:
         bar.close()
@@ -77,11 +107,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
-    header = f"  {'shaper':<24} {'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}"
-    click.echo(header + "   (validation samples)")
+    header = (f"  {'shaper':<24} {'max residual':>12} {'mean residual':>13} "
+              f"{'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}")
+    click.echo(header + "   (validation samples; residual: peak |y - y_f| after T)")
     for label, evaluation in study.evaluations["validation"].items():
-        s = evaluation.summary()
-        click.echo(f"  {label:<24} {s['max']:>12.5g} {s['mean']:>12.5g}")
+        s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
+        click.echo(f"  {label:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+                   f"{s['mean']:>12.5g}")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
 
 
@@ -92,23 +124,36 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
               "uncertainty instead of the spec's own.")
 @click.option("--costs", is_flag=True, help="Add each design method's cost at every sample "
               "(linearizes every sample).")
-@click.option("--json", "as_json", is_flag=True, help="Print the contract's JSON object.")
+@click.option("--json", "as_json", is_flag=True, help="Print the results as one JSON object.")
+@click.option("--cycle-time", "cycle_time", metavar="TS", help="Evaluate each shaper as a "
+              "controller of cycle time TS seconds runs it: impulse times rounded to whole "
+              "cycles (as cosim export --cycle-time writes them).")
 @click.option("--workers", type=click.IntRange(1, 256), help="Worker processes.")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster.")
-def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, scheduler):
+def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time, workers,
+                     scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
+    from cosim.cli_common import parse_number
     from cosim.costs import MODAL_METHODS
-    from cosim.sampling import design_samples, validation_samples
+    from cosim.export import round_to_cycles
+    from cosim.sampling import check_count, design_samples, validation_samples
     from cosim.shaper import read_shaper
     from cosim.spec import load_spec
     from cosim.study import Session
 
     spec = load_spec(spec_file)
     shapers = [read_shaper(path) for path in shaper_files]
+    rounded = []
+    if cycle_time is not None:
+        rounded = [round_to_cycles(s, parse_number(cycle_time, "--cycle-time")) for s in shapers]
+        shapers = [r.shaper for r in rounded]
     if count is not None and count < (2 if spec.sampling == "grid" else 1):
         raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
+    points = (workload.points(spec.sampling, spec.samples, len(spec.uncertain)) if count is None
+              else check_count(spec, count, "--samples"))
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    with Session(spec, workers, need_modes=costs, scheduler=scheduler,
+    with Session(spec, workers, need_modes=costs, scheduler=scheduler, samples=points,
+                 shapers=len(shapers),
                  methods=("modal", "direct") if costs else ("direct",)) as session:
         methods = session.available(methods)
         samples = design_samples(spec) if count is None else validation_samples(spec, count)
@@ -123,18 +168,28 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, workers, sc
             "method": evaluation.shaper.method,
             "performance_max": float(evaluation.performance.max()),
             "performance_mean": float(evaluation.performance.mean()),
+            "residual_max": float(evaluation.residual.max()),
+            "residual_mean": float(evaluation.residual.mean()),
             "samples": sample_rows(evaluation, sample_set, costs),
         })
+    for entry, r in zip(document["shapers"], rounded):
+        entry.update(cycle_time=r.cycle_time, largest_shift=r.largest_shift,
+                     times=list(r.shaper.times))
     if as_json:
         click.echo(json.dumps(jsonable(document), indent=1))
         return
     names = ", ".join(samples.names)
     click.echo(f"{spec.performance} at the final time over {len(samples)} samples of {names}")
+    for path, r in zip(shaper_files, rounded):
+        click.echo(f"  {Path(path).name}: {r.describe()}")
     click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")
     for path, evaluation in zip(shaper_files, evaluations):
         s = evaluation.summary()
         click.echo(f"  {Path(path).name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
+        r = evaluation.summary(evaluation.residual)
+        click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
+                   f"{r['median']:>10.5g} {r['q1']:>10.5g} {r['q3']:>10.5g}")
         for method, values in evaluation.costs.items():
             c = evaluation.summary(values)
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "

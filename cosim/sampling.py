@@ -10,7 +10,11 @@ import numpy as np
 from scipy import stats
 from scipy.stats import qmc
 
+from cosim import workload
+from cosim.errors import BadInput
+from cosim.files import shown
 from cosim.spec import Spec, UncertainParameter
+from cosim.workload import validation_count
 
 
 @dataclass(frozen=True)
@@ -57,12 +61,14 @@ def make_samples(parameters: tuple[UncertainParameter, ...], sampling: str, coun
 
 
 def _weights(parameters, values: np.ndarray) -> np.ndarray:
-    """Relative probability density at each sample, largest 1 (uniform: all 1)."""
-    density = np.ones(len(values))
+    """Relative probability density at each sample, largest 1 (uniform: all 1). Summed as
+    logarithms, so that densities too small for a double (a mean outside the range) still
+    compare."""
+    log_density = np.zeros(len(values))
     for i, p in enumerate(parameters):
         if p.distribution == "normal":
-            density *= stats.norm.pdf(values[:, i], loc=p.mean, scale=p.std)
-    return density / density.max()
+            log_density += stats.norm.logpdf(values[:, i], loc=p.mean, scale=p.std)
+    return np.exp(log_density - log_density.max())
 
 
 def design_samples(spec: Spec) -> Samples:
@@ -75,12 +81,25 @@ def validation_samples(spec: Spec, count: int | None = None) -> Samples:
     seed), or ``count`` points spread over the box when given."""
     factor = spec.validation_factor
     if count is not None:
+        check_count(spec, count)
         if spec.sampling == "grid":
             return make_samples(spec.uncertain, "grid", count)
         return make_samples(spec.uncertain, spec.sampling, count, spec.sampling_seed + 1)
+    finer = validation_count(spec.sampling, spec.samples, factor)
     if spec.sampling == "grid":
-        return make_samples(spec.uncertain, "grid", factor * (spec.samples - 1) + 1)
-    return make_samples(spec.uncertain, spec.sampling, factor * spec.samples, spec.sampling_seed + 1)
+        return make_samples(spec.uncertain, "grid", finer)
+    return make_samples(spec.uncertain, spec.sampling, finer, spec.sampling_seed + 1)
+
+
+def check_count(spec: Spec, count: int, where: str = "samples") -> int:
+    """The points ``count`` samples of ``spec`` make (count**d on a grid); BadInput, starting
+    with ``where``, beyond ``[execution] max_samples``."""
+    points = workload.points(spec.sampling, count, len(spec.uncertain))
+    if points > spec.max_samples:
+        raise BadInput(f"{where} {count}: {workload.largest(points)} samples exceed [execution] "
+                       f"max_samples = {spec.max_samples:,} of {shown(spec.path)}; give fewer, "
+                       "or raise max_samples there")
+    return points
 
 
 def nominal_samples(spec: Spec) -> Samples:

@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import classic
+from cosim import classic, workload
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
 from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.errors import BadInput, SimulationFailed
@@ -32,9 +33,10 @@ from cosim.evaluation import (
     trajectory_task,
 )
 from cosim.executors import make_executor
-from cosim.files import write_atomically
+from cosim.files import read_json, shown, write_atomically
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
+from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import MASS_METHODS, Spec, check_against
 
@@ -61,6 +63,8 @@ class Evaluation:
     stop_time: float
     performance: np.ndarray
     costs: dict[str, np.ndarray] = field(default_factory=dict)
+    residual: np.ndarray | None = None  # peak |y - y_f| over each sample's settle window
+    settling_time: np.ndarray | None = None  # seconds after T into the settle band (inf: not)
 
     def summary(self, values: np.ndarray | None = None) -> dict[str, float]:
         values = self.performance if values is None else values
@@ -75,6 +79,7 @@ class SampleSet:
     name: str  # "design" or "validation"
     samples: Samples
     models: list[SampleModel] | None  # None where the methods need no modes
+    windows: list[Window] | None = None  # each sample's settle window after T
 
 
 @dataclass
@@ -90,6 +95,9 @@ class Study:
     elapsed: float = 0.0
     runs: int = 0
     notes: list[str] = field(default_factory=list)
+    # at the spec's [manoeuvre] cycle_time: method -> (the design rounded to whole cycles, its
+    # evaluation on the validation samples)
+    at_cycle: dict[str, tuple] = field(default_factory=dict)
 
     def shapers(self) -> dict[str, Evaluation]:
         return self.evaluations["design"]
@@ -103,9 +111,13 @@ class Session:
 
     def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True,
                  scheduler: str | None = None, executor: tuple[Executor, int] | None = None,
+                 samples: int | None = None, shapers: int | None = None,
                  methods: tuple[str, ...] | None = None):
         """``executor``: an (executor, capacity) pair to share, which this session then neither
-        makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``.
+        makes nor shuts down; otherwise one is made from ``workers`` (capped to the work,
+        cosim.workload.useful_workers) or ``scheduler``. ``samples`` and ``shapers``: the
+        largest sample set and the number of shapers it will evaluate (default: the spec's
+        design), whose memory is checked against ``[execution] max_memory`` before any work.
         ``methods``: those whose needs the plant is checked for (default: the spec's where
         modes are needed, else direct alone)."""
         self.spec = spec
@@ -113,11 +125,15 @@ class Session:
                            input=spec.input)
         self.executor = None
         self._owns_executor = executor is None
+        self.notes: list[str] = []
         try:
             if methods is None:
                 methods = spec.methods if need_modes else ("direct",)
             check_against(spec, self.plant, methods)
             self.need_modes = need_modes
+            self._check_memory(samples, shapers)
+            if executor is None and not scheduler:
+                workers = self._useful_workers(workers or spec.workers)
             self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
@@ -131,6 +147,37 @@ class Session:
             self.close()
             raise
         self._models: dict[tuple, SampleModel] = {}
+        self._windows: dict[tuple, Window] = {}
+
+    def _check_memory(self, samples: int | None, shapers: int | None) -> None:
+        spec = self.spec
+        if samples is None:
+            samples = max(workload.points(spec.sampling, spec.samples, len(spec.uncertain)),
+                          _validation_points(spec))
+        if shapers is None:
+            shapers = len(spec.methods) + len(spec.baselines) + 4  # step, zv, zvd, ei
+        states = len(self.plant.states)
+        quantities = states + len(self.plant.outputs)
+        need = workload.memory_bytes(samples, shapers, quantities, states, self.need_modes)
+        if need > spec.max_memory * 2**20:
+            raise BadInput(f"{shown(spec.path)}: [execution] max_memory: {workload.largest(samples)} "
+                           f"samples x {shapers} shapers of {self.plant.name} ({quantities} "
+                           f"outputs and states) need about {workload.mebibytes(need)}, more "
+                           f"than max_memory = {spec.max_memory:,} MiB; use fewer samples, or "
+                           "raise max_memory to run it anyway")
+
+    def _useful_workers(self, requested: int) -> int:
+        """``requested`` capped to the largest batch of tasks the design sends at once: its
+        starts, or the samples it linearizes."""
+        spec = self.spec
+        tasks = max(spec.starts * len(spec.methods),
+                    _validation_points(spec) if self.need_modes else 1)
+        workers = workload.useful_workers(requested, tasks)
+        if workers < requested:
+            self.notes.append(f"{workers} worker processes, not the {requested} asked for: "
+                              f"more would find no work (at most {tasks} tasks at once) or "
+                              "no CPU of their own")
+        return workers
 
     def models(self, samples: Samples) -> list[SampleModel] | None:
         """Each sample's modes, linearized once per parameter point (in the workers) and
@@ -152,8 +199,29 @@ class Session:
             return tuple(m for m in methods if m not in MASS_METHODS)
         return methods
 
+    def windows(self, samples: Samples) -> list[Window]:
+        """Each sample's settle window after T (cosim.settle), from its linearization about the
+        final equilibrium where the FMU has Model Exchange (made once per parameter point, in
+        the workers), else from the spec's settle_window alone."""
+        spec = self.spec
+        band = spec.settle_band * abs(spec.final - spec.initial)
+        keys = [tuple(sorted(p.items())) for p in samples]
+        missing = list(dict.fromkeys(key for key in keys if key not in self._windows))
+        if "ModelExchange" in self.plant.kinds:
+            models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
+                                                                   spec.output))
+                                              for key in missing])
+        else:
+            models = [None] * len(missing)
+        for key, model in zip(missing, models):
+            try:
+                self._windows[key] = window_for(model, spec.output, band, spec.settle_window)
+            except BadInput as error:
+                raise BadInput(f"{spec.path}: {error}") from None
+        return [self._windows[key] for key in keys]
+
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
-        return SampleSet(name, samples, self.models(samples))
+        return SampleSet(name, samples, self.models(samples), self.windows(samples))
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
         return CostModel(self.evaluator.names, self.spec.performance,
@@ -167,14 +235,17 @@ class Session:
                  methods: tuple[str, ...]) -> dict[str, Evaluation]:
         shapers = [s for _, _, s in labelled]
         stops = [self.stop_time(s) for s in shapers]
-        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops)
+        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops,
+                                             sample_set.windows)
         model = self.cost_model(sample_set.models)
         performance = model.performance_values(values)
+        residual = values[..., self.evaluator.index(RESIDUAL)]
+        settling = values[..., self.evaluator.index(SETTLING_TIME)]
         costs = {m: model.costs(values, m) for m in methods
                  if m == "direct" or sample_set.models is not None}
         return {
             label: Evaluation(label, role, shaper, stop, performance[c],
-                              {m: v[c] for m, v in costs.items()})
+                              {m: v[c] for m, v in costs.items()}, residual[c], settling[c])
             for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
         }
 
@@ -249,21 +320,43 @@ class Checkpoint:
 
     def __init__(self, path: Path, spec: Spec, resume: bool):
         self.path = Path(path)
-        digest = hashlib.sha256(spec.extra.get("text", "").encode())
-        digest.update(Path(spec.fmu).read_bytes())
-        self.digest = digest.hexdigest()
+        self.spec = str(spec.path.resolve())
+        self.digest = self.digest_of(spec)
         self.done: dict[str, dict] = {}
         if resume:
-            if not self.path.is_file():
-                raise BadInput(f"--resume: there is no checkpoint {self.path} to resume from")
-            try:
-                document = json.loads(self.path.read_text())
-            except (OSError, ValueError) as error:
-                raise BadInput(f"--resume: {self.path} is not a readable checkpoint ({error})") from None
-            if document.get("digest") != self.digest:
-                raise BadInput(f"--resume: {self.path} belongs to another spec or FMU (or this "
-                               "spec changed since); start afresh without --resume")
-            self.done = document.get("starts", {})
+            self.done = self._read()
+
+    @staticmethod
+    def digest_of(spec: Spec) -> str:
+        """What ties a checkpoint to its design: the spec's text and the FMU's bytes."""
+        digest = hashlib.sha256(spec.extra.get("text", "").encode())
+        with open(spec.fmu, "rb") as stream:
+            for block in iter(lambda: stream.read(2**20), b""):
+                digest.update(block)
+        return digest.hexdigest()
+
+    def _read(self) -> dict[str, dict]:
+        """The finished starts of the checkpoint to resume from, each checked whole: one that
+        is empty, incomplete or holds a non-finite number is refused before any work."""
+        where = f"--resume: {shown(self.path)}"
+        if not self.path.is_file():
+            raise BadInput(f"--resume: there is no checkpoint {shown(self.path)} to resume "
+                           "from (none is written until a start has finished)")
+        try:
+            document = read_json(self.path, "checkpoint")
+        except BadInput as error:
+            raise BadInput(f"--resume: {error}") from None
+        if not isinstance(document, dict) or not isinstance(document.get("starts"), dict):
+            raise BadInput(f"{where} is not a checkpoint cosim wrote (no table of starts)")
+        if document.get("digest") != self.digest:
+            raise BadInput(f"{where} belongs to another spec or FMU (or this spec changed "
+                           "since); start afresh without --resume")
+        for key, entry in document["starts"].items():
+            problem = _entry_problem(entry)
+            if problem:
+                raise BadInput(f"{where}: start {key!r} {problem}; start afresh without "
+                               "--resume")
+        return document["starts"]
 
     def get(self, key: str) -> StartResult | None:
         entry = self.done.get(key)
@@ -284,10 +377,43 @@ class Checkpoint:
             "runs": result.runs,
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomically(self.path, json.dumps({"digest": self.digest, "starts": self.done}))
+        write_atomically(self.path, json.dumps({"digest": self.digest, "spec": self.spec,
+                                                "starts": self.done}))
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+
+# What a finished start in a checkpoint holds: key -> the types its value may have.
+_ENTRY = {"start": (str,), "method": (str,), "amplitudes": (list,), "times": (list,),
+          "worst": (int, float, type(None)), "costs": (list,), "success": (bool,),
+          "message": (str,), "nit": (int,), "nfev": (int,), "runs": (int,)}
+
+
+def _entry_problem(entry) -> str | None:
+    """What makes ``entry`` no finished start of Checkpoint.put, or None."""
+    if not isinstance(entry, dict) or not entry:
+        return "is empty" if entry in ({}, None, []) else "is not a table"
+    for key, kinds in _ENTRY.items():
+        if key not in entry:
+            return f"lacks {key!r}"
+        value = entry[key]
+        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
+            return f"has a {key!r} of the wrong kind ({type(value).__name__})"
+    numbers = entry["amplitudes"] + entry["times"] + entry["costs"]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+               and abs(v) <= sys.float_info.max for v in numbers):
+        return "holds amplitudes, times or costs that are not finite numbers"
+    try:
+        Shaper(entry["amplitudes"], entry["times"], entry["method"])
+    except BadInput as error:
+        return f"holds {error}"
+    return None
+
+
+def _validation_points(spec: Spec) -> int:
+    count = workload.validation_count(spec.sampling, spec.samples, spec.validation_factor)
+    return workload.points(spec.sampling, count, len(spec.uncertain))
 
 
 def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, Shaper]]:
@@ -376,7 +502,7 @@ def run_study(spec: Spec, workers: int | None = None,
         check_direct(session)
         if progress:
             progress(None)
-        notes = []
+        notes = list(session.notes)
         design_points, validation_points = design_samples(spec), validation_samples(spec)
         if skip_failed_samples:
             design_points, dropped = _drop_failed(session, design_points, "design")
@@ -404,13 +530,29 @@ def run_study(spec: Spec, workers: int | None = None,
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
                        for s in (design, validation)}
         responses = session.responses(labelled, spec.nominal)
+        at_cycle = at_cycle_time(session, designs, validation)
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes)
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
+
+
+def at_cycle_time(session: Session, designs: dict[str, DesignResult],
+                  validation: SampleSet) -> dict[str, tuple]:
+    """Each design rounded to the spec's controller cycle (cosim.export.round_to_cycles) and
+    evaluated on the validation samples: what the machine gets when it runs the filter."""
+    cycle_time = session.spec.cycle_time
+    if cycle_time is None:
+        return {}
+    from cosim.export import round_to_cycles
+
+    rounded = {m: round_to_cycles(d.shaper, cycle_time) for m, d in designs.items()}
+    labelled = [(m, "rounded", r.shaper) for m, r in rounded.items()]
+    evaluations = session.evaluate(labelled, validation, ())
+    return {m: (rounded[m], evaluations[m]) for m in rounded}
 
 
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
