@@ -24,6 +24,7 @@ from cosim.expression import REFERENCE, Expression, parse_expression
 from cosim.linearize import linear_model
 from cosim.modal import Modes, modal_analysis
 from cosim.output_modes import OutputModes, check_row, from_linearization
+from cosim.settle import MODAL_COST
 from cosim.spec import MASS_METHODS  # they need M; the modal method has a route without it
 
 MODAL_METHODS = ("energy", "modal", "observability")
@@ -49,6 +50,7 @@ class SampleModel:
     output_modes: OutputModes | None = None
     states: tuple[str, ...] = ()  # the linearization's states, the order of `equilibrium`
     equilibrium: np.ndarray | None = None  # the state at rest at the final reference
+    linearized: OutputModes | None = None  # beside identified modes, where Model Exchange allows
 
     @property
     def route(self) -> str:
@@ -143,6 +145,7 @@ class CostModel:
                 self._positions = [self.index[p] for p in first.modes.positions]
                 self._rates = [self.index[r] for r in first.rates]
             self._states = [self.index[s] for s in first.states]
+            self._fitted = self.index.get(MODAL_COST)
 
     def performance_values(self, values: np.ndarray) -> np.ndarray:
         """The performance index of ``values[..., q]`` (the last axis over `names`)."""
@@ -167,6 +170,9 @@ class CostModel:
             if modes is None:
                 if method in MASS_METHODS:
                     raise BadInput(f"the {method} method needs M, from an energy output")
+                if sample.equilibrium is None:  # identified: fitted to the output after T
+                    out[..., j] = values[..., j, self._fitted]
+                    continue
                 error = values[..., j, self._states] - sample.equilibrium
                 out[..., j] = sample.output_modes.residual_cost(error)
                 continue
@@ -189,3 +195,44 @@ def sample_model_task(setup, parameters: dict[str, float], output: str) -> Sampl
     with reporting(f"{_describe(parameters)} (linearizing)", setup.time_limit):
         return sample_model(plant, {**setup.parameters, **parameters}, output, setup.final,
                             setup.energy)
+
+
+def identified_model(plant, parameters: dict[str, float], output: str, initial: float,
+                     final: float, final_time: float, describe: str = "") -> SampleModel:
+    """One sample's modes identified from ``plant``'s co-simulated responses about the
+    equilibrium of ``final`` (cosim.identify), with the linearization's beside them where the
+    FMU has Model Exchange (for the report to compare)."""
+    from cosim.identify import identify
+
+    found = identify(plant, parameters, output, initial, final, final_time, describe)
+    modes = found.modes
+    poles = np.concatenate([modes.eigenvalues, np.conj(modes.eigenvalues[modes.oscillatory])])
+    linearized = None
+    if "ModelExchange" in plant.kinds:
+        linearized = sample_model(plant, parameters, output, final).output_modes
+    return SampleModel(dict(parameters), None, [], np.zeros(0), poles, modes,
+                       linearized=linearized)
+
+
+def identified_model_task(setup, parameters: dict[str, float], output: str,
+                          final_time: float) -> SampleModel:
+    """A task for an executor: one sample's identified modes, made in a worker."""
+    from cosim.evaluation import _describe, reporting, worker_runner
+
+    plant = worker_runner(setup).plant
+    describe = _describe(parameters)
+    with reporting(f"{describe} (identifying its modes)", 4 * setup.time_limit):
+        return identified_model(plant, {**setup.parameters, **parameters}, output, setup.initial,
+                                setup.final, final_time, describe)
+
+
+def identified_or_failure_task(setup, parameters: dict[str, float], output: str,
+                               final_time: float) -> SampleModel | str:
+    """``identified_model_task``, or the message of the failure that stopped it (for
+    --skip-failed-samples, which drops such samples)."""
+    from cosim.errors import SimulationFailed
+
+    try:
+        return identified_model_task(setup, parameters, output, final_time)
+    except SimulationFailed as failure:
+        return str(failure)

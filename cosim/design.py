@@ -136,6 +136,8 @@ class Problem:
     max_iterations: int = 200
     tolerance: float = 1e-10
     superposition: bool = False  # candidates by superposed step responses (linear plants only)
+    # each sample's settle window, where the costs need the output after T (identified modes)
+    windows: tuple | None = None
 
     def __post_init__(self):
         if self.stop_time is None:
@@ -200,6 +202,7 @@ class _Problem:
         self.samples = list(problem.samples)
         self.weights = np.asarray(problem.weights, dtype=float)
         self.stop_time = problem.stop_time
+        self.windows = None if problem.windows is None else list(problem.windows)
         self.nfev = 0
         step = self.costs_of([None], [Shaper.step()])[0]
         # s is measured against the unshaped step's worst cost, so that it starts near 1
@@ -215,7 +218,8 @@ class _Problem:
         """Unweighted costs ``[candidate, sample]``."""
         if shapers is None:
             shapers = [self._shaper(x) for x in xs]
-        values = self.runner.final_values(shapers, self.samples, [self.stop_time] * len(xs))
+        values = self.runner.final_values(shapers, self.samples, [self.stop_time] * len(xs),
+                                          self.windows)
         self.nfev += len(xs)
         return self.cost_model.costs(values, self.method)
 
@@ -241,7 +245,7 @@ class _Problem:
                 points.append((p, step))
             base_shaper = self._shaper(x)
             values = self.runner.family_values(base_shaper, [self._shaper(p) for p, _ in points],
-                                               self.samples, self.stop_time)
+                                               self.samples, self.stop_time, self.windows)
             self.nfev += len(points)
             perturbed = self.cost_model.costs(values[1:], self.method)
             perturbed = self.weights * perturbed / self.scale

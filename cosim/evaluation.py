@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.settle import RESIDUAL, SETTLING_TIME, Window, measure
+from cosim.expression import REFERENCE, parse_expression
+from cosim.settle import MODAL_COST, RESIDUAL, SETTLING_TIME, Window, measure
 from cosim.shaper import Shaper
 
 DEFAULT_TIME_LIMIT = 60.0  # seconds one run may take before its worker is stopped
@@ -85,15 +86,26 @@ class Runner:
         self.states = list(self.plant.states)
         self.outputs = [v.name for v in self.plant.outputs]
         # the residual and settling time of the settle window travel as two more quantities
-        self.names = self.states + self.outputs + [RESIDUAL, SETTLING_TIME]
+        self.names = self.states + self.outputs + [RESIDUAL, SETTLING_TIME, MODAL_COST]
         self.runs = 0
 
-    def _put(self, row: np.ndarray, result) -> None:
+    def _put(self, row: np.ndarray, result, window: Window | None = None) -> None:
         n, m = len(self.states), len(self.outputs)
         row[:n] = [result.states[name] for name in self.states]
         row[n:n + m] = [result.outputs[name] for name in self.outputs]
         residual = result.residual
-        row[n + m:] = (residual.peak, residual.settling_time) if residual else (np.nan, np.nan)
+        row[n + m:] = np.nan
+        if residual and window is not None and window.modes is not None:
+            # identified modes: y_f and each mode's amplitude fitted to y over the window
+            from cosim.identify import fit_amplitudes
+            from cosim.output_modes import modal_cost
+
+            modes = window.modes
+            amplitudes, y_f, _ = fit_amplitudes(modes, residual.times, residual.values)
+            residual = measure(residual.times, residual.values - y_f, window.band)
+            row[n + m + 2] = modal_cost(amplitudes, modes.frequencies, modes.oscillatory)
+        if residual:
+            row[n + m:n + m + 2] = residual.peak, residual.settling_time
 
     def run(self, jobs: list[Job]) -> np.ndarray:
         """``values[job, quantity]``: the states and outputs at the end of each job's run, and
@@ -111,7 +123,7 @@ class Runner:
                     _STATUS.restart_clock()
                 result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
                                    initial=setup.initial, final=setup.final, window=job.window)
-                self._put(values[row], result)
+                self._put(values[row], result, job.window)
         finally:
             _STATUS.idle()
         self.runs += len(jobs)
@@ -132,7 +144,7 @@ class Runner:
                                        window)
             _STATUS.idle()
             for c, result in enumerate(results):
-                self._put(values[c, j], result)
+                self._put(values[c, j], result, window)
         self.runs += values.shape[0] * len(samples)
         return values
 
@@ -417,10 +429,12 @@ class SuperposedRunner:
                 values[c, j, n:n + m] = outputs = functions.output_values(x, np.array([r]))
                 values[c, j, n + m:] = np.nan
                 if window is not None:
-                    y = outputs[self.outputs.index(window.output)]
+                    point = {**dict(zip(self.states, x)), **dict(zip(self.outputs, outputs)),
+                             REFERENCE: r}
+                    y = float(parse_expression(window.output).evaluate(point))
                     e = y - window.target + self._whole[key, window] @ (x - window.equilibrium)
                     residual = measure(window.step * np.arange(len(e)), e, window.band)
-                    values[c, j, n + m:] = residual.peak, residual.settling_time
+                    values[c, j, n + m:n + m + 2] = residual.peak, residual.settling_time
         self.superposed += len(shapers) * len(samples)
         return values
 

@@ -73,7 +73,7 @@ class Expression:
         with np.errstate(all="ignore"):
             return np.asarray(_evaluate(self._tree, look), dtype=float)
 
-    def check_names(self, known: Iterable[str], what: str = "the plant") -> None:
+    def check_names(self, known: Iterable[str], what: str = "the plant's variables") -> None:
         """Raise ExpressionError for the first name that is neither in ``known`` nor ``r``,
         with the closest known names as a hint."""
         known = set(known)
@@ -83,7 +83,7 @@ class Expression:
             close = difflib.get_close_matches(name, sorted(known), n=3)
             hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
             where = f" (in {self.text!r})" if self.variable is None else ""
-            raise ExpressionError(f"{what} has no variable {name!r}{where}{hint}")
+            raise ExpressionError(f"no variable {name!r}{where} among {what}{hint}")
 
     def __str__(self) -> str:
         return self.text

@@ -209,3 +209,24 @@ def fitted_cost(modes: OutputModes, t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Eq. 28 of responses ``y`` after T from the identified modes' fitted amplitudes."""
     amplitudes, _, _ = fit_amplitudes(modes, t, y)
     return modal_cost(amplitudes, modes.frequencies, modes.oscillatory)
+
+
+# A fit needs few points per period of the fastest mode (its frequency is known); every point of
+# a Co-Simulation-only window is a communication step, so few points keep the runs cheap. The
+# residual's peak read from them is refined by a parabola (cosim.settle.measure).
+FIT_POINTS = 12
+
+
+def window_for_modes(modes: OutputModes, output: str, band: float,
+                     duration: float | None = None):
+    """The settle window of a sample with identified ``modes``: ``duration`` seconds (default
+    WINDOW_PERIODS periods of the slowest mode), FIT_POINTS per period of the fastest, every point
+    co-simulated, y itself recorded (y_f is fitted), the modes attached for the fit."""
+    from cosim.settle import Window
+
+    slowest = 2 * np.pi / lowest_frequency(modes.frequencies, modes.oscillatory)
+    fastest = 2 * np.pi / float(np.max(modes.frequencies[modes.frequencies > 0],
+                                       initial=2 * np.pi / slowest))
+    duration = float(duration) if duration is not None else WINDOW_PERIODS * slowest
+    points = max(8, int(np.ceil(FIT_POINTS * duration / fastest)))
+    return Window(output, duration, duration / points, points, None, band, modes=modes)

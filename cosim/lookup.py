@@ -252,7 +252,8 @@ def design_table(spec: Spec, final_times: Sequence[float],
                     problems[key] = Problem(method, filt, tuple(samples), samples.weights,
                                             _tuple(design_models[d]), spec.performance,
                                             spec.direct_with_energy, T, spec.max_iterations,
-                                            spec.optimizer_tolerance)
+                                            spec.optimizer_tolerance,
+                                            windows=sessions[d].fitted_windows(method, samples))
                     starts[key] = design_starts(spec, filt, nominal[d], rng)
         designs = _solve(sessions, problems, starts, progress, start_task, best_of)
         if rounds:
@@ -263,8 +264,10 @@ def design_table(spec: Spec, final_times: Sequence[float],
                 for d, session in sessions.items():
                     keys = [k for k in designs if k[1] == d]
                     shapers = [designs[k].shaper for k in keys]
+                    fitted = session.fitted_windows("modal", validation)
                     values = session.evaluator.final_values(shapers, list(validation),
-                                                            [k[0] for k in keys])
+                                                            [k[0] for k in keys],
+                                                            None if fitted is None else list(fitted))
                     model = session.cost_model(validation_models[d])
                     for c, key in enumerate(keys):
                         costs = model.costs(values[c:c + 1], key[2])[0]
@@ -277,12 +280,14 @@ def design_table(spec: Spec, final_times: Sequence[float],
                         problem = problems[key]
                         models = None if problem.models is None else problem.models + tuple(
                             validation_models[d][j] for j in over)
+                        windows = None if problem.windows is None else problem.windows + tuple(
+                            fitted[j] for j in over)
                         again[key] = dataclasses.replace(
                             problem,
                             samples=problem.samples + tuple(validation.parameters(j)
                                                             for j in over),
                             weights=np.concatenate([problem.weights, validation.weights[over]]),
-                            models=models)
+                            models=models, windows=windows)
                         again_starts[key] = [("refined", designs[key].shaper)]
                         added[key] = [validation.parameters(j) for j in over]
                 if not again:

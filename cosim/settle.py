@@ -50,6 +50,8 @@ OSCILLATORY = 1e-9
 # outputs (cosim.evaluation): parenthesised, so no FMU variable can take them.
 RESIDUAL = "(residual)"
 SETTLING_TIME = "(settling time)"
+# ... and, for identified modes, the modal cost of Eq. 28 fitted to the window (cosim.identify)
+MODAL_COST = "(modal cost)"
 
 
 @dataclass(frozen=True)
@@ -134,6 +136,7 @@ class Window:
     equilibrium: np.ndarray | None = field(default=None, repr=False)
     A: np.ndarray | None = field(default=None, repr=False)
     c: np.ndarray | None = field(default=None, repr=False)
+    modes: object | None = field(default=None, repr=False)  # identified OutputModes to fit
 
     @property
     def points_per_interval(self) -> int:

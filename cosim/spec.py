@@ -24,6 +24,8 @@ from cosim.shaper import read_shaper
 
 METHODS = ("energy", "modal", "observability", "direct")
 MASS_METHODS = ("energy", "observability")  # they need M: an energy output (Eqs. 17, 31)
+MODAL_METHODS = ("energy", "modal", "observability")  # they need each sample's modes
+MODE_ROUTES = ("identified", "linearized")
 SAMPLINGS = ("grid", "lhs", "sobol")
 DISTRIBUTIONS = ("uniform", "normal")
 
@@ -59,6 +61,7 @@ class Spec:
     output: str
     performance: str
     energy: str | None
+    modes: str | None  # "identified" or "linearized"; None: by the FMU's interfaces
     interface: str | None
     tolerance: float | None
     parameters: dict[str, float]
@@ -122,6 +125,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "energy": (str, False, None),
         "interface": (str, False, None),
         "tolerance": (_NUMBER, False, None),
+        "modes": (str, False, None),
     },
     "parameters": {},  # free names, numbers; checked against the FMU
     "uncertainty": {
@@ -312,6 +316,9 @@ def load_spec(path: str | Path) -> Spec:
         reader.fail("plant", "fmu", f"FMU file {shown(fmu)} not found")
     if plant["interface"] not in (None, "CoSimulation", "ModelExchange"):
         reader.fail("plant", "interface", "must be \"CoSimulation\" or \"ModelExchange\"")
+    if plant["modes"] not in (None, *MODE_ROUTES):
+        reader.fail("plant", "modes", 'must be "identified" (from co-simulated responses) or '
+                    '"linearized" (from a linearization through Model Exchange)')
     if plant["tolerance"] is not None and not 0 < plant["tolerance"] < 1:
         reader.fail("plant", "tolerance", "must lie between 0 and 1")
 
@@ -477,6 +484,7 @@ def load_spec(path: str | Path) -> Spec:
         output=plant["output"],
         performance=plant["performance"],
         energy=plant["energy"],
+        modes=plant["modes"],
         interface=plant["interface"],
         tolerance=plant["tolerance"],
         parameters=parameters,
@@ -530,6 +538,14 @@ def _check_samples(reader: _Reader, uncertainty: dict, dimensions: int, limit: i
                     f"max_samples = {limit:,}; lower it, or raise max_samples to run it anyway")
 
 
+def modes_route(spec: Spec, plant) -> str:
+    """Where the samples' modes come from: the spec's ``modes``, else "linearized" for an FMU
+    with Model Exchange and "identified" for a Co-Simulation-only one."""
+    if spec.modes is not None:
+        return spec.modes
+    return "linearized" if "ModelExchange" in plant.kinds else "identified"
+
+
 def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> None:
     """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant), and
     that the plant gives what ``methods`` (default: the spec's) need."""
@@ -565,19 +581,21 @@ def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> 
         close = difflib.get_close_matches(spec.energy, outputs, n=1)
         hint = f"did you mean {close[0]!r}?" if close else "leave 'energy' out if there is none"
         reader.fail("plant", "energy", f"{plant.name} has no output {spec.energy!r}; {hint}")
-    modal = [m for m in methods if m in ("energy", "modal", "observability")]
-    if modal and "ModelExchange" not in plant.kinds:
-        verb = "methods need" if len(modal) > 1 else "method needs"
-        reader.fail("design", "methods", f"the {', '.join(modal)} {verb} each sample's modes, "
-                    "from a linearization through Model Exchange, and "
-                    f"{plant.name} offers Co-Simulation only: use direct, or export the FMU "
-                    "with Model Exchange")
+    modal = [m for m in methods if m in MODAL_METHODS]
+    route = modes_route(spec, plant)
+    if modal and route == "linearized" and "ModelExchange" not in plant.kinds:
+        reader.fail("plant", "modes", f"linearized modes need Model Exchange, and {plant.name} "
+                    "offers Co-Simulation only: use modes = \"identified\" (the default for it)")
     needs_mass = [m for m in methods if m in MASS_METHODS]
+    verb = "methods need" if len(needs_mass) > 1 else "method needs"
+    if needs_mass and route == "identified":
+        reader.fail("design", "methods", f"the {' and '.join(needs_mass)} {verb} M, which "
+                    "identified modes (seen from the output alone) do not give: use modal or "
+                    "direct, or modes = \"linearized\" with an energy output and Model Exchange")
     if spec.energy is None and needs_mass:
-        reader.fail("design", "methods", f"the {' and '.join(needs_mass)} method"
-                    f"{'s need' if len(needs_mass) > 1 else ' needs'} M, which comes from an "
-                    f"energy output, and [plant] names none: name the closed loop's energy "
-                    "output with 'energy', or use modal or direct, which do without it")
+        reader.fail("design", "methods", f"the {' and '.join(needs_mass)} {verb} M, which comes "
+                    "from an energy output, and [plant] names none: name the closed loop's "
+                    "energy output with 'energy', or use modal or direct, which do without it")
     for name, value in spec.parameters.items():
         known("parameters", name, name, ("parameter",))
         try:

@@ -20,7 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from cosim import classic, workload
-from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
+from cosim.costs import (
+    MODAL_METHODS,
+    CostModel,
+    SampleModel,
+    identified_model_task,
+    identified_or_failure_task,
+    sample_model_task,
+)
 from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.errors import BadInput, SimulationFailed
 from cosim.evaluation import (
@@ -34,11 +41,12 @@ from cosim.evaluation import (
 )
 from cosim.executors import make_executor
 from cosim.files import read_json, shown, write_atomically
+from cosim.identify import window_for_modes
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
-from cosim.spec import MASS_METHODS, Spec, check_against
+from cosim.spec import MASS_METHODS, Spec, check_against, modes_route
 
 # An index is "satisfied by not moving" when waiting until T gives less than this fraction of
 # what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
@@ -130,6 +138,7 @@ class Session:
             if methods is None:
                 methods = spec.methods if need_modes else ("direct",)
             check_against(spec, self.plant, methods)
+            self.route = modes_route(spec, self.plant)
             self.need_modes = need_modes
             self._check_memory(samples, shapers)
             if executor is None and not scheduler:
@@ -180,24 +189,22 @@ class Session:
         return workers
 
     def models(self, samples: Samples) -> list[SampleModel] | None:
-        """Each sample's modes, linearized once per parameter point (in the workers) and
-        remembered."""
-        if not self.need_modes:
-            return None
+        """Each sample's modes, linearized or identified once per parameter point (in the
+        workers) and remembered; None where no method needs them."""
+        return self._modes_of(samples) if self.need_modes else None
+
+    def _modes_of(self, samples: Samples) -> list[SampleModel]:
         keys = [tuple(sorted(p.items())) for p in samples]
         missing = list(dict.fromkeys(key for key in keys if key not in self._models))
-        models = self.executor.run_tasks([(sample_model_task, (self.setup, dict(key),
-                                                               self.spec.output))
-                                          for key in missing])
+        if self.route == "identified":
+            calls = [(identified_model_task, (self.setup, dict(key), self.spec.output,
+                                              self.spec.final_time)) for key in missing]
+        else:
+            calls = [(sample_model_task, (self.setup, dict(key), self.spec.output))
+                     for key in missing]
+        models = self.executor.run_tasks(calls)
         self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
-
-    def available(self, methods: tuple[str, ...]) -> tuple[str, ...]:
-        """``methods`` without those this plant cannot give: energy and observability need M,
-        from an energy output."""
-        if self.spec.energy is None:
-            return tuple(m for m in methods if m not in MASS_METHODS)
-        return methods
 
     def windows(self, samples: Samples) -> list[Window]:
         """Each sample's settle window after T (cosim.settle), from its linearization about the
@@ -207,6 +214,13 @@ class Session:
         band = spec.settle_band * abs(spec.final - spec.initial)
         keys = [tuple(sorted(p.items())) for p in samples]
         missing = list(dict.fromkeys(key for key in keys if key not in self._windows))
+        if self.route == "identified":
+            # the identified modes size the window (and the modal cost is fitted over it)
+            for key, model in zip(keys, self._modes_of(samples)):
+                if key in missing:
+                    self._windows[key] = window_for_modes(model.output_modes, spec.output, band,
+                                                          spec.settle_window)
+            return [self._windows[key] for key in keys]
         if "ModelExchange" in self.plant.kinds:
             models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
                                                                    spec.output))
@@ -219,6 +233,36 @@ class Session:
             except BadInput as error:
                 raise BadInput(f"{spec.path}: {error}") from None
         return [self._windows[key] for key in keys]
+
+    def available(self, methods: tuple[str, ...]) -> tuple[str, ...]:
+        """``methods`` without those this plant cannot give: energy and observability need M,
+        from an energy output through a linearization."""
+        if self.spec.energy is None or self.route == "identified":
+            return tuple(m for m in methods if m not in MASS_METHODS)
+        return methods
+
+    def identification_failures(self, samples: Samples, skip: set[int]) -> dict[int, str]:
+        """Identify the samples' modes, one task each, remembering those that succeed; the
+        samples (other than ``skip``) whose identification failed, with its message."""
+        todo = [j for j in range(len(samples)) if j not in skip
+                and tuple(sorted(samples.parameters(j).items())) not in self._models]
+        outcomes = self.executor.run_tasks([
+            (identified_or_failure_task, (self.setup, samples.parameters(j), self.spec.output,
+                                          self.spec.final_time)) for j in todo])
+        failed = {}
+        for j, outcome in zip(todo, outcomes):
+            if isinstance(outcome, str):
+                failed[j] = outcome
+            else:
+                self._models[tuple(sorted(samples.parameters(j).items()))] = outcome
+        return failed
+
+    def fitted_windows(self, method: str, samples: Samples) -> tuple[Window, ...] | None:
+        """The windows a design's runs continue over where ``method``'s cost is fitted to the
+        output after T (the modal method on identified modes), else None."""
+        if method == "modal" and self.route == "identified":
+            return tuple(self.windows(samples))
+        return None
 
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
         return SampleSet(name, samples, self.models(samples), self.windows(samples))
@@ -511,6 +555,8 @@ def run_study(spec: Spec, workers: int | None = None,
         design = session.sample_set("design", design_points)
         validation = session.sample_set("validation", validation_points)
         nominal = session.models(nominal_samples(spec))[0] if need_modes else None
+        if nominal is not None:
+            notes.append(modes_note(session.route, nominal, spec.energy))
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
         superpose, note = linearity(session, design.samples, filt, nominal)
         notes.append(note)
@@ -521,7 +567,8 @@ def run_study(spec: Spec, workers: int | None = None,
                                        design.samples.weights, _tuple(design.models),
                                        spec.performance, spec.direct_with_energy,
                                        spec.final_time, spec.max_iterations,
-                                       spec.optimizer_tolerance, superpose)
+                                       spec.optimizer_tolerance, superpose,
+                                       windows=session.fitted_windows(method, design.samples))
             starts[method] = design_starts(spec, filt, nominal, rng)
         designs = session.design(problems, starts, progress, checkpoint)
         designs = refine(session, problems, designs, validation, progress, checkpoint)
@@ -576,11 +623,14 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
             problem = problems[method]
             models = None if problem.models is None else problem.models + tuple(
                 validation.models[j] for j in over)
+            windows = None if problem.windows is None else problem.windows + tuple(
+                validation.windows[j] for j in over)
             again[method] = dataclasses.replace(
                 problem,
                 samples=problem.samples + tuple(validation.samples.parameters(j) for j in over),
                 weights=np.concatenate([problem.weights, weights[over]]),
                 models=models,
+                windows=windows,
             )
             starts[method] = [("refined", design.shaper)]
             added[method] = [validation.samples.parameters(j) for j in over]
@@ -601,6 +651,9 @@ def linearity(session: Session, samples: Samples, filt: Filter,
     spec = session.spec
     if spec.superposition == "off":
         return False, "candidates co-simulated (superposition is off in the spec)"
+    if session.route == "identified":
+        return False, ("candidates co-simulated: with identified modes the modal cost is fitted "
+                       "to each run's output after T")
     if "ModelExchange" not in session.plant.kinds:
         return False, ("candidates co-simulated (superposition needs Model Exchange to read the "
                        "outputs at a superposed state)")
@@ -622,9 +675,36 @@ def linearity(session: Session, samples: Samples, filt: Filter,
                    f"the step's largest change, more than {LINEARITY_TOLERANCE:g})")
 
 
+def modes_note(route: str, nominal: SampleModel, energy: str | None) -> str:
+    """Which route gave the samples' modes, and at the nominal sample the identified frequencies
+    against the linearized ones where both exist."""
+    if route == "identified":
+        modes = nominal.output_modes
+        text = ("modes identified at each sample from co-simulated steps about the final "
+                "reference's equilibrium (python-control's eigensys_realization); the modal "
+                "cost is fitted to each run's output after T (Eq. 28 from each mode's residual "
+                "amplitude)")
+        shown = ", ".join(f"{w:.6g}" for w in modes.frequencies)
+        text += f"; nominal frequencies identified [rad/s]: {shown}"
+        if nominal.linearized is not None:
+            linear = nominal.linearized.frequencies
+            text += f"; linearized: {', '.join(f'{w:.6g}' for w in linear)}"
+            if len(linear) == len(modes.frequencies):
+                gap = float(np.max(np.abs(modes.frequencies - linear) / linear))
+                text += f" (largest relative difference {gap:.1e})"
+        return text
+    if nominal.modes is not None:
+        return (f"modes from each sample's linearization, mass-normalised with M and K from the "
+                f"energy output {energy} (Eqs. 19-22)")
+    return ("modes from each sample's linearization's A and C (no energy output): the modal "
+            "cost from each mode's residual amplitude in the output (Eq. 28 without M)")
+
+
 def _drop_failed(session: Session, samples: Samples, name: str) -> tuple[Samples, list[str]]:
     """``samples`` without those where the FMU fails, and a note for each dropped one."""
     failed = session.probe(samples)
+    if session.route == "identified":
+        failed.update(session.identification_failures(samples, skip=set(failed)))
     if len(failed) == len(samples):
         raise SimulationFailed(f"the FMU fails at every {name} sample, e.g. "
                                f"{next(iter(failed.values()))}")

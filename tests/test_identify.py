@@ -64,3 +64,67 @@ def test_a_fit_that_explains_too_little_names_the_sample(plants, monkeypatch):
                                                    r"unexplained with 2 states \(at most 1%\)"):
         identify(black_box, {**SPEC.parameters, "k": 1.0}, SPEC.output, SPEC.initial,
                  SPEC.final, SPEC.final_time, "k = 1")
+
+
+def _design(tmp_path, name, plant_lines, methods=("modal",)):
+    import json
+    import subprocess
+    import sys
+
+    from small_spec import small_spec
+
+    text = small_spec(SPEC.fmu.as_posix(), methods=methods, starts=2, iterations=8)
+    text = text.replace('energy = "E"\n', plant_lines)
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(text)
+    out = tmp_path / name
+    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", spec, "--out", out],
+                            capture_output=True, text=True, timeout=900)
+    results = json.loads((out / "results.json").read_text()) if result.returncode == 0 else None
+    return result, results, out
+
+
+def test_a_design_on_identified_modes_matches_the_linearized_one(tmp_path):
+    """The modal method on modes identified through Co-Simulation alone against the same design
+    on the linearization's A and C (no energy output either way): the same worst cost (Eq. 28)
+    within 2%, the report saying which route gave the modes."""
+    identified, found, out = _design(tmp_path, "identified", 'modes = "identified"\n')
+    assert identified.returncode == 0, identified.stderr[-2000:]
+    linearized, expected, _ = _design(tmp_path, "linearized", "")
+    assert linearized.returncode == 0, linearized.stderr[-2000:]
+    worst = found["designs"]["modal"]["worst_cost"]
+    assert worst == pytest.approx(expected["designs"]["modal"]["worst_cost"], rel=0.02)
+    notes = " ".join(found["notes"])
+    assert "modes identified at each sample" in notes and "linearized:" in notes
+    assert "modes identified at each sample" in (out / "report.html").read_text()
+
+
+@pytest.mark.parametrize("lines, methods, words", [
+    ('modes = "identified"\nenergy = "E"\n', ("energy", "modal"),
+     "the energy method needs M, which identified modes"),
+    ('modes = "guessed"\n', ("modal",), 'plant.modes (line 6): must be "identified"'),
+])
+def test_what_identified_modes_cannot_do_is_refused_in_one_line(tmp_path, lines, methods, words):
+    result, _, out = _design(tmp_path, "refused", lines, methods)
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and words in result.stderr, result.stderr
+    assert not out.exists()
+
+
+def test_linearized_modes_of_a_co_simulation_only_fmu_are_refused(tmp_path):
+    import subprocess
+    import sys
+
+    from faulty import faulty_fmu
+
+    fmu = faulty_fmu("FaultyError", tmp_path)
+    from small_spec import small_spec
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(small_spec(fmu.as_posix(), methods=("modal",)).replace(
+        'energy = "E"\n', 'modes = "linearized"\n'))
+    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", spec, "--out",
+                             tmp_path / "out"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2, result.stderr
+    assert "plant.modes" in result.stderr and "linearized modes need Model Exchange" in result.stderr
+    assert "Co-Simulation only" in result.stderr and 'modes = "identified"' in result.stderr
