@@ -30,7 +30,7 @@ from cosim.expression import REFERENCE, parse_expression
 from cosim.output_modes import OutputModes, lowest_frequency, modal_cost
 
 __all__ = ["IdentificationFailed", "Identified", "identify", "fit_amplitudes", "fitted_cost",
-           "window_times"]
+           "window_times", "window_for_modes"]
 
 ORDER_THRESHOLD = 1e-6  # Hankel singular values below this fraction of the largest are noise
 MAX_ORDER = 24

@@ -14,7 +14,7 @@ from small_spec import small_spec
 from cosim.costs import sample_model
 from cosim.plant import Plant
 from cosim.shaper import read_shaper
-from cosim.spec import load_spec
+from cosim.spec import check_against, load_spec, modes_route
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
@@ -139,3 +139,17 @@ def test_modes_without_energy_show_frequencies_and_damping_from_a():
 ])
 def test_bad_command_lines(args, words):
     one_line(cosim(*args), 2, *words)
+
+
+def test_the_readmes_spec_for_a_plant_under_other_names_checks_out(foreign_fmus, tmp_path):
+    """The worked spec of "Bringing your own plant" is valid for the pythonfmu Co-Simulation-only
+    test FMU it describes (other names, no energy output): modal runs on identified modes."""
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("## Bringing your own plant", 1)[1].split("```toml", 1)[1].split("```")[0]
+    block = block.replace('"cart_chain.fmu"', f'"{foreign_fmus["CartChain"].as_posix()}"')
+    path = tmp_path / "spec.toml"
+    path.write_text(block)
+    spec = load_spec(path)
+    with Plant(spec.fmu) as plant:
+        check_against(spec, plant)
+        assert plant.kinds == ["CoSimulation"] and modes_route(spec, plant) == "identified"
