@@ -78,7 +78,9 @@ def test_the_evaluator_over_two_workers_equals_one_runner():
         assert evaluator.runs == 16
     finally:
         pool.shutdown()
-    assert (values == runner.final_values(shapers, samples, [6.0] * 4, windows)).all()
+    # bit for bit; the (modal cost) quantity is nan without identified modes
+    assert np.array_equal(values, runner.final_values(shapers, samples, [6.0] * 4, windows),
+                          equal_nan=True)
     assert np.isfinite(values[..., runner.names.index(RESIDUAL)]).all()
     runner.close()
     assert evaluator.names == runner.names
