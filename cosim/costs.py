@@ -3,9 +3,10 @@
 - ``energy``: the residual energy of Eq. 17 (all modes weighted alike, Eq. 20);
 - ``modal``: Eq. 28, each mode's residual energy weighted by alpha_i of Eq. 27;
 - ``observability``: Eq. 31, weighted by gamma_i^2 of Eq. 30;
-- ``direct``: the spec's performance index itself (an FMU output read at the final time, the
-  paper's F), plus the residual energy of Eq. 17 when the spec pairs them because the index
-  alone can be satisfied by not moving at all.
+- ``direct``: the residual vibration after T itself, the peak of |y - y_f| over the sample's
+  settle window (cosim.settle). Not the performance index at T: a shaper can make that small at
+  the one instant while the modes go on ringing, and an index that is 0 for a machine at rest
+  is satisfied by not moving at all; the residual after T is neither.
 
 The modal quantities of every sample come from that sample's own linearization about the
 equilibrium of the final reference (cosim.linearize, cosim.modal), computed once per sample.
@@ -20,6 +21,7 @@ import numpy as np
 from cosim.errors import BadInput
 from cosim.linearize import linear_model
 from cosim.modal import Modes, modal_analysis
+from cosim.settle import RESIDUAL
 
 MODAL_METHODS = ("energy", "modal", "observability")
 
@@ -55,11 +57,9 @@ def sample_model(plant, parameters: dict[str, float], output: str, final: float)
 class CostModel:
     """Turns final values (as cosim.evaluation.Evaluator returns them) into design costs."""
 
-    def __init__(self, names: list[str], performance: str, direct_with_energy: bool = False,
-                 samples: list[SampleModel] | None = None):
+    def __init__(self, names: list[str], samples: list[SampleModel] | None = None):
         self.names = names
-        self.performance = names.index(performance)
-        self.direct_with_energy = direct_with_energy
+        self.residual = names.index(RESIDUAL)
         self.samples = samples or []
         if self.samples:
             self._positions = [names.index(p) for p in self.samples[0].modes.positions]
@@ -68,10 +68,7 @@ class CostModel:
     def costs(self, values: np.ndarray, method: str) -> np.ndarray:
         """``values[..., j, q]`` -> cost of ``method`` at each sample j (trailing axes kept)."""
         if method == "direct":
-            index = values[..., self.performance]
-            if self.direct_with_energy:
-                index = index + self.costs(values, "energy")
-            return index
+            return values[..., self.residual]
         if method not in MODAL_METHODS:
             raise BadInput(f"unknown method {method!r}")
         if not self.samples:

@@ -9,6 +9,19 @@ candidate's costs come from co-simulating the plant at every sample (cosim.evalu
 gradients from forward differences. Each start is one task, run whole inside one worker
 process against that worker's own plant: the starts are independent, so they spread over the
 workers with no traffic per candidate.
+
+``direct`` minimises the worst-case residual after T, max_j w_j max_t |y_j(t) - y_f,j| over the
+settle windows (cosim.settle). The inner max over time is not smooth (the lobe that is highest
+changes as the shaper changes, and at the minimax several are equally high), so it goes into the
+epigraph too, as a semi-infinite program discretised on fixed time points: w_j |y_j(t_m) - y_f,j|
+<= s for every sample j and every design point t_m of its window (DESIGN_POINTS per period of
+the fastest mode). Each constraint is a smooth function of the shaper wherever y_j(t_m) is not
+0, and those where it is are far from active. A smooth bound on the peak (a p-norm or log-sum-exp
+over t) would need one constraint per sample but either overestimates the peak by a factor that
+depends on how many points lie near it, or becomes as stiff as the max itself when made tight;
+the points cost nothing extra to get (one run gives the whole window), and the lobes' tops can
+hide between them by at most 0.5% of their height. The design's reported worst cost is the
+refined peak of every window, as evaluations measure it.
 """
 
 from __future__ import annotations
@@ -21,7 +34,9 @@ import numpy as np
 from scipy.optimize import OptimizeWarning, minimize
 
 from cosim.costs import CostModel, SampleModel
+from cosim.errors import BadInput
 from cosim.evaluation import Runner, RunSetup, superposed_runner, worker_runner
+from cosim.settle import Window
 from cosim.shaper import Shaper
 
 # Forward-difference steps on amplitudes and on times [s]. The plant's integrator is good to
@@ -130,12 +145,11 @@ class Problem:
     samples: tuple[dict[str, float], ...]
     weights: np.ndarray
     models: tuple[SampleModel, ...] | None
-    performance: str
-    direct_with_energy: bool = False
     stop_time: float | None = None
     max_iterations: int = 200
     tolerance: float = 1e-10
     superposition: bool = False  # candidates by superposed step responses (linear plants only)
+    windows: tuple[Window, ...] | None = None  # each sample's settle window (direct needs them)
 
     def __post_init__(self):
         if self.stop_time is None:
@@ -192,9 +206,12 @@ class _Problem:
 
     def __init__(self, runner: Runner, problem: Problem):
         self.runner = runner
-        self.cost_model = CostModel(runner.names, problem.performance,
-                                    problem.direct_with_energy, list(problem.models or []))
+        self.cost_model = CostModel(runner.names, list(problem.models or []))
         self.method = problem.method
+        self.direct = problem.method == "direct"
+        self.windows = list(problem.windows) if problem.windows else None
+        if self.direct and self.windows is None:
+            raise BadInput("the direct method needs each sample's settle window")
         self.filter = filt = problem.filter
         self.samples = list(problem.samples)
         self.weights = np.asarray(problem.weights, dtype=float)
@@ -214,9 +231,17 @@ class _Problem:
         """Unweighted costs ``[candidate, sample]``."""
         if shapers is None:
             shapers = [self._shaper(x) for x in xs]
-        values = self.runner.final_values(shapers, self.samples, [self.stop_time] * len(xs))
+        values = self.runner.final_values(shapers, self.samples, [self.stop_time] * len(xs),
+                                          self.windows)
         self.nfev += len(xs)
         return self.cost_model.costs(values, self.method)
+
+    def _constraints(self, values: np.ndarray, traces: list[np.ndarray] | None) -> np.ndarray:
+        """``[candidate, k]``: the weighted costs w_j cost_j, or for direct w_j |y_j(t_m) -
+        y_f,j| at every design point of every sample's window."""
+        if not self.direct:
+            return self.weights * self.cost_model.costs(values, self.method)
+        return np.concatenate([w * np.abs(t) for w, t in zip(self.weights, traces)], axis=1)
 
     def _shaper(self, x: np.ndarray) -> Shaper:
         return Shaper(self.filter.amplitudes(x), _strictly_ascending(self.filter.times(x)))
@@ -224,7 +249,16 @@ class _Problem:
     def scaled(self, x: np.ndarray) -> np.ndarray:
         key = x.tobytes()
         if key != self._point:
-            self._costs = self.weights * self.costs_of([x])[0] / self.scale
+            if self.direct:
+                values, traces = self.runner.final_values([self._shaper(x)], self.samples,
+                                                          [self.stop_time], self.windows,
+                                                          traces=True)
+                self.nfev += 1
+            else:
+                values, traces = self.runner.final_values([self._shaper(x)], self.samples,
+                                                          [self.stop_time]), None
+                self.nfev += 1
+            self._costs = self._constraints(values, traces)[0] / self.scale
             self._point = key
         return self._costs
 
@@ -239,11 +273,17 @@ class _Problem:
                 p[i] += step
                 points.append((p, step))
             base_shaper = self._shaper(x)
-            values = self.runner.family_values(base_shaper, [self._shaper(p) for p, _ in points],
-                                               self.samples, self.stop_time)
+            variants = [self._shaper(p) for p, _ in points]
+            if self.direct:
+                values, traces = self.runner.family_values(base_shaper, variants, self.samples,
+                                                           self.stop_time, self.windows,
+                                                           traces=True)
+                traces = [t[1:] for t in traces]
+            else:
+                values, traces = self.runner.family_values(base_shaper, variants, self.samples,
+                                                           self.stop_time), None
             self.nfev += len(points)
-            perturbed = self.cost_model.costs(values[1:], self.method)
-            perturbed = self.weights * perturbed / self.scale
+            perturbed = self._constraints(values[1:], traces) / self.scale
             self._jacobian = np.stack([(perturbed[i] - base) / step
                                        for i, (_, step) in enumerate(points)], axis=1)
             self._jacobian_point = key

@@ -92,9 +92,10 @@ class Runner:
         residual = result.residual
         row[n + m:] = (residual.peak, residual.settling_time) if residual else (np.nan, np.nan)
 
-    def run(self, jobs: list[Job]) -> np.ndarray:
+    def run(self, jobs: list[Job], traces: list | None = None) -> np.ndarray:
         """``values[job, quantity]``: the states and outputs at the end of each job's run, and
-        its residual and settling time (nan without a window)."""
+        its residual and settling time (nan without a window). ``traces``: a list to append
+        each job's y - y_f at its window's design points to (cosim.settle.Window.design)."""
         plant, setup = self.plant, self.setup
         values = np.empty((len(jobs), len(self.names)))
         parameters = None
@@ -109,19 +110,24 @@ class Runner:
                 result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
                                    initial=setup.initial, final=setup.final, window=job.window)
                 self._put(values[row], result)
+                if traces is not None:
+                    traces.append(job.window.design(result.residual.values))
         finally:
             _STATUS.idle()
         self.runs += len(jobs)
         return values
 
     def family_values(self, base: Shaper, variants: list[Shaper], samples: list[dict[str, float]],
-                      stop_time: float, windows: list[Window] | None = None) -> np.ndarray:
+                      stop_time: float, windows: list[Window] | None = None,
+                      traces: bool = False):
         """``values[c, j, q]`` for shaper c of [base, *variants] at sample j, the variants
         restarted from the base run's saved states (cosim.plant.Plant.run_family), each run
-        continued over the sample's window of ``windows``."""
+        continued over the sample's window of ``windows``. ``traces``: also return, per
+        sample j, ``[c, m]``: y - y_f at the window's design points (a pair then)."""
         plant, setup = self.plant, self.setup
         values = np.empty((1 + len(variants), len(samples), len(self.names)))
         windows = windows or [None] * len(samples)
+        by_sample = []
         for j, (sample, window) in enumerate(zip(samples, windows)):
             plant.set_parameters(sample)
             _STATUS.running(_describe(sample), setup.time_limit * (1 + len(variants)))
@@ -130,14 +136,24 @@ class Runner:
             _STATUS.idle()
             for c, result in enumerate(results):
                 self._put(values[c, j], result)
+            if traces:
+                by_sample.append(np.array([window.design(r.residual.values) for r in results]))
         self.runs += values.shape[0] * len(samples)
-        return values
+        return (values, by_sample) if traces else values
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float], windows: list[Window] | None = None) -> np.ndarray:
-        """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``."""
+                     stop_times: list[float], windows: list[Window] | None = None,
+                     traces: bool = False):
+        """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``;
+        ``traces`` as for ``family_values``."""
         jobs = _jobs(shapers, samples, stop_times, windows)
-        return _by_shaper(self.run(jobs), len(shapers), len(samples))
+        collected = [] if traces else None
+        values = _by_shaper(self.run(jobs, collected), len(shapers), len(samples))
+        if not traces:
+            return values
+        count = len(shapers)
+        return values, [np.array(collected[j * count:(j + 1) * count])
+                        for j in range(len(samples))]
 
     def window_trajectory(self, shaper: Shaper, parameters: dict[str, float], stop_time: float,
                           window: Window) -> tuple[np.ndarray, np.ndarray]:
@@ -394,8 +410,10 @@ class SuperposedRunner:
             self._functions[key] = plant.model_functions(energy_output=None)
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float], windows: list[Window] | None = None) -> np.ndarray:
+                     stop_times: list[float], windows: list[Window] | None = None,
+                     traces: bool = False):
         setup = self.setup
+        by_sample = [[] for _ in samples]
         values = np.empty((len(shapers), len(samples), len(self.names)))
         n, m = len(self.states), len(self.outputs)
         windows = windows or [None] * len(samples)
@@ -418,13 +436,15 @@ class SuperposedRunner:
                     e = y - window.target + self._whole[key, window] @ (x - window.equilibrium)
                     residual = measure(window.step * np.arange(len(e)), e, window.band)
                     values[c, j, n + m:] = residual.peak, residual.settling_time
+                    if traces:
+                        by_sample[j].append(window.design(e))
         self.superposed += len(shapers) * len(samples)
-        return values
+        return (values, [np.array(t) for t in by_sample]) if traces else values
 
     def family_values(self, base: Shaper, variants: list[Shaper], samples, stop_time: float,
-                      windows: list[Window] | None = None):
+                      windows: list[Window] | None = None, traces: bool = False):
         shapers = [base, *variants]
-        return self.final_values(shapers, samples, [stop_time] * len(shapers), windows)
+        return self.final_values(shapers, samples, [stop_time] * len(shapers), windows, traces)
 
 
 _SUPERPOSED: dict[tuple, SuperposedRunner] = {}

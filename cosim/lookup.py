@@ -192,7 +192,13 @@ def design_table(spec: Spec, final_times: Sequence[float],
     from cosim.design import Filter, Problem, best_of, start_task
     from cosim.executors import make_executor
     from cosim.sampling import design_samples, nominal_samples, validation_samples
-    from cosim.study import REFINE_SAMPLES, REFINE_TOLERANCE, Session, check_direct, design_starts
+    from cosim.study import (
+        REFINE_SAMPLES,
+        REFINE_TOLERANCE,
+        Session,
+        design_starts,
+        design_windows,
+    )
 
     final_times = check_axis("final times", final_times, positive=True)
     distances = check_axis("distances", [spec.final - spec.initial] if distances is None
@@ -220,11 +226,11 @@ def design_table(spec: Spec, final_times: Sequence[float],
         for d in distances:
             moved = dataclasses.replace(base, final=spec.initial + d)
             sessions[d] = Session(moved, need_modes=need_modes, executor=(executor, capacity))
-            check_direct(sessions[d])
         if progress:
             progress(None)
         samples = design_samples(spec)
         design_models = {d: s.models(samples) for d, s in sessions.items()}
+        design_window = {d: s.windows(samples) for d, s in sessions.items()}
         nominal = {d: (s.models(nominal_samples(spec))[0] if need_modes else None)
                    for d, s in sessions.items()}
         problems, starts = {}, {}
@@ -235,21 +241,24 @@ def design_table(spec: Spec, final_times: Sequence[float],
                 for method in methods:
                     key = (T, d, method)
                     problems[key] = Problem(method, filt, tuple(samples), samples.weights,
-                                            _tuple(design_models[d]), spec.performance,
-                                            spec.direct_with_energy, T, spec.max_iterations,
-                                            spec.optimizer_tolerance)
+                                            _tuple(design_models[d]), stop_time=T,
+                                            max_iterations=spec.max_iterations,
+                                            tolerance=spec.optimizer_tolerance,
+                                            windows=design_windows(method, design_window[d]))
                     starts[key] = design_starts(spec, filt, nominal[d], rng)
         designs = _solve(sessions, problems, starts, progress, start_task, best_of)
         if rounds:
             validation = validation_samples(spec)
             validation_models = {d: s.models(validation) for d, s in sessions.items()}
+            validation_windows = {d: s.windows(validation) for d, s in sessions.items()}
             for _ in range(rounds):
                 again, again_starts, added = {}, {}, {}
                 for d, session in sessions.items():
                     keys = [k for k in designs if k[1] == d]
                     shapers = [designs[k].shaper for k in keys]
                     values = session.evaluator.final_values(shapers, list(validation),
-                                                            [k[0] for k in keys])
+                                                            [k[0] for k in keys],
+                                                            validation_windows[d])
                     model = session.cost_model(validation_models[d])
                     for c, key in enumerate(keys):
                         costs = model.costs(values[c:c + 1], key[2])[0]
@@ -262,12 +271,14 @@ def design_table(spec: Spec, final_times: Sequence[float],
                         problem = problems[key]
                         models = None if problem.models is None else problem.models + tuple(
                             validation_models[d][j] for j in over)
+                        windows = None if problem.windows is None else problem.windows + tuple(
+                            validation_windows[d][j] for j in over)
                         again[key] = dataclasses.replace(
                             problem,
                             samples=problem.samples + tuple(validation.parameters(j)
                                                             for j in over),
                             weights=np.concatenate([problem.weights, validation.weights[over]]),
-                            models=models)
+                            models=models, windows=windows)
                         again_starts[key] = [("refined", designs[key].shaper)]
                         added[key] = [validation.parameters(j) for j in over]
                 if not again:

@@ -38,6 +38,10 @@ WINDOW_PERIODS = 3  # the default window: this many periods of the slowest flexi
 DEFAULT_BAND = 0.02  # the default settle band, a fraction of the move
 FINE_POINTS = 160  # fine output points per period of the fastest flexible mode (see above)
 SYNC_POINTS = 4  # communication points per period of the slowest flexible mode
+# The direct design's constraints: |y - y_f| at this many of the fine points per fastest period
+# (every FINE_POINTS / DESIGN_POINTS-th); between them a lobe's top can hide by at most
+# 1 - cos(pi / 32) = 0.5% of its height, which the final, refined residual then shows.
+DESIGN_POINTS = 32
 DENSE_POINTS = 2001  # output points of a window co-simulated point by point, periods unknown
 # ... and per fastest period where the periods are known: a parabola's vertex then errs by at
 # most ~(pi / 32)^4 / 5 = 1.8e-5 of the peak (see above)
@@ -129,6 +133,11 @@ class Window:
     equilibrium: np.ndarray | None = field(default=None, repr=False)
     A: np.ndarray | None = field(default=None, repr=False)
     c: np.ndarray | None = field(default=None, repr=False)
+    stride: int = 1  # every stride-th fine point is a design point
+
+    def design(self, values: np.ndarray) -> np.ndarray:
+        """The fine values at the design points (DESIGN_POINTS per fastest period)."""
+        return np.asarray(values)[:: self.stride]
 
     @property
     def points_per_interval(self) -> int:
@@ -164,7 +173,8 @@ def window_for(model: SettleModel | None, output: str, band: float,
         duration = float(duration) if duration is not None else (
             WINDOW_PERIODS * model.slowest_period)
         points = max(1, math.ceil(DENSE_FINE_POINTS * duration / model.fastest_period))
-        return Window(output, duration, duration / points, points, model.y_f, band)
+        return Window(output, duration, duration / points, points, model.y_f, band,
+                      stride=max(1, DENSE_FINE_POINTS // DESIGN_POINTS))
     if model.slowest_period is None and duration is None:
         raise BadInput("the plant has no flexible mode at this sample to size the settle window "
                        "by; give [manoeuvre] settle_window (seconds)")
@@ -176,7 +186,7 @@ def window_for(model: SettleModel | None, output: str, band: float,
     step = duration / (intervals * per_interval)
     increments = _increments(model.A, model.c, step, per_interval)
     return Window(output, duration, step, intervals, model.y_f, band, increments, model.x,
-                  model.A, model.c)
+                  model.A, model.c, stride=max(1, FINE_POINTS // DESIGN_POINTS))
 
 
 def _increments(A: np.ndarray, c: np.ndarray, step: float, count: int) -> np.ndarray:

@@ -64,7 +64,6 @@ class Spec:
     amplitude_bounds: tuple[float, float]
     min_spacing: float
     methods: tuple[str, ...]
-    direct_with_energy: bool
     baselines: tuple[Path, ...]
     starts: int
     seed: int
@@ -131,7 +130,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "design": {
         "methods": (list, False, ["energy", "modal", "observability"]),
-        "direct_with_energy": (bool, False, False),
+        "direct_with_energy": (bool, False, None),  # gone; named only to say so
         "baselines": (list, False, []),
         "starts": (int, False, 6),
         "seed": (int, False, 0),
@@ -361,6 +360,9 @@ def load_spec(path: str | Path) -> Spec:
                         f"(known: {', '.join(METHODS)})")
     if len(set(methods)) != len(methods):
         reader.fail("design", "methods", "names a method twice")
+    if design["direct_with_energy"] is not None:
+        reader.fail("design", "direct_with_energy", "is gone: direct now minimises the residual "
+                    "vibration after T, which no shaper satisfies by not moving; remove the key")
     baselines = []
     for entry in design["baselines"]:
         if not isinstance(entry, str):
@@ -408,7 +410,6 @@ def load_spec(path: str | Path) -> Spec:
         amplitude_bounds=(a_low, a_high),
         min_spacing=spacing,
         methods=tuple(methods),
-        direct_with_energy=design["direct_with_energy"],
         baselines=tuple(baselines),
         starts=design["starts"],
         seed=design["seed"],

@@ -39,9 +39,6 @@ from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, win
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import Spec, check_against
 
-# An index is "satisfied by not moving" when waiting until T gives less than this fraction of
-# what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
-NO_MOVE_FRACTION = 1e-6
 # Exchange rounds: at most this many, adding at most this many validation samples each, where
 # the validation cost exceeds the design's worst by more than this fraction.
 REFINE_ROUNDS = 2
@@ -171,8 +168,7 @@ class Session:
         return SampleSet(name, samples, self.models(samples), self.windows(samples))
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
-        return CostModel(self.evaluator.names, self.spec.performance,
-                         self.spec.direct_with_energy, models)
+        return CostModel(self.evaluator.names, models)
 
     def stop_time(self, shaper: Shaper) -> float:
         """Read at the manoeuvre's final time T, or at a shaper's last impulse if that is later."""
@@ -363,24 +359,10 @@ def design_starts(spec: Spec, filt: Filter, nominal: SampleModel | None,
     return starts
 
 
-def check_direct(session: Session) -> None:
-    """Refuse to minimise an index a shaper can satisfy by not moving at all."""
-    spec = session.spec
-    if "direct" not in spec.methods or spec.direct_with_energy:
-        return
-    n = spec.impulses
-    wait = Shaper([0.0] * (n - 1) + [1.0], np.linspace(0.0, spec.final_time, n))
-    nominal = [spec.nominal]
-    values = session.evaluator.final_values([wait, Shaper.step()], nominal,
-                                            [spec.final_time, spec.final_time])
-    index = values[:, 0, session.evaluator.index(spec.performance)]
-    if abs(index[0]) <= NO_MOVE_FRACTION * abs(index[1]):
-        raise BadInput(
-            f"{spec.path}: [design] methods: the performance index {spec.performance!r} is "
-            f"{index[0]:.3g} for a shaper that waits until T without moving, so minimising it "
-            "alone would not move the machine; set direct_with_energy = true in [design] to "
-            "pair it with the residual energy, or drop 'direct'"
-        )
+def design_windows(method: str, windows: list[Window] | None) -> tuple[Window, ...] | None:
+    """The settle windows a method's design runs over: direct minimises the residual in them;
+    the modal methods' costs are read at T, so their candidates' runs end there."""
+    return tuple(windows) if method == "direct" and windows is not None else None
 
 
 def run_study(spec: Spec, workers: int | None = None,
@@ -393,7 +375,6 @@ def run_study(spec: Spec, workers: int | None = None,
     started = time.perf_counter()
     need_modes = any(m in MODAL_METHODS for m in spec.methods)
     with Session(spec, workers, need_modes, scheduler) as session:
-        check_direct(session)
         if progress:
             progress(None)
         notes = []
@@ -413,11 +394,14 @@ def run_study(spec: Spec, workers: int | None = None,
         for method in spec.methods:
             problems[method] = Problem(method, filt, tuple(design.samples),
                                        design.samples.weights, _tuple(design.models),
-                                       spec.performance, spec.direct_with_energy,
-                                       spec.final_time, spec.max_iterations,
-                                       spec.optimizer_tolerance, superpose)
+                                       stop_time=spec.final_time,
+                                       max_iterations=spec.max_iterations,
+                                       tolerance=spec.optimizer_tolerance,
+                                       superposition=superpose,
+                                       windows=design_windows(method, design.windows))
             starts[method] = design_starts(spec, filt, nominal, rng)
         designs = session.design(problems, starts, progress, checkpoint)
+        designs = seed_direct(session, problems, designs, progress, checkpoint)
         designs = refine(session, problems, designs, validation, progress, checkpoint)
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
@@ -449,6 +433,23 @@ def at_cycle_time(session: Session, designs: dict[str, DesignResult],
     return {m: (rounded[m], evaluations[m]) for m in rounded}
 
 
+def seed_direct(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
+                progress=None, checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
+    """``direct`` solved once more from each of the other methods' designs, the best start
+    kept. Its minimax of the residual after T has many local minima (the lobes of several
+    modes at several samples trade against each other), and a design that keeps every mode's
+    residual energy low at T, such as the modal one, is often in a better basin than the
+    classic and random starts."""
+    others = [(f"from {m}", d.shaper) for m, d in designs.items() if m != "direct"]
+    if "direct" not in designs or not others:
+        return designs
+    seeded = session.design({"direct": problems["direct"]}, {"direct": others}, progress,
+                            checkpoint, "seeded")["direct"]
+    first = designs["direct"]
+    best = best_of("direct", first.starts + seeded.starts)
+    return {**designs, "direct": best}
+
+
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
            validation: SampleSet, progress=None,
            checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
@@ -470,11 +471,14 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
             problem = problems[method]
             models = None if problem.models is None else problem.models + tuple(
                 validation.models[j] for j in over)
+            windows = None if problem.windows is None else problem.windows + tuple(
+                validation.windows[j] for j in over)
             again[method] = dataclasses.replace(
                 problem,
                 samples=problem.samples + tuple(validation.samples.parameters(j) for j in over),
                 weights=np.concatenate([problem.weights, weights[over]]),
                 models=models,
+                windows=windows,
             )
             starts[method] = [("refined", design.shaper)]
             added[method] = [validation.samples.parameters(j) for j in over]

@@ -1,0 +1,73 @@
+"""The direct method: the minimax of the residual vibration after T (cosim.design's epigraph over
+the settle windows' time points), through the command line a user runs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from small_spec import small_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = ROOT / "specs"
+OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
+
+
+def cosim(*args, timeout=1800):
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def evaluate(spec, shapers, *options):
+    result = cosim("evaluate", spec, *shapers, "--json", *options)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)["shapers"]
+
+
+def test_direct_has_the_lowest_worst_residual_on_a_small_spec(tmp_path):
+    """Four samples of k in [0.7, 1.3], a four-impulse filter over T = 12 s: the direct design
+    leaves a worst-case residual on its samples at least 10% below the modal design's (which
+    minimises Eq. 28 at T instead, and is one of direct's starts), and the worst cost the
+    design reports is the residual `cosim evaluate` measures, co-simulated, to 1e-6 (the design
+    judged its candidates by superposition, exact for this linear plant to ~1e-7)."""
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(OSCILLATOR, iterations=25))
+    out = tmp_path / "out"
+    result = cosim("design", spec, "--out", out)
+    assert result.returncode == 0, result.stderr[-2000:]
+    shapers = [out / "shaper-direct.toml", out / "shaper-modal.toml"]
+    direct, modal = evaluate(spec, shapers)
+    assert direct["residual_max"] < 0.9 * modal["residual_max"], (direct, modal)
+    results = json.loads((out / "results.json").read_text())
+    reported = results["designs"]["direct"]["worst_cost"]
+    # the design's samples: the spec's four, plus any an exchange round added
+    added = results["designs"]["direct"]["added_samples"]
+    if not added:
+        assert reported == pytest.approx(direct["residual_max"], abs=1e-6)
+    else:  # the added samples can only raise the design's worst over the spec's four
+        assert reported >= direct["residual_max"] - 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["oscillator", "crane"])
+def test_direct_meets_the_residual_targets_on_the_bundled_plants(tmp_path, name):
+    """The full specs with direct added, on the validation grid (33 samples): the oscillator's
+    worst-case residual at most 0.11 (the paper's best shaper leaves 0.133, the modal design
+    0.125); the crane's at most the best of the energy, modal and observability designs'."""
+    text = (SPECS / f"{name}.toml").read_text()
+    text = text.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
+    text = text.replace('methods = ["energy", "modal", "observability"]',
+                        'methods = ["energy", "modal", "observability", "direct"]')
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(text)
+    out = tmp_path / "out"
+    result = cosim("design", spec, "--out", out)
+    assert result.returncode == 0, result.stderr[-2000:]
+    methods = ("direct", "energy", "modal", "observability")
+    worst = {m: e["residual_max"] for m, e in zip(methods, evaluate(
+        spec, [out / f"shaper-{m}.toml" for m in methods], "--samples", 33))}
+    if name == "oscillator":
+        assert worst["direct"] <= 0.11, worst
+    else:
+        assert worst["direct"] <= min(worst[m] for m in methods[1:]), worst
