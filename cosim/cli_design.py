@@ -82,9 +82,24 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     click.echo(header + "   (validation samples; residual: peak |y - y_f| after T)")
     for label, evaluation in study.evaluations["validation"].items():
         s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
-        click.echo(f"  {label:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+        name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
+        click.echo(f"  {name:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
                    f"{s['mean']:>12.5g}")
+    _late_note([e.shaper for e in study.evaluations["validation"].values()], spec)
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
+
+
+LATE_MARK = " \u2020"  # a dagger, as the report marks them
+
+
+def _late(shaper, spec) -> bool:
+    return shaper.final_time > spec.final_time * (1 + 1e-12)
+
+
+def _late_note(shapers, spec) -> None:
+    if any(_late(s, spec) for s in shapers):
+        click.echo(f"  {LATE_MARK.strip()} ends after T = {spec.final_time:g} s (classic shapers "
+                   "take as long as their modes need): read at its own last impulse, not ranked")
 
 
 @click.command("evaluate")
@@ -150,7 +165,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
     click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")
     for path, evaluation in zip(shaper_files, evaluations):
         s = evaluation.summary()
-        click.echo(f"  {Path(path).name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
+        name = Path(path).name + (LATE_MARK if _late(evaluation.shaper, spec) else "")
+        click.echo(f"  {name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
         r = evaluation.summary(evaluation.residual)
         click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
@@ -159,3 +175,4 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             c = evaluation.summary(values)
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "
                        f"{c['median']:>10.5g} {c['q1']:>10.5g} {c['q3']:>10.5g}")
+    _late_note([e.shaper for e in evaluations], spec)

@@ -82,11 +82,12 @@ def table_command(spec_file, final_time, distance, methods, output, workers, sch
     write_table(table, path)
     click.echo(f"{spec.name}: {len(table.entries)} shapers for {len(table.final_times)} final "
                f"times x {len(table.distances)} distances x {len(table.methods)} method(s)")
-    click.echo(f"  {'method':<14} {'T [s]':>8} {'d':>8} {'worst cost':>12}")
+    click.echo(f"  {'method':<14} {'T [s]':>8} {'d':>8} {'worst cost':>12} {'max residual':>13}"
+               "   (residual: peak |y - y_f| after T, validation samples)")
     for e in table.entries:
         flag = "" if e.converged else "  (did not converge)"
         click.echo(f"  {e.method:<14} {e.final_time:>8g} {e.distance:>8g} {e.worst_cost:>12.5g}"
-                   f"{flag}")
+                   f" {e.residual:>13.5g}{flag}")
     click.echo(f"wrote {path}")
 
 
@@ -115,6 +116,7 @@ def lookup_command(table_file, final_time, distance, method, output):
     shaper, how = lookup(table, final_time, distance, method)
     distance = table.distances[0] if distance is None else distance
     click.echo(how)
+    shaper = shaper.without_negligible()
     if path is None:
         click.echo(str(shaper))
         return

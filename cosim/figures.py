@@ -120,8 +120,20 @@ def performance_figure(study):
     validation set as lines, design samples as markers, each mean as a horizontal line of the
     shaper's colour. With two or more uncertain parameters, one map per shaper over the first
     two instead."""
+    F = study.spec.performance
+    return _over_uncertainty(study, lambda e: e.performance, f"{F} at the final time", F)
+
+
+def residual_figure(study):
+    """The residual vibration after T, peak |y - y_f| over each sample's settle window, over
+    the uncertain parameter for every shaper, drawn as Figs. 4 and 11 draw F."""
+    return _over_uncertainty(study, lambda e: e.residual,
+                             f"peak |{study.spec.output} - y_f| after T", "residual after T")
+
+
+def _over_uncertainty(study, value_of, axis_label: str, name: str):
     if len(study.spec.uncertain) >= 2:
-        return _performance_maps(study)
+        return _performance_maps(study, value_of, name)
     styles = shaper_styles(study)
     validation = study.evaluations["validation"]
     design = study.evaluations["design"]
@@ -132,11 +144,11 @@ def performance_figure(study):
     everything = []
     for label, evaluation in validation.items():
         style = styles[label]
-        y = evaluation.performance
+        y = value_of(evaluation)
         everything.append(y)
         axis.plot(x_val[order], y[order], **_line(style),
                   label=display_name(label, evaluation.role))
-        axis.plot(x_des, design[label].performance, linestyle="none", marker=style["marker"],
+        axis.plot(x_des, value_of(design[label]), linestyle="none", marker=style["marker"],
                   color=style["color"], markersize=5, markeredgecolor="white",
                   markeredgewidth=0.5)
         axis.axhline(np.mean(y), color=style["color"], linewidth=0.9, alpha=0.8,
@@ -145,8 +157,8 @@ def performance_figure(study):
         axis.set_yscale("log")
     parameter = study.spec.uncertain[0]
     axis.set_xlabel(parameter.name)
-    axis.set_ylabel(f"{study.spec.performance} at the final time")
-    axis.set_title(f"{study.spec.performance} over {parameter.name} "
+    axis.set_ylabel(axis_label)
+    axis.set_title(f"{name} over {parameter.name} "
                    "(lines: validation set, markers: design samples, horizontal: means)",
                    fontsize=10)
     axis.grid(True, which="both", alpha=0.25)
@@ -154,7 +166,7 @@ def performance_figure(study):
     return figure
 
 
-def _performance_maps(study):
+def _performance_maps(study, value_of, name: str):
     validation = study.evaluations["validation"]
     first, second = study.spec.uncertain[:2]
     points = study.sets["validation"].samples.values[:, :2]
@@ -164,7 +176,7 @@ def _performance_maps(study):
     rows = -(-len(labels) // columns)
     figure, axes = plt.subplots(rows, columns, figsize=(3.1 * columns + 1.4, 2.8 * rows + 0.4),
                                 squeeze=False, sharex=True, sharey=True, layout="constrained")
-    values = np.concatenate([validation[label].performance for label in labels])
+    values = np.concatenate([value_of(validation[label]) for label in labels])
     if _needs_log(values):
         positive = values[values > 0]
         # six decades are plenty to tell shapers apart; a classic shaper's exact zero would
@@ -176,7 +188,7 @@ def _performance_maps(study):
     image = None
     for axis, label in zip(axes.flat, labels):
         evaluation = validation[label]
-        y = np.clip(evaluation.performance, norm.vmin, None)
+        y = np.clip(value_of(evaluation), norm.vmin, None)
         image = axis.tripcolor(points[:, 0], points[:, 1], y, norm=norm, shading="gouraud",
                                cmap="viridis")
         axis.plot(design_points[:, 0], design_points[:, 1], "x", color="white", markersize=4)
@@ -190,7 +202,7 @@ def _performance_maps(study):
             axis.set_xlabel(first.name)
     for axis in axes[:, 0]:
         axis.set_ylabel(second.name)
-    figure.colorbar(image, ax=axes, shrink=0.8, label=study.spec.performance)
+    figure.colorbar(image, ax=axes, shrink=0.8, label=name)
     return figure
 
 
@@ -293,6 +305,39 @@ def response_figure(study):
     zoom.set_title("near and after T", fontsize=10)
     figure.legend(*whole.get_legend_handles_labels(), loc="outside lower center", ncol=4,
                   fontsize=8)
+    return figure
+
+
+def after_figure(study):
+    """y - y_f over the settle window after T for every shaper, at the nominal parameters and
+    at each shaper's own worst validation sample by residual, the settle band dashed. The y
+    range is set by the shaped runs, so the unshaped step may leave it."""
+    styles = shaper_styles(study)
+    shapers = study.shapers()
+    band = study.spec.settle_band * abs(study.spec.final - study.spec.initial)
+    figure, axes = plt.subplots(1, 2, figsize=(11, 5.0), layout="constrained", sharey=True)
+    largest = 0.0
+    for kind, axis in zip(("nominal", "worst"), axes):
+        for label, views in study.after.items():
+            parameters, times, values = views[kind]
+            name = display_name(label, shapers[label].role)
+            if kind == "worst":
+                name += " at " + ", ".join(f"{k} = {v:.3g}" for k, v in parameters.items())
+            axis.plot(times, values, **_line(styles[label]), label=name)
+            if label != "step":
+                largest = max(largest, float(np.max(np.abs(values))))
+        for sign in (1, -1):
+            axis.axhline(sign * band, color="black", linewidth=0.8, linestyle=(0, (4, 3)),
+                         alpha=0.6)
+        axis.grid(True, alpha=0.25)
+        axis.set_xlabel("time after T [s]")
+        axis.legend(fontsize=7, loc="upper right")
+    if largest > 0:
+        axes[0].set_ylim(-1.15 * max(largest, band), 1.15 * max(largest, band))
+    axes[0].set_ylabel(f"{study.spec.output} - y_f")
+    nominal = ", ".join(f"{k} = {v:g}" for k, v in study.spec.nominal.items())
+    axes[0].set_title(f"nominal plant ({nominal})", fontsize=10)
+    axes[1].set_title("each shaper at its worst validation sample", fontsize=10)
     return figure
 
 

@@ -29,6 +29,8 @@ The table file (TOML)::
     worst_cost = 1.2e-5                   # max_j w_j cost_j over the design samples (and any
                                           # samples the exchange round added)
     converged = true                      # the best start's optimizer status
+    residual = 0.004                      # worst peak |y - y_f| after T over the validation
+                                          # samples (optional on reading)
 
 Interpolation rule (``lookup``). A manoeuvre on grid values of both axes (to a relative 1e-9)
 gets that entry, exactly ("exact"). Otherwise its enclosing cell's corner entries (2 along one
@@ -127,6 +129,7 @@ class TableEntry:
     shaper: Shaper
     worst_cost: float
     converged: bool = True
+    residual: float | None = None  # worst peak |y - y_f| after T over the validation samples
 
 
 @dataclass(frozen=True)
@@ -287,17 +290,34 @@ def design_table(spec: Spec, final_times: Sequence[float],
                 for key, result in _solve(sessions, again, again_starts, progress, start_task,
                                           best_of).items():
                     designs[key] = result.after(designs[key], added[key])
+        residual = _residuals(sessions, designs, validation_samples(spec))
     finally:
         for session in sessions.values():
             session.close()
         executor.shutdown(wait=True, cancel_futures=True)
     entries = tuple(
         TableEntry(T, d, method, designs[(T, d, method)].shaper, designs[(T, d, method)].worst,
-                   designs[(T, d, method)].success)
+                   designs[(T, d, method)].success, residual[(T, d, method)])
         for method in methods for d in distances for T in final_times)
     return LookupTable(str(Path(spec.path).resolve()), str(spec.fmu), methods, final_times,
                        distances, spec.initial, n, tuple(spec.amplitude_bounds),
                        spec.min_spacing, entries)
+
+
+def _residuals(sessions, designs, validation) -> dict[tuple, float]:
+    """Each entry's worst residual after its own T over the validation samples, co-simulated
+    over each sample's settle window (cosim.settle)."""
+    from cosim.settle import RESIDUAL
+
+    found = {}
+    for d, session in sessions.items():
+        keys = [k for k in designs if k[1] == d]
+        values = session.evaluator.final_values([designs[k].shaper for k in keys],
+                                                list(validation), [k[0] for k in keys],
+                                                session.windows(validation))
+        peaks = np.max(values[..., session.evaluator.index(RESIDUAL)], axis=1)
+        found.update((k, float(p)) for k, p in zip(keys, peaks))
+    return found
 
 
 def _solve(sessions, problems, starts, progress, start_task, best_of):
@@ -389,8 +409,9 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
     ds, wd = _bracket(distance, table.distances, "distance", "")
     if len(ts) == 1 and len(ds) == 1:
         e = table.entry(ts[0], ds[0], method)
+        residual = "" if e.residual is None else f", worst residual after T {e.residual:.6g}"
         return e.shaper, (f"exact: the entry designed for T = {e.final_time:g} s, "
-                          f"d = {e.distance:g} (worst cost {e.worst_cost:.6g})")
+                          f"d = {e.distance:g} (worst cost {e.worst_cost:.6g}{residual})")
     corners = [(table.entry(t, d, method), a * b)
                for t, a in zip(ts, _linear_weights(ts, wt))
                for d, b in zip(ds, _linear_weights(ds, wd))]
@@ -455,7 +476,8 @@ def table_document(table: LookupTable) -> dict:
         "entry": [
             {"final_time": e.final_time, "distance": e.distance, "method": e.method,
              "amplitudes": list(e.shaper.amplitudes), "times": list(e.shaper.times),
-             "worst_cost": e.worst_cost, "converged": e.converged}
+             "worst_cost": e.worst_cost, "converged": e.converged,
+             **({} if e.residual is None else {"residual": e.residual})}
             for e in table.entries
         ],
     }
@@ -563,7 +585,11 @@ def read_table(path) -> LookupTable:
         converged = item.get("converged", True)
         if not isinstance(converged, bool):
             fail(f"{where}: converged must be true or false")
-        entries.append(TableEntry(T, d, method, shaper, worst, converged))
+        residual = item.get("residual")
+        if residual is not None and (not _number(residual) or not residual >= 0):
+            fail(f"{where}: residual must be a number of at least 0")
+        entries.append(TableEntry(T, d, method, shaper, worst, converged,
+                                  None if residual is None else float(residual)))
     missing = [(T, d, m) for m in methods for d in axes["distances"] for T in axes["final_times"]
                if (T, d, m) not in seen]
     if missing:

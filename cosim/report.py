@@ -80,6 +80,20 @@ def _figure_list(study) -> list[tuple[str, Callable, str]]:
            f"Lines: the {n_val} validation samples; markers: the {n_des} design samples; "
            "horizontal lines of the same colour and dash: each shaper's mean over the "
            "validation set."))),
+        ("residual", figures.residual_figure,
+         (f"The residual vibration after T, the peak of |{spec.output} - y_f| over each "
+          "sample's settle window with the input held, over "
+          f"{over} for every shaper, drawn as the paper draws {F} (Figs. 4 and 11). " +
+          (f"One map per shaper over the {n_val} validation samples; crosses mark the {n_des} "
+           "design samples." if two else
+           f"Lines: the {n_val} validation samples; markers: the {n_des} design samples; "
+           "horizontal lines: each shaper's mean over the validation set."))),
+        ("after", figures.after_figure,
+         (f"{spec.output} - y_f over the settle window after T for every shaper: at the "
+          f"nominal parameters ({_nominal_text(spec)}), left, and at each shaper's own worst "
+          "validation sample by residual, right; dashed: the settle band "
+          f"(+-{100 * spec.settle_band:g}% of the move). The y range is set by the shaped "
+          "runs, so the unshaped step may leave it.")),
         ("performance_box", figures.performance_box_figure,
          (f"Box plots of {F} over the validation set (paper: Figs. 5 and 12): box from the "
           "lower to the upper quartile, black line at the median, whiskers to the minimum and "
@@ -90,9 +104,10 @@ def _figure_list(study) -> list[tuple[str, Callable, str]]:
           "baselines are built for the nominal plant's modes and may end after T.")),
         ("response", figures.response_figure,
          (f"The output of interest {spec.output} at the nominal parameters "
-          f"({_nominal_text(spec)}) for every shaper, the whole run and a zoom after 0.8 T "
-          f"(paper: Figs. 7 and 14); the vertical line marks T = {T:g} s. The zoom's range is "
-          "set by the shaped runs, so the unshaped step may leave it.")),
+          f"({_nominal_text(spec)}) for every shaper, the whole run continued over the settle "
+          "window, and a zoom after 0.8 T (paper: Figs. 7 and 14); the vertical line marks "
+          f"T = {T:g} s. The zoom's range is set by the shaped runs, so the unshaped step may "
+          "leave it.")),
     ]
     if study.sets["validation"].models or study.sets["design"].models:
         count = len(study.sets["validation"].models or study.sets["design"].models)
@@ -162,78 +177,141 @@ def _ends_after_T(study, evaluation) -> bool:
     return evaluation.shaper.final_time > study.spec.final_time * (1 + 1e-12)
 
 
+def times_text(reference: float, value: float, what: str) -> str:
+    """How ``value`` compares with ``reference``, read the right way round: "2.5 times lower
+    than the energy shaper", "1.6 times higher than ...", never "0.615 times lower"."""
+    if value <= 0 or reference <= 0:
+        return ""
+    ratio = reference / value
+    if abs(ratio - 1.0) < 0.005:
+        return f"the same as {what}"
+    if ratio >= 1.0:
+        return f"{ratio:.3g} times lower than {what}"
+    return f"{1.0 / ratio:.3g} times higher than {what}"
+
+
+def _ranks(values: dict[str, float], labels: list[str]) -> dict[str, int]:
+    order = sorted(labels, key=lambda label: values[label])
+    return {label: order.index(label) + 1 for label in labels}
+
+
+def misjudged(at_T: dict[str, float], residual: dict[str, float]) -> list[str]:
+    """The shapers whose worst index at T is among the best third while their worst residual
+    after T is among the worst third: those a reader of F alone would pick wrongly."""
+    labels = list(at_T)
+    third = max(1, len(labels) // 3)
+    by_T, by_residual = _ranks(at_T, labels), _ranks(residual, labels)
+    return [label for label in labels
+            if by_T[label] <= third and by_residual[label] > len(labels) - third]
+
+
+def _settling_text(value: float) -> str:
+    return "not settled" if not math.isfinite(value) else f"{value:.3g}"
+
+
 def _summary(study) -> str:
     spec = study.spec
     F, T = spec.performance, spec.final_time
     validation = study.evaluations["validation"]
     design = study.evaluations["design"]
     styles = figures.shaper_styles(study)
+    residual = {label: float(np.max(e.residual)) for label, e in validation.items()}
+    residual_mean = {label: float(np.mean(e.residual)) for label, e in validation.items()}
     worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
-    mean = {label: float(np.mean(e.performance)) for label, e in validation.items()}
-    fair = [label for label, e in validation.items() if not _ends_after_T(study, e)] or \
-        list(validation)
-    best_worst = min(fair, key=worst.get)
-    best_mean = min(fair, key=mean.get)
+    settling = {label: float(np.max(e.settling_time)) for label, e in validation.items()}
+    late = [label for label, e in validation.items() if _ends_after_T(study, e)]
+    fair = [label for label in validation if label not in late] or list(validation)
+    by_residual = _ranks(residual, fair)
+    by_F = _ranks(worst, fair)
+    best = min(fair, key=residual.get)
     designed = [label for label, e in validation.items() if e.role == "designed"]
     parameters = "; ".join(f"{p.name} in [{p.low:g}, {p.high:g}] (nominal {p.nominal:g})"
                            for p in spec.uncertain)
-
+    band = f"{100 * spec.settle_band:g}% of the move"
     lines = [
         "<h2>What was designed and why it is better</h2>",
         (f"<p>{len(designed)} minimax time-delay filter{'s' if len(designed) != 1 else ''} "
          f"({_e(', '.join(designed))}) of {spec.impulses} impulses for a move of "
          f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g} in T = {T:g} s, "
          "each minimising its method's worst cost over the design samples (Eq. 18), robust "
-         f"over {_e(parameters)}. Every shaper is judged by the performance index {_e(F)} read "
-         f"at the final time, on a validation set of {len(study.sets['validation'].samples)} "
-         f"samples ({spec.validation_factor} times finer than the "
-         f"{len(study.sets['design'].samples)} design samples).</p>"),
+         f"over {_e(parameters)}. Every shaper is judged by what the machine does after the "
+         f"move: the residual, the peak of |{_e(spec.output)} - y_f| over a settle window after "
+         "T with the input held (by default three periods of the slowest mode at each sample), "
+         f"on a validation set of {len(study.sets['validation'].samples)} samples "
+         f"({spec.validation_factor} times finer than the {len(study.sets['design'].samples)} "
+         f"design samples); the performance index {_e(F)} read at the single instant T is "
+         "shown beside it.</p>"),
         '<ul class="summary">',
     ]
-    references = [(name, worst[name]) for name in ("energy", "step")
-                  if name in worst and worst[name] > 0]
+    references = [(name, residual[name]) for name in ("energy", "step")
+                  if name in residual and residual[name] > 0]
     for label in designed:
-        comparisons = [f"{ref_worst / worst[label]:.3g} times lower than the "
-                       f"{'energy shaper' if name == 'energy' else 'unshaped step'}"
-                       for name, ref_worst in references if name != label and worst[label] > 0]
+        what = {"energy": "the energy shaper's", "step": "the unshaped step's"}
+        comparisons = [times_text(ref, residual[label], what[name])
+                       for name, ref in references if name != label]
+        comparisons = [c for c in comparisons if c]
         lines.append(
-            f"<li><b>{_e(label)}</b>: worst-case {_e(F)} {_number(worst[label])}, mean "
-            f"{_number(mean[label])}" + (f"; worst case {_e(', '.join(comparisons))}"
-                                          if comparisons else "") + ".</li>")
-    lines.append(f"<li>Lowest worst case among shapers that end by T: <b>{_e(best_worst)}</b> "
-                 f"({_number(worst[best_worst])}); lowest mean: <b>{_e(best_mean)}</b> "
-                 f"({_number(mean[best_mean])}).</li>")
-    late = [label for label, e in validation.items() if _ends_after_T(study, e)]
+            f"<li><b>{_e(label)}</b>: worst-case residual {_number(residual[label])}, mean "
+            f"{_number(residual_mean[label])}" +
+            (f"; worst case {_e(', '.join(comparisons))}" if comparisons else "") +
+            f"; worst-case {_e(F)} at T {_number(worst[label])}.</li>")
+    lines.append(f"<li>Lowest worst-case residual among shapers that end by T: <b>{_e(best)}</b> "
+                 f"({_number(residual[best])}).</li>")
+    for label in misjudged({k: worst[k] for k in fair}, {k: residual[k] for k in fair}):
+        lines.append(
+            f"<li><b>{_e(label)}</b> has one of the lowest worst-case {_e(F)} at T (rank "
+            f"{by_F[label]} of {len(fair)}) but one of the highest residuals after T (rank "
+            f"{by_residual[label]} of {len(fair)}, {_number(residual[label])}): {_e(F)} at "
+            "the single instant T misses the vibration that follows; judge it by the "
+            "residual.</li>")
     if late:
         lines.append(f"<li>{_e(', '.join(late))} end{'s' if len(late) == 1 else ''} after T "
                      "(classic shapers take as long as their modes need) and are read at their "
                      "own last impulse, marked &dagger; below; they are not ranked.</li>")
+    for label, evaluation in validation.items():
+        start = evaluation.shaper.times[0]
+        if start > 0:
+            lines.append(f"<li><b>{_e(label)}</b> starts the move late, at {start:.4g} s: its "
+                         "first impulses were negligible (below 1e-9 of the move) and were "
+                         "dropped.</li>")
     lines.append("</ul>")
 
     lines.append(
+        "<p>Ranked by the worst-case residual after T on the validation set; the settling "
+        f"time is the longest over the samples until |{_e(spec.output)} - y_f| stays within "
+        f"{_e(band)}.</p>"
         '<div class="wide"><table id="summary-table"><tr>'
-        '<th class="name">shaper</th><th>role</th><th>impulses</th><th>last impulse [s]</th>'
-        f"<th>worst {_e(F)}<br>validation</th><th>mean {_e(F)}<br>validation</th>"
+        '<th>rank</th><th class="name">shaper</th><th>role</th><th>impulses</th>'
+        "<th>last impulse [s]</th>"
+        "<th>worst residual<br>validation</th><th>mean residual<br>validation</th>"
+        "<th>worst settling<br>time [s]</th>"
+        f"<th>worst {_e(F)} at T<br>validation</th><th>rank<br>by {_e(F)}</th>"
         f"<th>worst {_e(F)}<br>design samples</th>"
-        "<th>worst vs energy<br>(energy / this)</th><th>worst vs step<br>(step / this)</th>"
-        "</tr>")
-    for label, evaluation in validation.items():
+        '<th class="name">worst residual vs energy</th>'
+        '<th class="name">worst residual vs step</th></tr>')
+    order = sorted(fair, key=residual.get) + [label for label in validation if label in late]
+    best_F = min(fair, key=worst.get)
+    for label in order:
+        evaluation = validation[label]
         colour = figures.css_colour(styles[label]["color"])
         dagger = " &dagger;" if label in late else ""
         ratios = []
         for name in ("energy", "step"):
-            if evaluation.role == "designed" and name in worst and label != name \
-                    and worst[label] > 0:
-                ratios.append(f"<td>{worst[name] / worst[label]:.3g}</td>")
-            else:
-                ratios.append("<td>&ndash;</td>")
+            text = ""
+            if evaluation.role == "designed" and name in residual and label != name:
+                text = times_text(residual[name], residual[label], "it")
+            ratios.append(f'<td class="name">{_e(text) or "&ndash;"}</td>')
         lines.append(
-            f'<tr><td class="name"><span class="swatch" style="background:{colour}"></span>'
+            f"<tr><td>{by_residual.get(label, '&ndash;')}</td>"
+            f'<td class="name"><span class="swatch" style="background:{colour}"></span>'
             f"{_e(label)}{dagger}</td><td>{_e(evaluation.role)}</td>"
             f"<td>{len(evaluation.shaper.times)}</td>"
             f"<td>{evaluation.shaper.final_time:.3f}</td>"
-            f"<td{_best(label == best_worst)}>{_number(worst[label])}</td>"
-            f"<td{_best(label == best_mean)}>{_number(mean[label])}</td>"
+            f"<td{_best(label == best)}>{_number(residual[label])}</td>"
+            f"<td>{_number(residual_mean[label])}</td>"
+            f"<td>{_settling_text(settling[label])}</td>"
+            f"<td{_best(label == best_F)}>{_number(worst[label])}</td>"
+            f"<td>{by_F.get(label, '&ndash;')}</td>"
             f"<td>{_number(float(np.max(design[label].performance)))}</td>"
             + "".join(ratios) + "</tr>")
     lines.append("</table></div>")
@@ -307,7 +385,7 @@ def _cost_table(study) -> str:
     head = "".join(f"<th>{_e(m)}<br>design</th><th>{_e(m)}<br>validation</th>" for m in methods)
     lines = ["<h2>Worst design cost of each method</h2>",
              ("<p>max over the samples of each method's cost (Eqs. 17, 28, 31; direct: the "
-              "performance index) for every shaper; lowest per column among shapers that end "
+              "residual after T) for every shaper; lowest per column among shapers that end "
               "by T highlighted.</p>"),
              f'<div class="wide"><table id="cost-table"><tr><th class="name">shaper</th>{head}</tr>']
     fair = [label for label, e in validation.items() if not _ends_after_T(study, e)] or \

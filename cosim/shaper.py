@@ -22,6 +22,9 @@ import tomli_w
 from cosim.errors import BadInput
 from cosim.files import write_atomically
 
+# An impulse below this fraction of the move moves nothing a plant or a controller could tell.
+NEGLIGIBLE = 1e-9
+
 
 @dataclass(frozen=True)
 class Shaper:
@@ -82,6 +85,19 @@ class Shaper:
         """``reference`` at one time, without numpy: a run asks it at every switching time."""
         k = bisect.bisect_right(self.times, t)
         return initial + (final - initial) * (self._cumulative[k - 1] if k else 0.0)
+
+    def without_negligible(self) -> Shaper:
+        """This shaper without its impulses smaller than NEGLIGIBLE of the move (what an
+        optimizer leaves at an amplitude bound), their sum added to the largest impulse so that
+        G(0) stays as it was. The first impulse may go too: the move then starts late, at the
+        new first time."""
+        keep = [i for i, a in enumerate(self.amplitudes) if abs(a) >= NEGLIGIBLE]
+        if len(keep) == len(self.amplitudes) or not keep:
+            return self
+        amplitudes = [self.amplitudes[i] for i in keep]
+        largest = max(range(len(keep)), key=lambda i: abs(amplitudes[i]))
+        amplitudes[largest] += math.fsum(self.amplitudes) - math.fsum(amplitudes)
+        return Shaper(amplitudes, [self.times[i] for i in keep], self.method, self.extra)
 
     def __str__(self) -> str:
         rows = "\n".join(f"  A={a:9.5f}  t={t:9.4f} s" for a, t in zip(self.amplitudes, self.times))

@@ -30,6 +30,7 @@ from cosim.evaluation import (
     linearity_task,
     probe_task,
     trajectory_task,
+    window_trajectory_task,
 )
 from cosim.executors import make_executor
 from cosim.files import write_atomically
@@ -44,8 +45,8 @@ from cosim.spec import Spec, check_against
 REFINE_ROUNDS = 2
 REFINE_SAMPLES = 3
 REFINE_TOLERANCE = 1e-6
-# How far past T the nominal responses run (Figs. 7, 14 show the output around and after T).
-RESPONSE_SPAN = 1.5
+# Points of the nominal responses' trajectories (Figs. 7, 14), over the run and its window.
+RESPONSE_POINTS = 1201
 
 
 @dataclass
@@ -94,6 +95,9 @@ class Study:
     # at the spec's [manoeuvre] cycle_time: method -> (the design rounded to whole cycles, its
     # evaluation on the validation samples)
     at_cycle: dict[str, tuple] = field(default_factory=dict)
+    # label -> {"nominal" | "worst": (parameters, times after the stop time, y - y_f)}: the
+    # settle window at the nominal parameters and at the shaper's worst validation sample
+    after: dict[str, dict[str, tuple]] = field(default_factory=dict)
 
     def shapers(self) -> dict[str, Evaluation]:
         return self.evaluations["design"]
@@ -192,13 +196,35 @@ class Session:
             for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
         }
 
-    def responses(self, labelled: list[tuple[str, str, Shaper]],
-                  parameters: dict[str, float]) -> dict[str, np.ndarray]:
-        """Each shaper's trajectory at ``parameters``, run to RESPONSE_SPAN times its end."""
+    def responses(self, labelled: list[tuple[str, str, Shaper]], parameters: dict[str, float],
+                  window: Window) -> dict[str, np.ndarray]:
+        """Each shaper's trajectory at ``parameters``, run on over ``window`` past its end."""
         trajectories = self.executor.run_tasks([
-            (trajectory_task, (self.setup, shaper, parameters, RESPONSE_SPAN * self.stop_time(shaper)))
+            (trajectory_task, (self.setup, shaper, parameters,
+                               self.stop_time(shaper) + window.duration, RESPONSE_POINTS))
             for _, _, shaper in labelled])
         return {label: t for (label, _, _), t in zip(labelled, trajectories)}
+
+    def after_T(self, labelled: list[tuple[str, str, Shaper]], nominal: dict[str, float],
+                window: Window, evaluations: dict[str, Evaluation],
+                sample_set: SampleSet) -> dict[str, dict[str, tuple]]:
+        """Each shaper's y - y_f over the settle window after its stop time, at ``nominal``
+        and at its worst sample of ``sample_set`` by residual: label -> {"nominal": ...,
+        "worst": ...}, each (parameters, times after the stop, y - y_f)."""
+        calls, where = [], []
+        for label, _, shaper in labelled:
+            j = int(np.argmax(evaluations[label].residual))
+            for kind, parameters, w in (("nominal", nominal, window),
+                                        ("worst", sample_set.samples.parameters(j),
+                                         sample_set.windows[j])):
+                calls.append((window_trajectory_task, (self.setup, shaper, parameters,
+                                                       self.stop_time(shaper), w)))
+                where.append((label, kind, parameters))
+        found: dict[str, dict[str, tuple]] = {}
+        for (label, kind, parameters), (times, values) in zip(where,
+                                                              self.executor.run_tasks(calls)):
+            found.setdefault(label, {})[kind] = (parameters, times, values)
+        return found
 
     def design(self, problems: dict[str, Problem], starts: dict[str, list[tuple[str, Shaper]]],
                progress: Callable[..., None] | None = None, checkpoint: Checkpoint | None = None,
@@ -403,16 +429,22 @@ def run_study(spec: Spec, workers: int | None = None,
         designs = session.design(problems, starts, progress, checkpoint)
         designs = seed_direct(session, problems, designs, progress, checkpoint)
         designs = refine(session, problems, designs, validation, progress, checkpoint)
+        designs = {m: dataclasses.replace(d, shaper=d.shaper.without_negligible())
+                   for m, d in designs.items()}
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
                        for s in (design, validation)}
-        responses = session.responses(labelled, spec.nominal)
+        [nominal_window] = session.windows(nominal_samples(spec))
+        responses = session.responses(labelled, spec.nominal, nominal_window)
+        after = session.after_T(labelled, spec.nominal, nominal_window,
+                                evaluations["validation"], validation)
         at_cycle = at_cycle_time(session, designs, validation)
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle)
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
+                      after=after)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study

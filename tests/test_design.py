@@ -53,7 +53,10 @@ def test_design_writes_the_contract_files(designed):
     for method in methods:
         shaper = read_shaper(out / f"shaper-{method}.toml")
         assert shaper.method == method
-        assert len(shaper.times) == 6 and shaper.times[0] == 0.0
+        # impulses below 1e-9 of the move are dropped; a move that then starts late says so
+        assert len(shaper.times) <= 6 and min(shaper.amplitudes) >= 1e-9
+        if shaper.times[0] != 0.0:
+            assert f"<b>{method}</b> starts the move late" in (out / "report.html").read_text()
         assert shaper.final_time == pytest.approx(12.0 if name == "oscillator" else 6.0)
         assert shaper.gain == pytest.approx(1.0, abs=1e-9)  # rest to rest, Eq. 16
     results = json.loads((out / "results.json").read_text())
@@ -91,14 +94,13 @@ def test_modal_weights_beat_the_unweighted_energy(designed):
 
 
 @pytest.mark.parametrize("designed", ["oscillator"], indirect=True)
-def test_oscillator_direct_design_of_f(designed):
-    """Minimising F itself over k in [0.6, 1.4] gets its worst case to 0.02 or below (the
-    paper's best shaper reaches about 0.055, Fig. 4). (The crane's F alone is satisfied by not
-    moving: test_crane_refuses_to_minimise_the_payload_energy_alone.)"""
+def test_oscillator_direct_design_of_the_residual(designed):
+    """Minimising the worst-case residual after T over k in [0.6, 1.4] gets it to 0.11 or
+    below on the validation grid (the paper's best shaper leaves 0.133, the modal design about
+    0.125; the residual, peak |x3 - 1| over three periods of the slowest mode)."""
     _, out = designed
-    for options in ((), ("--samples", 33)):
-        [result] = evaluate(SPECS / "oscillator.toml", [out / "shaper-direct.toml"], *options)
-        assert worst(result, "performance") <= 0.02
+    [result] = evaluate(SPECS / "oscillator.toml", [out / "shaper-direct.toml"], "--samples", 33)
+    assert result["residual_max"] <= 0.11
 
 
 def test_evaluate_matches_the_closed_form_sample_by_sample():
@@ -135,19 +137,20 @@ def test_same_spec_and_seed_give_the_same_shaper_files(tmp_path):
         assert files[0] == files[1] == files[2]
 
 
-def test_crane_refuses_to_minimise_the_payload_energy_alone(tmp_path):
-    """The crane's F (Eqs. 43-46) is 0 for a payload that never moved, so `direct` alone would
-    design a shaper that waits until T: refused with a message saying what to do."""
+def test_a_spec_that_still_pairs_direct_with_the_energy_is_told_it_is_gone(tmp_path):
+    """`direct` minimises the residual after T, which no shaper satisfies by not moving, so the
+    crane's old refusal and its way out, direct_with_energy, are gone: a spec naming the key
+    gets one line saying so, and nothing is written."""
     text = (SPECS / "crane.toml").read_text()
     text = text.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
-    text = text.replace('methods = ["energy", "modal", "observability"]', 'methods = ["direct"]')
+    text = text.replace('methods = ["energy", "modal", "observability"]',
+                        'methods = ["direct"]\ndirect_with_energy = true')
     spec = tmp_path / "crane-direct.toml"
     spec.write_text(text)
     out = tmp_path / "out"
     result = cosim("design", spec, "--out", out)
     assert result.returncode == 2
-    assert "waits until T without moving" in result.stderr
-    assert "direct_with_energy = true" in result.stderr
+    assert "direct_with_energy" in result.stderr and "is gone" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     assert not out.exists()
 

@@ -50,11 +50,12 @@ def test_direct_has_the_lowest_worst_residual_on_a_small_spec(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["oscillator", "crane"])
-def test_direct_meets_the_residual_targets_on_the_bundled_plants(tmp_path, name):
-    """The full specs with direct added, on the validation grid (33 samples): the oscillator's
-    worst-case residual at most 0.11 (the paper's best shaper leaves 0.133, the modal design
-    0.125); the crane's at most the best of the energy, modal and observability designs'."""
+def test_direct_meets_the_residual_target_on_the_crane(tmp_path):
+    """specs/crane.toml with direct added (minutes: the crane fails the linearity check, so
+    every candidate's settle window is co-simulated), on the validation grid (33 samples): the
+    worst-case residual of direct at most the best of the energy, modal and observability
+    designs'. (The oscillator's target: test_design.test_oscillator_direct_design_of_the_residual.)"""
+    name = "crane"
     text = (SPECS / f"{name}.toml").read_text()
     text = text.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
     text = text.replace('methods = ["energy", "modal", "observability"]',
@@ -67,7 +68,4 @@ def test_direct_meets_the_residual_targets_on_the_bundled_plants(tmp_path, name)
     methods = ("direct", "energy", "modal", "observability")
     worst = {m: e["residual_max"] for m, e in zip(methods, evaluate(
         spec, [out / f"shaper-{m}.toml" for m in methods], "--samples", 33))}
-    if name == "oscillator":
-        assert worst["direct"] <= 0.11, worst
-    else:
-        assert worst["direct"] <= min(worst[m] for m in methods[1:]), worst
+    assert worst["direct"] <= min(worst[m] for m in methods[1:]), worst

@@ -16,13 +16,14 @@ import numpy as np
 import pytest
 
 from cosim.figures import filter_zeros
-from cosim.report import FIGURE_FOLDER, amplitude_text, write_report
+from cosim.report import FIGURE_FOLDER, amplitude_text, misjudged, times_text, write_report
 from cosim.spec import load_spec
 from cosim.study import run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = Path("/usr/bin/chromium")
-FIGURES = ["performance", "performance_box", "references", "response", "modal_weights", "zeros"]
+FIGURES = ["performance", "residual", "after", "performance_box", "references", "response",
+           "modal_weights", "zeros"]
 
 
 def small_spec(folder: Path) -> Path:
@@ -130,17 +131,43 @@ def test_the_shaper_table_lists_every_shaper(study, report):
     assert {"energy", "modal", "direct", "step", "zv", "zvd", "ei"} <= set(study.shapers())
 
 
-def test_the_summary_states_worst_cases_and_ratios(study, report):
+def test_the_summary_ranks_by_the_residual_with_f_beside_it(study, report):
+    """The summary table: every shaper's worst residual after T and worst F at T on the
+    validation set, rows in ascending worst residual (the late-ending classic shapers last,
+    unranked), the designs' residuals against the energy shaper's and the step's in words."""
     table = parse(report).tables["summary-table"]
     validation = study.evaluations["validation"]
     worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
-    for value in worst.values():
-        assert f"{value:.4g}" in table
-    assert f"{worst['energy'] / worst['modal']:.3g}" in table
-    assert f"{worst['step'] / worst['modal']:.3g}" in table
+    residual = {label: float(np.max(e.residual)) for label, e in validation.items()}
+    for label in validation:
+        assert f"{worst[label]:.4g}" in table and f"{residual[label]:.4g}" in table
+    assert times_text(residual["energy"], residual["modal"], "it") in table
+    assert times_text(residual["step"], residual["modal"], "it") in table
+    ending = [label for label, e in validation.items()
+              if e.shaper.final_time <= study.spec.final_time]
+    ranked = sorted(ending, key=residual.get)
+    positions = [table.index(f" {label} {validation[label].role} ") for label in ranked]
+    assert positions == sorted(positions)
     design = parse(report).tables["design-table"]
     for method, result in study.designs.items():
         assert method in design and result.message in design
+
+
+def test_ratios_read_the_right_way_round():
+    assert times_text(1.0, 0.4, "the energy shaper's") == "2.5 times lower than the energy shaper's"
+    assert times_text(0.615, 1.0, "it") == "1.63 times higher than it"
+    assert times_text(1.0, 1.001, "it") == "the same as it"
+    assert times_text(1.0, 0.0, "it") == ""
+
+
+def test_a_shaper_best_at_t_but_worst_after_it_is_named():
+    """Six shapers: 'direct' is first by F at T and last by the residual after T; 'modal' is
+    good at both; 'step' bad at both."""
+    at_T = {"direct": 0.01, "modal": 0.02, "energy": 0.05, "zv": 0.06, "ei": 0.07, "step": 0.5}
+    residual = {"direct": 0.37, "modal": 0.12, "energy": 0.25, "zv": 0.2, "ei": 0.15,
+                "step": 0.3}
+    assert misjudged(at_T, residual) == ["direct"]
+    assert misjudged(residual, residual) == []
 
 
 def test_the_report_gives_each_design_at_the_cycle_time(study, report):

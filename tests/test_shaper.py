@@ -1,5 +1,7 @@
 """Shaper files and the staircase reference of Eq. 16."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -76,3 +78,17 @@ def test_level_is_reference_at_one_time_bit_for_bit():
     for t in [0.0, 1.0, 3.24, 3.2400001, 5.87, 11.999, 12.0, 13.0]:
         for initial, final in [(0.0, 1.0), (2.0, -1.0), (0.3, 0.7)]:
             assert shaper.level(t, initial, final) == float(shaper.reference(t, initial, final))
+
+
+def test_negligible_impulses_are_dropped_and_the_gain_kept():
+    """Below 1e-9 of the move an impulse moves nothing: dropped, its amplitude added to the
+    largest so that G(0) = sum A_i stays; a negligible first impulse makes the move start at
+    the next one's time."""
+    shaper = Shaper((0.3, 4e-10, 0.5, 0.2 - 4e-10), (0.0, 1.0, 2.0, 3.0), "direct")
+    clean = shaper.without_negligible()
+    assert clean.times == (0.0, 2.0, 3.0) and clean.method == "direct"
+    assert math.fsum(clean.amplitudes) == math.fsum(shaper.amplitudes)
+    assert clean.amplitudes[1] == pytest.approx(0.5, abs=1e-9)
+    late = Shaper((1e-12, 0.4, 0.6 - 1e-12), (0.0, 1.5, 3.0)).without_negligible()
+    assert late.times == (1.5, 3.0) and late.gain == pytest.approx(1.0, abs=1e-15)
+    assert Shaper((0.5, 0.5), (0.0, 1.0)).without_negligible() == Shaper((0.5, 0.5), (0.0, 1.0))
