@@ -177,17 +177,19 @@ def _ends_after_T(study, evaluation) -> bool:
     return evaluation.shaper.final_time > study.spec.final_time * (1 + 1e-12)
 
 
-def times_text(reference: float, value: float, what: str) -> str:
-    """How ``value`` compares with ``reference``, read the right way round: "2.5 times lower
-    than the energy shaper", "1.6 times higher than ...", never "0.615 times lower"."""
+def times_text(reference: float, value: float, what: str | None = None) -> str:
+    """How ``value`` compares with ``reference`` (named ``what``), read the right way round:
+    "2.5 times lower than the energy shaper's", "1.6 times higher", never "0.615 times
+    lower"."""
     if value <= 0 or reference <= 0:
         return ""
     ratio = reference / value
+    than = f" than {what}" if what else ""
     if abs(ratio - 1.0) < 0.005:
-        return f"the same as {what}"
+        return f"the same as {what}" if what else "the same"
     if ratio >= 1.0:
-        return f"{ratio:.3g} times lower than {what}"
-    return f"{1.0 / ratio:.3g} times higher than {what}"
+        return f"{ratio:.3g} times lower{than}"
+    return f"{1.0 / ratio:.3g} times higher{than}"
 
 
 def _ranks(values: dict[str, float], labels: list[str]) -> dict[str, int]:
@@ -299,7 +301,7 @@ def _summary(study) -> str:
         for name in ("energy", "step"):
             text = ""
             if evaluation.role == "designed" and name in residual and label != name:
-                text = times_text(residual[name], residual[label], "it")
+                text = times_text(residual[name], residual[label])
             ratios.append(f'<td class="name">{_e(text) or "&ndash;"}</td>')
         lines.append(
             f"<tr><td>{by_residual.get(label, '&ndash;')}</td>"

@@ -141,8 +141,8 @@ def test_the_summary_ranks_by_the_residual_with_f_beside_it(study, report):
     residual = {label: float(np.max(e.residual)) for label, e in validation.items()}
     for label in validation:
         assert f"{worst[label]:.4g}" in table and f"{residual[label]:.4g}" in table
-    assert times_text(residual["energy"], residual["modal"], "it") in table
-    assert times_text(residual["step"], residual["modal"], "it") in table
+    assert times_text(residual["energy"], residual["modal"]) in table
+    assert times_text(residual["step"], residual["modal"]) in table
     ending = [label for label, e in validation.items()
               if e.shaper.final_time <= study.spec.final_time]
     ranked = sorted(ending, key=residual.get)
@@ -157,6 +157,7 @@ def test_ratios_read_the_right_way_round():
     assert times_text(1.0, 0.4, "the energy shaper's") == "2.5 times lower than the energy shaper's"
     assert times_text(0.615, 1.0, "it") == "1.63 times higher than it"
     assert times_text(1.0, 1.001, "it") == "the same as it"
+    assert times_text(2.0, 1.0) == "2 times lower"
     assert times_text(1.0, 0.0, "it") == ""
 
 
