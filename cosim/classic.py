@@ -59,7 +59,8 @@ def _mode(frequency_hz, damping) -> tuple[float, float]:
 
 def _check_vtol(vtol) -> None:
     if not isinstance(vtol, (int, float)) or not 0 < vtol < 1:
-        raise BadInput(f"vtol must lie in (0, 1), not {vtol!r}")
+        raise BadInput(f"the vibration tolerance must lie between 0 and 1 (a fraction: 0.05 is "
+                       f"5 %), not {vtol!r}")
 
 
 def _zv_power(frequency_hz, damping, n: int, method: str) -> Shaper:
@@ -144,15 +145,16 @@ def two_hump_ei(frequency_hz, damping=0.0, vtol=0.05) -> Shaper:
 def _solve(conditions, seed, damping: float, method: str) -> np.ndarray:
     """Solve ``conditions(x, damping) = 0`` stepping the damping up from 0, where ``seed`` is
     exact, in steps of at most 0.02."""
-    x, message = np.asarray(seed, dtype=float), "no solution"
+    x, solved = np.asarray(seed, dtype=float), 0.0
     for zeta in np.linspace(0, damping, math.ceil(damping / 0.02) + 1)[1:]:
         solution = scipy.optimize.root(conditions, x, args=(zeta,), method="hybr",
                                        options={"xtol": 1e-13})
-        x, message = solution.x, solution.message
-        if not solution.success:
-            break
-    if np.max(np.abs(conditions(x, damping))) > 1e-10:
-        raise BadInput(f"no {method} shaper for damping {damping:g}: {message}")
+        if not solution.success or np.max(np.abs(conditions(solution.x, zeta))) > 1e-10:
+            # the solver's own text speaks of its iterations; the user needs the damping
+            raise BadInput(f"no {method} shaper exists at damping {damping:g} (its conditions "
+                           f"could be met up to damping {solved:.2f} here); lower the damping "
+                           "or choose zv, zvd or zvdd, which exist at any damping below 1")
+        x, solved = solution.x, float(zeta)
     return x
 
 

@@ -7,6 +7,8 @@ import click
 from cosim.cli_common import output_path
 from cosim.errors import BadInput
 
+TOLERANT = ("ei", "2hump_ei", "si")  # the shapers with a vibration tolerance
+
 
 @click.command("shaper")
 @click.argument("name")
@@ -14,8 +16,11 @@ from cosim.errors import BadInput
               metavar="HZ", help="Natural frequency of a mode [Hz]; repeat for several modes.")
 @click.option("--damping", "dampings", type=float, multiple=True, metavar="Z",
               help="Damping ratio: one for all modes or one per --frequency (default 0).")
+@click.option("--tolerance", "tolerance", type=float, metavar="V",
+              help="For ei, 2hump_ei and si: the residual vibration allowed, as a fraction of "
+              "the unshaped step's (default 0.05, i.e. 5 %).")
 @click.option("-o", "--output", metavar="S.toml", help="Write the shaper file (default: print it).")
-def shaper_command(name, frequencies, dampings, output):
+def shaper_command(name, frequencies, dampings, tolerance, output):
     """The classic shaper NAME (zv, zvd, zvdd, ei, 2hump_ei, si); several --frequency give one
     shaper per mode, convolved."""
     from cosim.classic import multi_mode
@@ -29,10 +34,17 @@ def shaper_command(name, frequencies, dampings, output):
     elif len(dampings) != len(frequencies):
         raise BadInput(f"give one --damping or one per --frequency ({len(frequencies)}), "
                        f"not {len(dampings)}")
-    shaper = multi_mode(name, zip(frequencies, dampings))
+    options = {}
+    if tolerance is not None:
+        if name not in TOLERANT:
+            raise BadInput(f"--tolerance applies to {', '.join(TOLERANT)} only; {name} has no "
+                           "vibration tolerance (its residual vibration is zero at the mode)")
+        options["vtol"] = tolerance
+    shaper = multi_mode(name, zip(frequencies, dampings), **options)
     if path is None:
         click.echo(str(shaper))
         return
-    provenance = {"classic": name, "frequencies": list(frequencies), "dampings": list(dampings)}
+    provenance = {"classic": name, "frequencies": list(frequencies), "dampings": list(dampings),
+                  **({"tolerance": tolerance} if tolerance is not None else {})}
     write_shaper(shaper, path, provenance=provenance)
     click.echo(f"wrote {path}")

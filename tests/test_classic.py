@@ -174,7 +174,7 @@ def test_registry_and_classic():
         (lambda: classic("zvd", F, 1.0), "damping must lie in [0, 1)"),
         (lambda: classic("zvd", F, -0.1), "damping must lie in [0, 1)"),
         (lambda: classic("zv", F, vtol=0.1), "shaper 'zv' has no option vtol"),
-        (lambda: classic("ei", F, vtol=0.0), "vtol must lie in (0, 1)"),
+        (lambda: classic("ei", F, vtol=0.0), "the vibration tolerance must lie between 0 and 1"),
         (lambda: classic("si", F, insensitivity=2.5), "insensitivity must lie in (0, 2)"),
         (lambda: multi_mode("zv", []), "at least one"),
         (lambda: residual_vibration(zv(F), F, 1.0), "damping must lie in [0, 1)"),
@@ -215,6 +215,14 @@ def test_cli_writes_a_multi_mode_file_with_provenance(tmp_path):
           "--damping", "0"], "give one --damping or one per --frequency (2), not 3"),
         (["zv", "--frequency", "-2"], "frequency must be a positive number"),
         (["zv", "--frequency", "2", "-o", "s.txt"], "expected a file ending in .toml"),
+        # a shaper whose conditions have no solution at that damping: one line, no solver text
+        (["ei", "--frequency", "1", "--damping", "0.9"], "no ei shaper exists at damping 0.9"),
+        (["2hump_ei", "--frequency", "1", "--damping", "0.6"],
+         "no 2hump_ei shaper exists at damping 0.6"),
+        (["ei", "--frequency", "1", "--tolerance", "1.5"],
+         "the vibration tolerance must lie between 0 and 1"),
+        (["zvd", "--frequency", "1", "--tolerance", "0.1"],
+         "--tolerance applies to ei, 2hump_ei, si only"),
     ],
 )
 def test_cli_bad_input_exits_2_with_one_line(args, message):
@@ -224,3 +232,17 @@ def test_cli_bad_input_exits_2_with_one_line(args, message):
     assert result.exit_code == 2
     assert message in result.output
     assert result.output.count("\n") == 1
+    assert "iteration" not in result.output  # scipy's words for its solver's trouble
+
+
+def test_cli_tolerance_sets_the_vibration_limit_of_ei_and_si():
+    """--tolerance is Singhose's V_tol: EI's residual vibration at the design frequency
+    (Eq. of the EI conditions: V = vtol there), SI's bound over its band."""
+    result = run("ei", "--frequency", "2", "--tolerance", "0.1")
+    assert result.exit_code == 0, result.output
+    assert result.output == str(ei(2.0, 0.0, 0.1)) + "\n"
+    assert residual_vibration(ei(2.0, 0.0, 0.1), 2.0) == pytest.approx(0.1, abs=1e-9)
+    si_shaper = si(2.0, 0.0, vtol=0.02)
+    assert run("si", "--frequency", "2", "--tolerance", "0.02").output == str(si_shaper) + "\n"
+    band = np.linspace(2.0 * 0.75, 2.0 * 1.25, 401)
+    assert np.max(residual_vibration(si_shaper, band)) <= 0.02 + 1e-9
