@@ -1,5 +1,5 @@
 """The ``cosim`` command line: a thin shell over the library. Exit 0 on success, 2 on bad input of
-any kind, 1 on a failure after a valid start (CONTRACT: Command line)."""
+any kind, 1 on a failure after a valid start (README: Commands)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from cosim.errors import BadInput, CosimError
 
 
 class _Group(click.Group):
-    """Turns cosim's errors into one line on stderr and the contract's exit status."""
+    """Turns cosim's errors into one line on stderr and the documented exit status."""
 
     def invoke(self, ctx):
         try:
@@ -25,6 +25,9 @@ class _Group(click.Group):
         except KeyboardInterrupt:
             click.echo("cosim: interrupted", err=True)
             ctx.exit(130)
+        except BrokenPipeError:
+            _quiet_broken_pipe()
+            ctx.exit(BROKEN_PIPE)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
         except Exception as error:
@@ -36,6 +39,21 @@ class _Group(click.Group):
                 err=True,
             )
             ctx.exit(1)
+
+
+# The reader of our output went away (``cosim linearize FMU | head``): end quietly, with the
+# status a process stopped by SIGPIPE would have.
+BROKEN_PIPE = 128 + signal.SIGPIPE if hasattr(signal, "SIGPIPE") else 1
+
+
+def _quiet_broken_pipe() -> None:
+    """Point stdout at the null device so that the interpreter's last flush at exit does not
+    fail on the closed pipe a second time."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _terminated(signum, frame):

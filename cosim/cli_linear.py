@@ -44,7 +44,8 @@ def _linear_model(fmu: str, assignments):
 @click.command("linearize")
 @click.argument("fmu")
 @_SET
-@click.option("--json", "as_json", is_flag=True, help="Print the contract's JSON object.")
+@click.option("--json", "as_json", is_flag=True, help="Print the model as one JSON object: "
+              "names, A, B, C, D, eigenvalues (and M, K with an energy output).")
 def linearize_command(fmu, assignments, as_json):
     """State-space model of FMU at the equilibrium of its reference: eigenvalues, frequencies,
     damping ratios; with --json the matrices A, B, C, D (and M, K from the energy output)."""
@@ -61,12 +62,17 @@ def linearize_command(fmu, assignments, as_json):
     click.echo("equilibrium: " + ", ".join(f"{n}={v:.6g}" for n, v in zip(lin.states, lin.x)))
     if lin.equilibrium is not None:
         click.echo(f"  ({lin.equilibrium.message})")
-    click.echo(f"\n{'eigenvalue':>28}  {'omega [rad/s]':>13}  {'f [Hz]':>10}  {'damping':>9}")
+    click.echo(f"\n{'eigenvalue':>28}  {'natural omega':>13}  {'damped omega':>13}  "
+               f"{'natural f':>10}  {'damping':>9}")
+    click.echo(f"{'lambda':>28}  {'|lambda|':>13}  {'|Im lambda|':>13}  {'[Hz]':>10}")
     for value in eigenvalues(lin.system):
         omega = abs(value)
         damping = -value.real / omega if omega > 0 else float("nan")
         click.echo(f"{value.real:>13.6g} {value.imag:>+13.6g}j  {omega:>13.6g}  "
-                   f"{omega / (2 * np.pi):>10.4g}  {damping:>9.4g}")
+                   f"{abs(value.imag):>13.6g}  {omega / (2 * np.pi):>10.4g}  {damping:>9.4g}")
+    click.echo("omega in rad/s; natural: |lambda|, the undamped natural frequency of each "
+               "eigenvalue; damped: |Im lambda| = natural * sqrt(1 - damping^2), the frequency "
+               "the mode rings at (cosim modes shows the frequencies of M and K alone)")
     if lin.mass_stiffness is not None:
         ms = lin.mass_stiffness
         click.echo(f"\nM and K over {', '.join(ms.positions)} "

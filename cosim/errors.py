@@ -1,4 +1,4 @@
-"""The two kinds of failure the command line tells apart (CONTRACT: exit codes)."""
+"""The two kinds of failure the command line tells apart (exit statuses 1 and 2)."""
 
 
 class CosimError(Exception):

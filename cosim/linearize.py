@@ -8,7 +8,7 @@ pure-Python ones. Nothing here touches fmpy or does I/O.
 - `linearize(model, u, x)`: the `control.StateSpace` (A, B, C, D) at that state, by central finite
   differences, or by the model's exact directional derivatives cross-checked against them.
 - `mass_stiffness(model, u, x)`: M and K over the position states, the Hessian of the model's
-  energy output (the contract's `E`, the paper's Eq. 33) at the equilibrium.
+  energy output (`E` of the bundled FMUs, the paper's Eq. 33) at the equilibrium.
 - `linear_model(model, u, x)`: all of the above in one `LinearModel`; `contract_dict` turns it into
   the object `cosim linearize --json` prints.
 """
@@ -57,7 +57,7 @@ class ModelFunctions(Protocol):
     `positions[i]` and `rates[i]` are state names with der(positions[i]) = rates[i] (the FMU's
     ModelStructure/Derivatives); both empty when the model has no second-order structure.
     `energy_output` names an output that is the closed loop's energy about the equilibrium of the
-    current inputs (the contract's `E`), or is None.
+    current inputs (`E` of the bundled FMUs), or is None.
     """
 
     states: list[str]
@@ -370,7 +370,7 @@ def eigenvalues(system: control.StateSpace) -> np.ndarray:
 
 
 def contract_dict(lin: LinearModel) -> dict:
-    """The object `cosim linearize --json` prints (CONTRACT.md): names, A, B, C, D as nested lists
+    """The object `cosim linearize --json` prints (README: Commands): names, A, B, C, D as nested lists
     of rows, eigenvalues as [re, im] pairs, and positions, M, K when the energy gave them."""
     sys = lin.system
     out = {
@@ -466,7 +466,7 @@ def _row_discrepancy(exact, fd, n_states):
 def _require_second_order(model) -> None:
     if model.energy_output is None:
         raise BadInput(
-            "the model has no energy output (the contract's `E`): the mass and stiffness "
+            "the model has no energy output (such as the bundled FMUs' `E`): the mass and stiffness "
             "matrices cannot be recovered, so the modal and observability weights and the "
             "residual energy cannot be computed"
         )

@@ -11,7 +11,7 @@ From a `LinearModel` (cosim.linearize) at the equilibrium of the final reference
 - the residual cost of a final state for each method (Eqs. 20, 28, 31).
 
 No I/O. M and K here are the closed loop's (with the PD's kp in K), i.e. the Hessian of the
-Lyapunov energy of Eq. 33, which is what the contract's `E` output is.
+Lyapunov energy of Eq. 33, which is what the bundled FMUs' `E` output is.
 """
 
 from __future__ import annotations
@@ -119,19 +119,24 @@ class Modes:
         return float(cost) if np.ndim(cost) == 0 else cost
 
     def __str__(self) -> str:
-        head = (f"{'mode':>4}  {'omega [rad/s]':>13}  {'f [Hz]':>9}  {'damping':>8}  "
+        head = (f"{'mode':>4}  {'undamped omega':>14}  {'f [Hz]':>9}  {'damping':>8}  "
                 f"{'c_i':>9}  {'alpha_i':>10}  {'gamma_i^2':>10}")
-        lines = [f"modes of {', '.join(self.positions)} seen from output {self.output}", head]
+        units = f"{'':>4}  {'[rad/s]':>14}"
+        lines = [f"modes of {', '.join(self.positions)} seen from output {self.output}", head,
+                 units]
         for i, w in enumerate(self.frequencies):
             flag = "  rigid" if self.rigid[i] else ""
             lines.append(
-                f"{i + 1:>4}  {w:>13.6g}  {w / (2 * np.pi):>9.4g}  {self.damping[i]:>8.4g}  "
+                f"{i + 1:>4}  {w:>14.6g}  {w / (2 * np.pi):>9.4g}  {self.damping[i]:>8.4g}  "
                 f"{self.modal_output[i]:>9.4g}  {self.weights['modal'][i]:>10.4g}  "
                 f"{self.weights['observability'][i]:>10.4g}{flag}"
             )
         lines.append("mode shapes (columns, Phi^T M Phi = I):")
         for name, row in zip(self.positions, self.shapes):
             lines.append(f"  {name:>10}  " + "  ".join(f"{v:>9.4f}" for v in row))
+        lines.append("undamped: the frequencies of K phi = omega^2 M phi (Eq. 19), damping left "
+                     "out; damping: that of the closed loop's eigenvalue nearest each (cosim "
+                     "linearize shows those eigenvalues, their natural and damped frequencies)")
         lines.extend(f"note: {note}" for note in self.notes)
         return "\n".join(lines)
 

@@ -61,20 +61,25 @@ class Variable:
         if self.unit:
             parts.append(f"[{self.unit}]")
         if self.min is not None or self.max is not None:
-            parts.append(f"in [{_fmt(self.min)}, {_fmt(self.max)}]")
+            parts.append(_range(self.min, self.max))
         if self.description:
             parts.append(f"  {self.description}")
         return " ".join(parts)
 
 
-def _fmt(value: float | None) -> str:
-    return "-inf" if value is None else f"{value:g}"
+def _range(low: float | None, high: float | None) -> str:
+    """A declared range as people write it: ``in [0, 1]``, ``>= 0`` or ``<= 5``."""
+    if high is None:
+        return f">= {low:g}"
+    if low is None:
+        return f"<= {high:g}"
+    return f"in [{low:g}, {high:g}]"
 
 
 @dataclass
 class RunResult:
     """What one run of the plant ends in, read at ``time`` after the input has been set to its
-    final value (CONTRACT: "The final time")."""
+    final value (README: "The final time")."""
 
     time: float
     reference: float
@@ -287,10 +292,8 @@ class Plant:
             if variable.min is not None and number < variable.min or (
                 variable.max is not None and number > variable.max
             ):
-                raise BadInput(
-                    f"{name} = {number:g} is outside its declared range "
-                    f"[{_fmt(variable.min)}, {_fmt(variable.max)}]"
-                )
+                raise BadInput(f"{name} = {number:g} is outside its declared range: "
+                               f"{name} {_range(variable.min, variable.max)}")
             checked[name] = number
         self._parameters.update(checked)
 

@@ -104,7 +104,7 @@ def _problem(amplitudes: tuple[float, ...], times: tuple[float, ...]) -> str | N
 
 
 def read_shaper(path: str | os.PathLike) -> Shaper:
-    """Read a shaper file (CONTRACT: a ``[shaper]`` table with ``method``, ``amplitudes``,
+    """Read a shaper file (a ``[shaper]`` table with ``method``, ``amplitudes``,
     ``times``); tables other than ``[shaper]`` are kept in ``extra`` and otherwise ignored."""
     path = Path(path)
     try:

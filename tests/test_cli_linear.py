@@ -45,10 +45,23 @@ def test_linearize_json_is_the_contracts_object():
 def test_linearize_table_and_modes():
     result = cosim("linearize", CRANE, "--set", "ratio=5")
     assert result.returncode == 0, result.stderr
-    assert "omega [rad/s]" in result.stdout and "damping" in result.stdout
+    assert "natural omega" in result.stdout and "damped omega" in result.stdout
+    # each eigenvalue row: re, im, natural |lambda|, damped |Im lambda|, f, damping
+    eigen = [line.split() for line in result.stdout.splitlines() if line.rstrip()[-1:].isdigit()
+             and "j" in line]
+    for re_, im, natural, damped, _, damping in eigen:
+        value = complex(float(re_), float(im.rstrip("j")))
+        assert float(natural) == pytest.approx(abs(value), rel=1e-5)
+        assert float(damped) == pytest.approx(float(natural) * np.sqrt(1 - float(damping) ** 2),
+                                              rel=1e-4)
     modes = cosim("modes", CRANE, "--output", "y", "--set", "ratio=5")
     assert modes.returncode == 0, modes.stderr
+    assert "undamped omega" in modes.stdout and "damping left out" in modes.stdout
     rows = [line.split() for line in modes.stdout.splitlines() if line.strip()[:1].isdigit()]
+    # the undamped first mode of M and K is not the damped loop's |lambda| (0.8054 vs 0.8060):
+    # each is labelled for what it is
+    assert float(rows[0][1]) == pytest.approx(0.805368, rel=1e-4)
+    assert min(float(e[2]) for e in eigen) == pytest.approx(0.806035, rel=1e-4)
     alpha = [float(row[5]) for row in rows]
     gamma2 = [float(row[6]) for row in rows]
     # Fig. 15: the crane's second mode carries the largest weight, the third the smallest

@@ -1,0 +1,63 @@
+"""Rough edges a new user meets on the command line: declared ranges as people write them, a
+reader that goes away (``| head``), help in a user's words."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import BROKEN_PIPE, main
+from cosim.plant import Variable
+
+ROOT = Path(__file__).resolve().parents[1]
+CRANE = ROOT / "fmus" / "DoublePendulumCrane.fmu"
+
+
+def cosim(*args):
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("low, high, text", [
+    (0.0, None, "k = 1 [N/m] >= 0"),
+    (None, 5.0, "k = 1 [N/m] <= 5"),
+    (0.5, 2.0, "k = 1 [N/m] in [0.5, 2]"),
+    (None, None, "k = 1 [N/m]"),
+])
+def test_a_declared_range_reads_as_written(low, high, text):
+    variable = Variable("k", 1, "Real", "parameter", "fixed", 1.0, low, high, "N/m")
+    assert str(variable) == text
+
+
+def test_info_shows_ranges_without_a_maximum_as_a_lower_bound():
+    result = cosim("info", CRANE)
+    assert result.returncode == 0, result.stderr
+    assert "m = 8 [kg] >= 0" in result.stdout
+    assert "inf" not in result.stdout
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    """``cosim linearize FMU | head -0``: the reader is gone before the first line is written
+    (linearizing takes a while), so the first write meets a closed pipe."""
+    process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "linearize", str(CRANE)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.close()
+    stderr = process.stderr.read().decode()
+    assert process.wait(timeout=120) == BROKEN_PIPE == 141
+    assert stderr == ""  # no "internal error: BrokenPipeError", no "Exception ignored"
+
+
+def _commands():
+    return sorted(main.commands)
+
+
+@pytest.mark.parametrize("command", [None, *_commands()])
+def test_help_speaks_a_users_words(command):
+    result = cosim(*([command] if command else []), "--help")
+    assert result.returncode == 0, result.stderr
+    text = result.stdout.lower()
+    assert "contract" not in text and "../shared" not in text
+    assert "usage: " in text
