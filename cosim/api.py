@@ -194,6 +194,12 @@ class Evaluation:
         Each design method's cost at each sample (only with ``costs=True``).
     stop_time : float
         When the performance was read: the final time T, or the shaper's end if later.
+    residual : numpy.ndarray
+        The peak of |y - y_f| over each sample's settle window after the stop time (y the
+        spec's output, y_f its value at the final equilibrium).
+    settling_time : numpy.ndarray
+        Seconds after the stop time from which |y - y_f| stays in the settle band (inf: not
+        within the window).
     """
 
     shaper: Shaper
@@ -202,6 +208,8 @@ class Evaluation:
     performance: np.ndarray
     stop_time: float
     costs: dict[str, np.ndarray] = field(default_factory=dict)
+    residual: np.ndarray | None = None
+    settling_time: np.ndarray | None = None
 
     def summary(self) -> dict[str, float]:
         """Max, mean, median, quartiles and min of the performance over the samples."""
@@ -262,7 +270,8 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
         found = [session.evaluate([(label, "given", shaper)], sample_set, methods)[label]
                  for label, shaper in labelled]
     rows = list(points)
-    return [Evaluation(e.shaper, label, rows, e.performance, e.stop_time, e.costs)
+    return [Evaluation(e.shaper, label, rows, e.performance, e.stop_time, e.costs, e.residual,
+                       e.settling_time)
             for (label, _), e in zip(labelled, found)]
 
 

@@ -77,11 +77,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
-    header = f"  {'shaper':<24} {'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}"
-    click.echo(header + "   (validation samples)")
+    header = (f"  {'shaper':<24} {'max residual':>12} {'mean residual':>13} "
+              f"{'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}")
+    click.echo(header + "   (validation samples; residual: peak |y - y_f| after T)")
     for label, evaluation in study.evaluations["validation"].items():
-        s = evaluation.summary()
-        click.echo(f"  {label:<24} {s['max']:>12.5g} {s['mean']:>12.5g}")
+        s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
+        click.echo(f"  {label:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+                   f"{s['mean']:>12.5g}")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
 
 
@@ -131,6 +133,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             "method": evaluation.shaper.method,
             "performance_max": float(evaluation.performance.max()),
             "performance_mean": float(evaluation.performance.mean()),
+            "residual_max": float(evaluation.residual.max()),
+            "residual_mean": float(evaluation.residual.mean()),
             "samples": sample_rows(evaluation, sample_set, costs),
         })
     for entry, r in zip(document["shapers"], rounded):
@@ -148,6 +152,9 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         s = evaluation.summary()
         click.echo(f"  {Path(path).name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
+        r = evaluation.summary(evaluation.residual)
+        click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
+                   f"{r['median']:>10.5g} {r['q1']:>10.5g} {r['q3']:>10.5g}")
         for method, values in evaluation.costs.items():
             c = evaluation.summary(values)
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "

@@ -38,7 +38,9 @@ def jsonable(value):
 def sample_rows(evaluation, sample_set, with_costs: bool) -> list[dict]:
     rows = []
     for j, parameters in enumerate(sample_set.samples):
-        row = {"parameters": parameters, "performance": float(evaluation.performance[j])}
+        row = {"parameters": parameters, "performance": float(evaluation.performance[j]),
+               "residual": float(evaluation.residual[j]),
+               "settling_time": float(evaluation.settling_time[j])}
         if with_costs:
             row["costs"] = {m: float(c[j]) for m, c in evaluation.costs.items()}
         rows.append(row)
@@ -61,6 +63,7 @@ def results_document(study) -> dict:
             e = study.evaluations[set_name][label]
             entry[set_name] = {
                 "performance": e.summary(),
+                "residual": e.summary(e.residual),
                 "costs": {m: e.summary(c) for m, c in e.costs.items()},
                 "samples": sample_rows(e, study.sets[set_name], True),
             }
@@ -84,6 +87,8 @@ def results_document(study) -> dict:
         "performance": spec.performance,
         "output": spec.output,
         "final_time": spec.final_time,
+        "settle_band": spec.settle_band,
+        "settle_windows": {name: [w.duration for w in s.windows] for name, s in study.sets.items()},
         "uncertain": [{"name": p.name, "range": [p.low, p.high], "nominal": p.nominal}
                       for p in spec.uncertain],
         "samples": {name: len(s.samples) for name, s in study.sets.items()},
@@ -120,6 +125,8 @@ def write_design(study, out_dir) -> Path:
                              "converged": result.success, "message": result.message},
                      performance={"index": spec.performance,
                                   "validation_max": float(validation.performance.max()),
-                                  "validation_mean": float(validation.performance.mean())})
+                                  "validation_mean": float(validation.performance.mean()),
+                                  "residual_max": float(validation.residual.max()),
+                                  "residual_mean": float(validation.residual.mean())})
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
     return write_report(study, out)
