@@ -5,6 +5,9 @@ line): ``load_spec``, ``design``, ``evaluate``, ``Study``, ``Evaluation``, ``Sha
 ``Spec``, and the errors ``BadInput``, ``SimulationFailed``.
 """
 
+import sys
+import types
+
 __version__ = "0.1.0"
 
 __all__ = ["BadInput", "CosimError", "Evaluation", "Plant", "Shaper", "SimulationFailed", "Spec",
@@ -27,3 +30,19 @@ def __getattr__(name):
 
 def __dir__():
     return sorted(list(globals()) + __all__)
+
+
+class _Package(types.ModuleType):
+    """The package keeps its API names when a submodule of the same name loads: importing
+    ``cosim.design`` (the minimax optimizer, loaded by every design) would otherwise make
+    ``cosim.design`` that module instead of the function. The submodule stays importable
+    with ``from cosim.design import Filter`` (through ``sys.modules``); ``import cosim.design
+    as m`` gives the function."""
+
+    def __setattr__(self, name, value):
+        if name in __all__ and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

@@ -77,8 +77,9 @@ class Study:
         Wall time of the design in seconds.
     """
 
-    def __init__(self, result):
+    def __init__(self, result, progress: bool = True):
         self.result = result  # the cosim.study.Study the report and results file are made from
+        self.progress = progress
 
     @property
     def shapers(self) -> dict[str, Shaper]:
@@ -119,8 +120,13 @@ class Study:
             The report's path.
         """
         from cosim.outputs import write_design
+        from cosim.progress import Phases, Quiet
 
-        return write_design(self.result, out_dir)
+        bar = Phases(self.spec.name) if self.progress else Quiet()
+        try:
+            return write_design(self.result, out_dir, bar)
+        finally:
+            bar.close()
 
     def __repr__(self) -> str:
         methods = ", ".join(self.shapers)
@@ -163,18 +169,18 @@ def design(spec: Spec | str | os.PathLike, workers: int | None = None,
     .. [1] A. Kumar and T. Singh, "Robust time-delay filter design using modal costs",
        Automatica, 2010.
     """
-    from cosim.progress import StartsBar
+    from cosim.progress import Phases
     from cosim.study import run_study
 
     spec = _spec(spec)
-    bar = StartsBar(f"designing {spec.name}") if progress else None
+    bar = Phases(spec.name) if progress else None
     try:
         result = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                            skip_failed_samples=spec.skip_failed_samples)
     finally:
         if bar is not None:
             bar.close()
-    return Study(result)
+    return Study(result, progress)
 
 
 @dataclass

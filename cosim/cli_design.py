@@ -9,7 +9,7 @@ import click
 
 from cosim.errors import BadInput
 from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
-from cosim.progress import StartsBar
+from cosim.progress import Phases
 
 CHECKPOINT_FILE = "checkpoint.json"
 
@@ -57,7 +57,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
     _check_out_dir(out, spec, force, explicit=out_dir is not None)
-    bar = StartsBar(f"designing {spec.name}")
+    bar = Phases(spec.name)
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
     try:
         study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
@@ -71,9 +71,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
         click.echo(f"cosim: interrupted; {where}: continue with cosim design {spec_file} "
                    f"--out {out} --resume", err=True)
         raise SystemExit(130) from None
+    except BaseException:
+        bar.close()
+        raise
+    try:
+        report = write_design(study, out, bar)
     finally:
         bar.close()
-    report = write_design(study, out)
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")

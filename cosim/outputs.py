@@ -102,16 +102,21 @@ def results_document(study) -> dict:
             method: {"amplitudes": list(rounded.shaper.amplitudes),
                      "times": list(rounded.shaper.times), "cycles": list(rounded.delays),
                      "largest_shift": rounded.largest_shift,
-                     "validation": {"performance": evaluation.summary()}}
+                     "validation": {"performance": evaluation.summary(),
+                                    "residual": (None if evaluation.residual is None
+                                                 else evaluation.summary(evaluation.residual))}}
             for method, (rounded, evaluation) in study.at_cycle.items()},
     })
 
 
-def write_design(study, out_dir) -> Path:
+def write_design(study, out_dir, progress=None) -> Path:
     """Write ``out_dir/shaper-<method>.toml`` for each designed method, ``out_dir/results.json``
     and ``out_dir/report.html`` (made as needed), each file whole or not at all; returns the
-    report's path."""
-    from cosim.report import write_report
+    report's path. ``progress`` (a cosim.progress.Phases) shows it as the "report" phase."""
+    from cosim.report import figure_count, write_report
+
+    if progress is not None:
+        progress.phase("report", 1 + figure_count(study) + 1, unit="file")
 
     out = Path(out_dir)
     spec = study.spec
@@ -129,4 +134,6 @@ def write_design(study, out_dir) -> Path:
                                   "residual_max": float(validation.residual.max()),
                                   "residual_mean": float(validation.residual.mean())})
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
-    return write_report(study, out)
+    if progress is not None:
+        progress.step("shaper files and results")
+    return write_report(study, out, progress)

@@ -43,7 +43,12 @@ ul.summary li { margin: 0.25em 0; }
 """
 
 
-def write_report(study, out_dir) -> Path:
+def figure_count(study) -> int:
+    """How many figures ``write_report`` draws for ``study``."""
+    return len(_figure_list(study))
+
+
+def write_report(study, out_dir, progress=None) -> Path:
     """Write ``out_dir/report.html`` with its figures inline (data: URIs, so the page can be
     moved or mailed alone) and as ``out_dir/figures/*.png`` beside it, each file whole or not
     at all; returns the page's path."""
@@ -54,8 +59,12 @@ def write_report(study, out_dir) -> Path:
         png = figures.png_bytes(draw(study))
         write_atomically(out_dir / FIGURE_FOLDER / f"{name}.png", png)
         shown.append((data_uri(png), caption))
+        if progress is not None:
+            progress.step(f"figure {name}")
     page = out_dir / "report.html"
     write_atomically(page, render(study, shown))
+    if progress is not None:
+        progress.step("report.html")
     return page
 
 
@@ -276,20 +285,28 @@ def _cycle_table(study) -> str:
              ("<p>Each designed shaper with its impulse times rounded to whole cycles of "
               f"{spec.cycle_time:g} s, as <code>cosim export --cycle-time {spec.cycle_time:g}"
               "</code> writes it (impulses on one cycle merged, the sum of the amplitudes "
-              "kept), evaluated again on the validation samples.</p>"),
+              "kept), evaluated again on the validation samples: the performance index at T "
+              "and the residual, the peak of |y - y_f| over the settle window after T.</p>"),
              '<div class="wide"><table id="cycle-table"><tr><th class="name">shaper</th>'
              "<th>largest shift [s]</th><th>impulses</th>"
              f"<th>worst {_e(F)}<br>as designed</th><th>worst {_e(F)}<br>rounded</th>"
-             f"<th>mean {_e(F)}<br>rounded</th></tr>"]
+             f"<th>mean {_e(F)}<br>rounded</th><th>worst residual<br>as designed</th>"
+             "<th>worst residual<br>rounded</th></tr>"]
     for method, (rounded, evaluation) in study.at_cycle.items():
         lines.append(
             f'<tr><td class="name">{_e(method)}</td><td>{rounded.largest_shift:.3g}</td>'
             f"<td>{len(rounded.delays)}</td>"
             f"<td>{_number(float(np.max(validation[method].performance)))}</td>"
             f"<td>{_number(float(np.max(evaluation.performance)))}</td>"
-            f"<td>{_number(float(np.mean(evaluation.performance)))}</td></tr>")
+            f"<td>{_number(float(np.mean(evaluation.performance)))}</td>"
+            f"<td>{_worst(validation[method].residual)}</td>"
+            f"<td>{_worst(evaluation.residual)}</td></tr>")
     lines.append("</table></div>")
     return "\n".join(lines)
+
+
+def _worst(values) -> str:
+    return "&ndash;" if values is None else _number(float(np.max(values)))
 
 
 def amplitude_text(value: float) -> str:

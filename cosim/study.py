@@ -34,6 +34,7 @@ from cosim.evaluation import (
 from cosim.executors import make_executor
 from cosim.files import write_atomically
 from cosim.plant import Plant
+from cosim.progress import Phases, Quiet
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
@@ -142,7 +143,7 @@ class Session:
         missing = list(dict.fromkeys(key for key in keys if key not in self._models))
         models = self.executor.run_tasks([(sample_model_task, (self.setup, dict(key),
                                                                self.spec.output))
-                                          for key in missing])
+                                          for key in missing], self._tick("modes"))
         self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
 
@@ -157,7 +158,7 @@ class Session:
         if "ModelExchange" in self.plant.kinds:
             models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
                                                                    spec.output))
-                                              for key in missing])
+                                              for key in missing], self._tick("settle windows"))
         else:
             models = [None] * len(missing)
         for key, model in zip(missing, models):
@@ -166,6 +167,24 @@ class Session:
             except BadInput as error:
                 raise BadInput(f"{spec.path}: {error}") from None
         return [self._windows[key] for key in keys]
+
+    def linearizations(self, *sets: Samples, windows: tuple[Samples, ...] = ()) -> int:
+        """How many linearization tasks ``models`` of ``sets`` and ``windows`` of ``windows``
+        will send out: one per parameter point not yet done (the phase's total, up front)."""
+        def points(groups):
+            return {tuple(sorted(p.items())) for samples in groups for p in samples}
+
+        count = len(points(sets) - set(self._models)) if self.need_modes else 0
+        if "ModelExchange" in self.plant.kinds:
+            count += len(points(windows) - set(self._windows))
+        return count
+
+    def _tick(self, what: str):
+        """A run_tasks callback advancing ``self.progress`` (a cosim.progress.Phases) by one."""
+        progress = getattr(self, "progress", None)
+        if progress is None:
+            return None
+        return lambda i, result: progress.step(what)
 
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
         return SampleSet(name, samples, self.models(samples), self.windows(samples))
@@ -383,30 +402,36 @@ def check_direct(session: Session) -> None:
         )
 
 
-def run_study(spec: Spec, workers: int | None = None,
-              progress: Callable[[str], None] | None = None,
+def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = None,
               scheduler: str | None = None, checkpoint: Checkpoint | None = None,
               skip_failed_samples: bool = False) -> Study:
-    """Design every method of ``spec`` and evaluate all shapers. ``progress(None)`` is called
-    once the spec has passed its checks, ``progress(None, more=n)`` when n optimizer starts are
-    sent out, and ``progress(method)`` when one of them is done."""
+    """Design every method of ``spec`` and evaluate all shapers. ``progress`` (a
+    cosim.progress.Phases) is given each phase with its total once the spec has passed its
+    checks: linearizing samples, designing (every start and exchange round), validating."""
     started = time.perf_counter()
     need_modes = any(m in MODAL_METHODS for m in spec.methods)
+    progress = progress or Quiet()
     with Session(spec, workers, need_modes, scheduler) as session:
         check_direct(session)
-        if progress:
-            progress(None)
         notes = []
         design_points, validation_points = design_samples(spec), validation_samples(spec)
+        nominal_points = nominal_samples(spec)
+        session.progress = progress
+        progress.phase("linearizing samples", 2 * skip_failed_samples + session.linearizations(
+            design_points, validation_points, nominal_points,
+            windows=(design_points, validation_points)) + 1)
         if skip_failed_samples:
             design_points, dropped = _drop_failed(session, design_points, "design")
+            progress.step("probing design samples")
             validation_points, more = _drop_failed(session, validation_points, "validation")
+            progress.step("probing validation samples")
             notes += dropped + more
         design = session.sample_set("design", design_points)
         validation = session.sample_set("validation", validation_points)
-        nominal = session.models(nominal_samples(spec))[0] if need_modes else None
+        nominal = session.models(nominal_points)[0] if need_modes else None
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
         superpose, note = linearity(session, design.samples, filt, nominal)
+        progress.finish("linearity check")
         notes.append(note)
         rng = np.random.default_rng(spec.seed)
         problems, starts = {}, {}
@@ -417,14 +442,23 @@ def run_study(spec: Spec, workers: int | None = None,
                                        spec.final_time, spec.max_iterations,
                                        spec.optimizer_tolerance, superpose)
             starts[method] = design_starts(spec, filt, nominal, rng)
+        progress.phase("designing", sum(len(s) for s in starts.values())
+                       + REFINE_ROUNDS * (1 + len(problems)), unit="start")
         designs = session.design(problems, starts, progress, checkpoint)
         designs = refine(session, problems, designs, validation, progress, checkpoint)
+        progress.finish("no more exchange rounds needed")
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
-        evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
-                       for s in (design, validation)}
+        progress.phase("validating", 3 + (spec.cycle_time is not None), unit="set")
+        evaluations = {}
+        for sample_set in (design, validation):
+            evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
+            progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
         responses = session.responses(labelled, spec.nominal)
+        progress.step("nominal responses")
         at_cycle = at_cycle_time(session, designs, validation)
+        progress.finish(f"at the cycle time {spec.cycle_time:g} s" if at_cycle else None)
+        progress.close()
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
@@ -460,12 +494,16 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
     for round_ in range(REFINE_ROUNDS):
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         costs = session.evaluate(labelled, validation, tuple(designs))
+        if progress:
+            progress(f"exchange {round_ + 1}: validation costs")
         again, starts, added = {}, {}, {}
         for method, design in designs.items():
             weighted = weights * costs[method].costs[method]
             over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
                     if weighted[j] > design.worst * (1 + REFINE_TOLERANCE)]
             if not over:
+                if progress:
+                    progress(f"exchange {round_ + 1}: {method} holds")
                 continue
             problem = problems[method]
             models = None if problem.models is None else problem.models + tuple(

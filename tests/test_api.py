@@ -46,6 +46,12 @@ def test_the_public_names_are_declared_and_importable():
     assert cosim.Shaper is __import__("cosim.shaper").shaper.Shaper
     with pytest.raises(AttributeError):
         cosim.run_study  # noqa: B018  internals stay internal
+    # the optimizer's module cosim/design.py loads with every design; the name stays the API's
+    from cosim.design import Filter
+    from cosim.study import run_study
+
+    assert callable(cosim.design) and cosim.design.__module__ == "cosim.api"
+    assert Filter.__module__ == "cosim.design" and run_study.__module__ == "cosim.study"
 
 
 def test_the_readme_example_runs_as_a_plain_script(tmp_path):
@@ -72,7 +78,25 @@ def test_the_readme_example_runs_as_a_plain_script(tmp_path):
     [worst] = [line for line in lines if line.startswith("worst F over 17 samples")]
     ours, paper = map(float, re.findall(r"(?:ours|paper) ([0-9.eE+-]+)", worst))
     assert 0 < ours < 0.2 and 0 < paper < 0.2  # F of Eq. 38 for a unit move: well under 0.5
-    assert "designing oscillator" in result.stderr  # the progress bar, on stderr
+    assert_phases(result.stderr, "oscillator")
+
+
+PHASES = ["linearizing samples", "designing", "validating", "report"]
+
+
+def assert_phases(stderr: str, name: str) -> None:
+    """Progress on stderr: one line per phase in order, each with one total from its first
+    display to its last, and each ending full (no total that grows, no phase left short)."""
+    counts: dict[str, list[tuple[int, int]]] = {}
+    for line in re.split(r"[\r\n]", stderr):
+        match = re.match(rf"{name}: ([a-z ]+?): +\d+%\|.*?\| *(\d+)/(\d+)", line)
+        if match:
+            counts.setdefault(match[1], []).append((int(match[2]), int(match[3])))
+    assert list(counts) == PHASES, stderr[-2000:]
+    for phase, seen in counts.items():
+        totals = {total for _, total in seen}
+        assert len(totals) == 1, (phase, totals)  # known up front
+        assert seen[-1][0] == seen[-1][1], (phase, seen[-1])  # and reached
 
 
 def test_the_api_designs_the_same_shapers_as_the_command_line(tmp_path):
@@ -82,6 +106,7 @@ def test_the_api_designs_the_same_shapers_as_the_command_line(tmp_path):
     # worker count changes nothing is the executors' tests' business)
     result = cli("design", spec_path, "--out", tmp_path / "cli", "--workers", "1")
     assert result.returncode == 0, result.stderr
+    assert_phases(result.stderr, "small")  # the terminal's progress, as the API's
     study = cosim.design(cosim.load_spec(spec_path), workers=1, progress=False)
     assert list(study.shapers) == ["modal", "direct"]
     for method, shaper in study.shapers.items():

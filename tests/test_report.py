@@ -153,6 +153,7 @@ def test_the_report_gives_each_design_at_the_cycle_time(study, report):
         assert all(abs(t / 0.25 - round(t / 0.25)) < 1e-9 for t in rounded.shaper.times)
         assert rounded.shaper.gain == pytest.approx(study.designs[method].shaper.gain, abs=1e-15)
         assert f"{float(np.max(evaluation.performance)):.4g}" in table
+        assert f"{float(np.max(evaluation.residual)):.4g}" in table
         assert f"{rounded.largest_shift:.3g}" in table
     assert "At the controller's cycle time (0.25 s)" in report.read_text(encoding="utf-8")
 
