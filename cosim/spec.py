@@ -307,8 +307,11 @@ def load_spec(path: str | Path) -> Spec:
             reader.fail("plant", key, str(error))
 
     fmu = (path.parent / plant["fmu"]).resolve()
-    if not fmu.is_file():
+    if not fmu.exists():
         reader.fail("plant", "fmu", f"FMU file {shown(fmu)} not found")
+    if not fmu.is_file():
+        reader.fail("plant", "fmu", f"{shown(fmu)} is not a regular file (a folder, device or "
+                    "FIFO), so it cannot be an FMU")
     if plant["interface"] not in (None, "CoSimulation", "ModelExchange"):
         reader.fail("plant", "interface", "must be \"CoSimulation\" or \"ModelExchange\"")
     if plant["tolerance"] is not None and not 0 < plant["tolerance"] < 1:

@@ -9,6 +9,7 @@ as subprocesses."""
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import re
 import subprocess
@@ -202,7 +203,7 @@ def test_too_many_workers_are_capped_to_the_work(tmp_path):
     with Session(spec) as session:
         assert session.capacity == workload.useful_workers(100_000, 7) <= 7
         assert "not the 100000 asked for" in session.notes[0]
-        assert len(session.executor._pool._processes) <= session.capacity
+        assert 1 <= len(multiprocessing.active_children()) <= session.capacity
 
 
 def test_memory_is_estimated_before_any_worker_starts(tmp_path):
@@ -318,6 +319,15 @@ def test_every_file_argument_refuses_what_is_no_file(tmp_path, write, argument, 
 def test_an_fmu_argument_refuses_what_is_no_file(tmp_path, kind):
     hostile, _ = _hostile(kind, tmp_path)
     refused(run("info", hostile))
+
+
+@pytest.mark.parametrize("kind", ["/dev/zero", "folder", "fifo"])
+def test_the_spec_s_fmu_refuses_what_is_no_file(tmp_path, write, kind):
+    hostile, _ = _hostile(kind, tmp_path)
+    text = swap(spec_text(), f'"{ROOT}/fmus/ThreeMassOscillator.fmu"', f'"{hostile}"')
+    refused(run("design", write(text), "--out", tmp_path / "out"), "plant.fmu",
+            "not a regular file")
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("kind", ["/dev/zero", "folder", "fifo"])
