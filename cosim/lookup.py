@@ -16,7 +16,7 @@ The table file (TOML)::
     final_times = [10.0, 11.0, 12.0]      # the T axis [s], strictly ascending
     distances = [0.5, 1.0]                # the d axis (final - initial), strictly ascending
     initial = 0.0                         # the initial reference of every manoeuvre
-    impulses = 6                          # the filter every entry has (cosim.design.Filter)
+    impulses = 6                          # the filter every entry has (cosim.minimax.Filter)
     amplitude_bounds = [0.0, 1.0]
     min_spacing = 0.0
 
@@ -35,7 +35,7 @@ gets that entry, exactly ("exact"). Otherwise its enclosing cell's corner entrie
 axis, or 4) are interpolated, linearly along each axis (bilinear in (T, d)), in *normalised*
 times tau_i = t_i / T_k and in amplitudes; the result's times are tau * T, so the last impulse
 sits at the requested T, and the amplitudes are divided by their sum (a convex combination of
-sums equal to 1 already is 1, up to rounding); cosim.design.Filter.repair then restores the
+sums equal to 1 already is 1, up to rounding); cosim.minimax.Filter.repair then restores the
 minimum spacing. That is done only when the corners share one impulse structure: between any
 two corners every amplitude differs by at most ``AMPLITUDE_TOLERANCE`` (0.05) and every
 impulse's tau_i by at most ``TAU_TOLERANCE`` (0.05, i.e. 5 % of T) -- except impulses below
@@ -107,7 +107,7 @@ TAU_TOLERANCE = 0.05
 AMPLITUDE_TOLERANCE = 0.05
 # An impulse this small in every corner does nothing; its time is not compared.
 NEGLIGIBLE_AMPLITUDE = 1e-3
-# Impulses kept at least this fraction of T apart in the designs. cosim.design.solve_start
+# Impulses kept at least this fraction of T apart in the designs. cosim.minimax.solve_start
 # repairs its end point with Filter.repair, which with a minimum spacing of 0 can leave two
 # merged impulses at one time, which Shaper refuses ("times must be strictly ascending"); seen
 # on the oscillator at T = 8 s. A spacing of 1e-9 T changes no design measurably.
@@ -191,8 +191,8 @@ def design_table(spec: Spec, final_times: Sequence[float],
     run_study calls it: ``progress(None)`` once the spec has passed its checks,
     ``progress(None, more=n)`` when n starts are sent out, ``progress(label)`` as each ends."""
     from cosim.costs import MODAL_METHODS
-    from cosim.design import Filter, Problem, best_of, start_task
     from cosim.executors import make_executor
+    from cosim.minimax import Filter, Problem, best_of, start_task
     from cosim.sampling import design_samples, nominal_samples, validation_samples
     from cosim.study import REFINE_SAMPLES, REFINE_TOLERANCE, Session, check_direct, design_starts
 
@@ -409,7 +409,7 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
         tau = weights @ taus
         a = weights @ amps
         a = a / a.sum()
-        from cosim.design import Filter
+        from cosim.minimax import Filter
 
         filt = Filter(table.impulses, final_time, table.amplitude_bounds,
                       max(table.min_spacing, SPACING_FLOOR * final_time))

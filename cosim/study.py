@@ -21,7 +21,6 @@ import numpy as np
 
 from cosim import classic, workload
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
-from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.errors import BadInput, SimulationFailed
 from cosim.evaluation import (
     LINEARITY_TOLERANCE,
@@ -34,6 +33,7 @@ from cosim.evaluation import (
 )
 from cosim.executors import make_executor
 from cosim.files import read_json, shown, write_atomically
+from cosim.minimax import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for

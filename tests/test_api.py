@@ -148,3 +148,15 @@ def test_a_worker_start_that_fails_says_what_to_add_and_never_blames_the_fmu(tmp
     [line] = [line for line in result.stdout.splitlines() if line.startswith("FAILED:")]
     assert 'if __name__ == "__main__":' in line
     assert "FMU crashed" not in line and "before running any FMU code" in line
+
+
+def test_no_module_shadows_a_public_name():
+    """Importing a submodule sets it as an attribute of the package, so a module named like a
+    public function (``cosim/design.py`` beside ``cosim.design``) would replace the function."""
+    import importlib
+    import pkgutil
+
+    for module in pkgutil.walk_packages(cosim.__path__, "cosim."):
+        importlib.import_module(module.name)
+    for name in cosim.__all__:
+        assert not isinstance(getattr(cosim, name), type(cosim)), name

@@ -6,7 +6,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.design import Filter
 from cosim.evaluation import (
     LINEARITY_TOLERANCE,
     Evaluator,
@@ -16,6 +15,7 @@ from cosim.evaluation import (
     linearity_task,
 )
 from cosim.executors import WorkerPool
+from cosim.minimax import Filter
 from cosim.settle import RESIDUAL, settle_model, window_for
 from cosim.shaper import read_shaper
 
