@@ -46,12 +46,11 @@ def test_the_public_names_are_declared_and_importable():
     assert cosim.Shaper is __import__("cosim.shaper").shaper.Shaper
     with pytest.raises(AttributeError):
         cosim.run_study  # noqa: B018  internals stay internal
-    # the optimizer's module cosim/design.py loads with every design; the name stays the API's
-    from cosim.design import Filter
+    # no submodule shadows an API name once the machinery has loaded
     from cosim.study import run_study
 
     assert callable(cosim.design) and cosim.design.__module__ == "cosim.api"
-    assert Filter.__module__ == "cosim.design" and run_study.__module__ == "cosim.study"
+    assert callable(cosim.evaluate) and run_study.__module__ == "cosim.study"
 
 
 def test_the_readme_example_runs_as_a_plain_script(tmp_path):
@@ -173,3 +172,15 @@ def test_a_worker_start_that_fails_says_what_to_add_and_never_blames_the_fmu(tmp
     [line] = [line for line in result.stdout.splitlines() if line.startswith("FAILED:")]
     assert 'if __name__ == "__main__":' in line
     assert "FMU crashed" not in line and "before running any FMU code" in line
+
+
+def test_no_module_shadows_a_public_name():
+    """Importing a submodule sets it as an attribute of the package, so a module named like a
+    public function (``cosim/design.py`` beside ``cosim.design``) would replace the function."""
+    import importlib
+    import pkgutil
+
+    for module in pkgutil.walk_packages(cosim.__path__, "cosim."):
+        importlib.import_module(module.name)
+    for name in cosim.__all__:
+        assert not isinstance(getattr(cosim, name), type(cosim)), name
