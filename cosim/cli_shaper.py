@@ -17,7 +17,7 @@ FREQUENCIES = (1e-6, 1e6)  # Hz: delays from half a microsecond to about six day
               metavar="HZ", help="Natural frequency of a mode [Hz]; repeat for several modes.")
 @click.option("--damping", "dampings", type=FINITE, multiple=True, metavar="Z",
               help="Damping ratio: one for all modes or one per --frequency (default 0).")
-@click.option("--tolerance", "tolerance", type=float, metavar="V",
+@click.option("--tolerance", "tolerance", type=FINITE, metavar="V",
               help="For ei, 2hump_ei and si: the residual vibration allowed, as a fraction of "
               "the unshaped step's (default 0.05, i.e. 5 %).")
 @click.option("-o", "--output", metavar="S.toml", help="Write the shaper file (default: print it).")

@@ -213,7 +213,7 @@ def test_cli_writes_a_multi_mode_file_with_provenance(tmp_path):
         (["zz", "--frequency", "2"], "unknown shaper 'zz'; known shapers: zv, zvd"),
         (["zv", "--frequency", "2", "--frequency", "3", "--damping", "0", "--damping", "0",
           "--damping", "0"], "give one --damping or one per --frequency (2), not 3"),
-        (["zv", "--frequency", "-2"], "frequency must be a positive number"),
+        (["zv", "--frequency", "-2"], "--frequency -2: must lie between"),
         (["zv", "--frequency", "2", "-o", "s.txt"], "expected a file ending in .toml"),
         # a shaper whose conditions have no solution at that damping: one line, no solver text
         (["ei", "--frequency", "1", "--damping", "0.9"], "no ei shaper exists at damping 0.9"),
