@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.controller import Controller
 from cosim.shaper import Shaper
 
 DEFAULT_TIME_LIMIT = 60.0  # seconds one run may take before its worker is stopped
@@ -44,6 +45,8 @@ class RunSetup:
     initial: float = 0.0
     final: float = 1.0
     time_limit: float = DEFAULT_TIME_LIMIT  # seconds one run may take
+    controller: Controller | None = None  # closes the loop around a bare plant (cosim.closedloop)
+    energy: str | None = "E"  # the plant's energy output, which the closed loop's extends
 
     @classmethod
     def from_file(cls, path, **options) -> RunSetup:
@@ -53,7 +56,8 @@ class RunSetup:
     @property
     def key(self) -> tuple:
         return (self.fmu_hash, self.interface, self.tolerance,
-                tuple(sorted(self.parameters.items())), self.initial, self.final)
+                tuple(sorted(self.parameters.items())), self.initial, self.final,
+                self.controller, self.energy)
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,10 @@ class Runner:
         self.setup = setup
         self.plant = Plant(fmu_path, interface=setup.interface, tolerance=setup.tolerance,
                            name=setup.fmu_name)
+        if setup.controller is not None:
+            from cosim.closedloop import ClosedLoop
+
+            self.plant = ClosedLoop(self.plant, setup.controller, setup.energy, owns=True)
         self.plant.set_parameters(setup.parameters)
         self.states = list(self.plant.states)
         self.outputs = [v.name for v in self.plant.outputs]

@@ -510,9 +510,11 @@ class Plant:
 
     # -- Model Exchange view for linearization -----------------------------------------------
 
-    def model_functions(self, energy_output: str | None = "E") -> ModelFunctions:
+    def model_functions(self, energy_output: str | None = "E",
+                        inputs: list[str] | None = None) -> ModelFunctions:
         """The model's right-hand side and outputs as functions of states and inputs, through its
-        Model Exchange interface, with the parameters set so far (cosim.linearize's protocol)."""
+        Model Exchange interface, with the parameters set so far (cosim.linearize's protocol).
+        ``inputs``: the real inputs u stands for (default: the plant's one real input)."""
         if "ModelExchange" not in self.kinds:
             raise BadInput(
                 f"{self.name} has no Model Exchange interface; linearization needs it to set "
@@ -523,12 +525,33 @@ class Plant:
         instance = self._new_instance("ModelExchange")
         self._log.clear()
         try:
-            instance.start(self.tolerance, None, self._start_values(0.0), continuous=True)
+            values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+            for name in inputs or [self.input.name]:
+                values.setdefault(self.variables[name].value_reference, 0.0)
+            instance.start(self.tolerance, None, values, continuous=True)
         except _FmuFailed as failure:
             message = self._failure_message(failure, "refused to initialize")
             instance.discard()
             raise BadInput(message) from None
-        return ModelFunctions(self, instance, energy_output)
+        return ModelFunctions(self, instance, energy_output, inputs)
+
+    # -- for code that steps the FMU itself (cosim.closedloop) -------------------------------
+
+    def coupled(self, stop_time: float, inputs: dict[str, float]) -> Coupled:
+        """This plant's instance, reset and initialized for a run to ``stop_time`` with the
+        parameters set so far and the real ``inputs`` at the given values, for a caller that
+        steps it itself; a Model Exchange instance is left in continuous-time mode."""
+        instance = self._ready_instance()
+        self._log.clear()
+        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+        values.update({self.variables[n].value_reference: float(v) for n, v in inputs.items()})
+        try:
+            instance.start(self.tolerance, stop_time, values, continuous=True)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            self._drop_instance()
+            raise BadInput(message) from None
+        return Coupled(self, instance)
 
     # -- lifetime ----------------------------------------------------------------------------
 
@@ -550,13 +573,14 @@ class Plant:
 class ModelFunctions:
     """States -> derivatives and outputs of a Model Exchange instance (cosim.linearize.ModelFunctions)."""
 
-    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None):
+    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None,
+                 inputs: list[str] | None = None):
         self._plant = plant
         self._instance = instance
         self._finalizer = weakref.finalize(self, instance.discard)
         v = plant.variables
         self.states = list(plant.states)
-        self.inputs = [plant.input.name]
+        self.inputs = list(inputs) if inputs else [plant.input.name]
         self.outputs = [o.name for o in plant.outputs]
         self.energy_output = energy_output
         self._input_vrs = [v[n].value_reference for n in self.inputs]
@@ -613,6 +637,88 @@ class ModelFunctions:
 
     def close(self) -> None:
         self._finalizer()
+
+
+class Coupled:
+    """A started instance (``Plant.coupled``) for code that steps it itself: plain operations,
+    and for FMI 2.0 the component and function addresses a compiled loop calls directly. Every
+    failure is a SimulationFailed carrying the FMU's message; the instance is then dropped."""
+
+    def __init__(self, plant: Plant, instance: _Instance):
+        self._plant = plant
+        self._instance = instance
+        self.interface = instance.interface
+        self.nx = instance.nx if instance.interface == "ModelExchange" else 0
+
+    def _do(self, function, *args):
+        try:
+            return function(*args)
+        except _FmuFailed as failure:
+            raise self.failure(str(failure)) from None
+
+    def failure(self, what: str) -> SimulationFailed:
+        """The SimulationFailed for ``what`` went wrong, with the FMU's log; drops the instance."""
+        message = self._plant._failure_message(_FmuFailed(what))
+        self._plant._drop_instance()
+        return SimulationFailed(message)
+
+    def addresses(self, names: list[str]) -> tuple[int, dict[str, int]] | None:
+        """(component, {function name: address}) of an FMI 2.0 instance, None for FMI 3."""
+        from ctypes import c_void_p, cast
+
+        if not isinstance(self._instance, _Fmi2Instance):
+            return None
+        fmu = self._instance.fmu
+        cache = self._instance.__dict__.setdefault("_addresses", {})  # the same every run
+        key = (id(fmu), tuple(names))
+        if key not in cache:
+            cache[key] = (cast(fmu.component, c_void_p).value or 0,
+                          {n: cast(getattr(fmu.dll, n), c_void_p).value for n in names})
+        return cache[key]
+
+    def get_real(self, vrs) -> list[float]:
+        return self._do(self._instance.get_real, list(vrs))
+
+    def set_real(self, vrs, values) -> None:
+        self._do(self._instance.set_real, list(vrs), [float(v) for v in values])
+
+    def continuous_states(self) -> np.ndarray:
+        values = (c_double * self.nx)()
+        self._do(self._instance._call, self._instance.fmu.getContinuousStates, values, self.nx)
+        return np.array(values[:])
+
+    def set_continuous_states(self, x) -> None:
+        self._do(self._instance.set_continuous_states, np.asarray(x, dtype=float))
+
+    def derivatives(self) -> np.ndarray:
+        return self._do(self._instance.derivatives, self.nx)
+
+    def set_time(self, t: float) -> None:
+        self._do(self._instance._call, self._instance.fmu.setTime, t)
+
+    def completed_step(self) -> bool:
+        """The FMU's completedIntegratorStep: True where it asks for an event."""
+        return self._do(self._instance._completed_step)
+
+    def handle_event(self) -> None:
+        self._do(self._instance._handle_event)
+
+    def do_step(self, t: float, h: float) -> None:
+        self._do(self._instance._do_step, t, h)
+
+    @property
+    def can_restore(self) -> bool:
+        return self._plant._can_restore()
+
+    def get_state(self):
+        return self._do(self._instance.get_state)
+
+    def set_state(self, state) -> None:
+        self._do(self._instance.set_state, state)
+
+    def free_state(self, state) -> None:
+        if self._plant._instance is self._instance:
+            self._do(self._instance.free_state, state)
 
 
 # -- the FMI layer proper ---------------------------------------------------------------------

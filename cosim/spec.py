@@ -15,6 +15,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cosim.controller import GAINS, Controller, read_controller
 from cosim.errors import BadInput
 from cosim.shaper import read_shaper
 
@@ -70,6 +71,7 @@ class Spec:
     time_limit: float
     skip_failed_samples: bool
     superposition: str
+    controller: Controller | None = None
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -126,6 +128,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "skip_failed_samples": (bool, False, False),
         "superposition": (str, False, "auto"),
     },
+    "controller": {},  # cosim.controller.read_controller checks it
 }
 _UNCERTAIN_KEYS = {"range": (list, True, None), "nominal": (_NUMBER, False, None),
                    "distribution": (str, False, "uniform"), "mean": (_NUMBER, False, None),
@@ -275,6 +278,7 @@ def load_spec(path: str | Path) -> Spec:
                                             mean, None if std is None else float(std)))
     if not uncertain:
         reader.fail("uncertainty.parameters", None, "name at least one uncertain parameter")
+    controller = _controller(reader, document, plant, uncertain, manoeuvre)
 
     if uncertainty["sampling"] not in SAMPLINGS:
         reader.fail("uncertainty", "sampling", f"must be one of {', '.join(SAMPLINGS)}")
@@ -374,13 +378,44 @@ def load_spec(path: str | Path) -> Spec:
         time_limit=float(execution["time_limit"]),
         skip_failed_samples=execution["skip_failed_samples"],
         superposition=execution["superposition"],
+        controller=controller,
         extra={"text": text},
     )
 
 
+def _controller(reader: _Reader, document: dict, plant: dict, uncertain, manoeuvre):
+    """The ``[controller]`` table, or None; with it the shaper drives the controller's
+    reference, so ``[plant] input`` is not given, and uncertain gains must stay positive."""
+    if "controller" not in document:
+        return None
+    if plant["input"] is not None:
+        reader.fail("plant", "input", "with a [controller] the shaper drives the controller's "
+                    "reference r; drop 'input' (the controller's 'actuator' names the plant input)")
+    names = {p.name for p in uncertain}
+    final_time = manoeuvre["final_time"]
+    final_time = float(final_time) if isinstance(final_time, _NUMBER) else math.inf
+    controller = read_controller(document["controller"],
+                                 lambda key, message: reader.fail("controller", key, message),
+                                 names, final_time)
+    for parameter in uncertain:
+        if parameter.name in GAINS and not parameter.low > 0:
+            reader.fail(f"uncertainty.parameters.{parameter.name}", "range",
+                        f"the controller gain {parameter.name} must stay positive, not "
+                        f"[{parameter.low:g}, {parameter.high:g}]")
+    return controller
+
+
 def check_against(spec: Spec, plant) -> None:
-    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant)."""
+    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant, or the
+    cosim.closedloop.ClosedLoop around it where the spec has a controller)."""
     reader = _Reader(spec.path, spec.extra.get("text", ""))
+    if spec.controller is not None and not getattr(plant, "closed_loop", False):
+        from cosim.closedloop import ClosedLoop, ControllerError
+
+        try:
+            plant = ClosedLoop(plant, spec.controller)
+        except ControllerError as error:
+            reader.fail("controller", error.key, str(error))
 
     def known(table, key, name, causality):
         try:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import classic
+from cosim.closedloop import ClosedLoop, loop_interface
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
 from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.errors import BadInput, SimulationFailed
@@ -106,17 +107,21 @@ class Session:
         """``executor``: an (executor, capacity) pair to share, which this session then neither
         makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``."""
         self.spec = spec
-        self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
+        interface = loop_interface(spec.fmu, spec.interface) if spec.controller else spec.interface
+        self.plant = Plant(spec.fmu, interface=interface, tolerance=spec.tolerance)
         self.executor = None
         self._owns_executor = executor is None
         try:
             check_against(spec, self.plant)
+            if spec.controller is not None:
+                self.plant = ClosedLoop(self.plant, spec.controller, spec.energy, owns=True)
             self.need_modes = need_modes
-            self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
+            self.setup = RunSetup.from_file(spec.fmu, interface=interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
                                             initial=spec.initial, final=spec.final,
-                                            time_limit=spec.time_limit)
+                                            time_limit=spec.time_limit,
+                                            controller=spec.controller, energy=spec.energy)
             self.executor, self.capacity = executor or make_executor(workers or spec.workers,
                                                                      scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)

@@ -1,0 +1,688 @@
+"""A bare plant FMU and cosim's controller as one closed loop (the paper's Sect. 5), seen from
+above as a plant whose one input is the controller's reference ``r``.
+
+``ClosedLoop`` has the methods of cosim.plant.Plant that the rest of cosim uses (set parameters,
+run a shaped reference to T, the model functions for linearization), so samples, modes, costs,
+the optimizer and the evaluation run unchanged on it.
+
+- Model Exchange plants: exact coupling. The plant's states and the controller's are one ODE,
+  integrated with error control (Dormand-Prince 5(4), the pair the bundled FMUs' Co-Simulation
+  uses) and restarted at every switching time of the shaper. The loop runs in compiled code
+  (cosim.native) calling the FMU binary's own functions; in Python where that cannot be built.
+- Co-Simulation plants: the loop is closed at communication points, the controller's force held
+  over each step (``[controller] step``, default ``STEP_FRACTION`` of the fastest closed-loop
+  mode's period). Holding the input makes the coupling error first order in the step.
+- The linearization is the plant's Model Exchange functions composed with the control law
+  (``ClosedLoopFunctions``); the closed loop's energy output is the plant's energy plus the
+  controller's virtual spring 0.5 kp (position - r)^2, so M and K, the modes and the modal
+  weights follow as for a loop compiled into the FMU.
+
+Every run also reports its actuator demand: the peak |u| over the run and, with a ``limit``,
+the time spent saturated (``ClosedLoopResult``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.controller import GAINS, REFERENCE, Controller
+from cosim.errors import BadInput, SimulationFailed
+from cosim.plant import MERGE_INTERVAL, Plant, RunResult, Variable, _points, _restart_point
+from cosim.shaper import Shaper
+
+__all__ = ["ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult", "ControllerError",
+           "STEP_FRACTION"]
+
+# Default Co-Simulation communication step: this fraction of the fastest mode's period.
+STEP_FRACTION = 1 / 50
+# The Model Exchange loop integrates at the plant's own tolerance with the Dormand-Prince pair and
+# step control of the bundled FMUs' Co-Simulation, so a bare plant closed here and the same loop
+# compiled into an FMU take the same steps (tests/test_closedloop.py: equal to the last bit).
+TOLERANCE_FACTOR = 1.0
+MAX_STEPS = 50_000_000
+_ME_FUNCTIONS = ["fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2SetReal",
+                 "fmi2GetReal", "fmi2CompletedIntegratorStep"]
+_CS_FUNCTIONS = ["fmi2SetReal", "fmi2GetReal", "fmi2DoStep"]
+_WARNED: set[str] = set()
+_OWN = object()  # model_functions' default: the loop's own energy output
+
+
+class ControllerError(BadInput):
+    """A ``[controller]`` that does not fit its plant; ``key`` is the key to fix."""
+
+    def __init__(self, key: str | None, message: str):
+        super().__init__(message)
+        self.key = key
+
+
+@dataclass
+class ClosedLoopResult(RunResult):
+    """A run's end (cosim.plant.RunResult) and its actuator demand over the run: the peak |u|
+    and the time |u| sat at the limit."""
+
+    actuator_peak: float = 0.0
+    saturated_time: float = 0.0
+
+
+def loop_interface(fmu, interface: str | None) -> str | None:
+    """The interface a loop around ``fmu`` runs through: the given one, else Model Exchange
+    where the FMU has it (exact coupling), else what the plant chooses."""
+    if interface is not None:
+        return interface
+    with Plant(fmu) as plant:
+        return "ModelExchange" if "ModelExchange" in plant.kinds else None
+
+
+def check_controller(controller: Controller, plant: Plant) -> None:
+    """ControllerError unless the controller's names fit the plant: the actuator a real input,
+    the measured signals outputs or states (not inputs)."""
+    for key in ("actuator", "position", "velocity"):
+        name = getattr(controller, key)
+        if name is None:
+            continue
+        try:
+            variable = plant.variable(name)
+        except BadInput as error:
+            raise ControllerError(key, str(error)) from None
+        if variable.type not in ("Real", "Float64"):
+            raise ControllerError(key, f"{name!r} is of type {variable.type}, not a real variable")
+        if key == "actuator":
+            if variable.causality != "input":
+                inputs = ", ".join(v.name for v in plant.inputs) or "none"
+                raise ControllerError(key, f"{name!r} in {plant.name} is a {variable.causality} "
+                                      f"variable, not an input (real inputs: {inputs})")
+        else:
+            measurable = variable.causality == "output" or name in plant.states
+            if not measurable:
+                choices = ", ".join([v.name for v in plant.outputs] + list(plant.states))
+                raise ControllerError(key, f"{name!r} in {plant.name} is a {variable.causality} "
+                                      f"variable; the controller measures an output or a state "
+                                      f"({choices})")
+    if controller.position == controller.actuator or controller.velocity == controller.actuator:
+        raise ControllerError("position", "the controller cannot measure its own actuator")
+
+
+class ClosedLoop:
+    """``plant`` closed by ``controller``: a plant whose input is the reference ``r``.
+
+    ``energy``: the plant's energy output; in the closed loop it carries the controller's
+    virtual spring too. ``owns``: close the plant with this loop."""
+
+    closed_loop = True
+
+    def __init__(self, plant: Plant, controller: Controller, energy: str | None = "E",
+                 owns: bool = False):
+        check_controller(controller, plant)
+        self.plant = plant
+        self.controller = controller
+        self.owns = owns
+        self.energy = energy if energy in {v.name for v in plant.outputs} else None
+        self.path, self.name, self.interface = plant.path, plant.name, plant.interface
+        self.kinds, self.fmi_version = plant.kinds, plant.fmi_version
+        self.model_name = f"{plant.model_name} + {controller.kind.upper()}"
+        self.default_experiment, self.tolerance = plant.default_experiment, plant.tolerance
+        actuator = plant.variables[controller.actuator]
+        gains = [Variable(g, -1, "Real", "parameter", "tunable", getattr(controller, g), 0.0,
+                          None, None, f"controller gain {g}")
+                 for g in (GAINS if controller.kind == "pid" else GAINS[:2])]
+        self.reference = Variable(REFERENCE, -1, "Real", "input", "continuous", 0.0,
+                                  description="the controller's reference")
+        self.force = Variable(actuator.name, actuator.value_reference, actuator.type, "output",
+                              "continuous", unit=actuator.unit,
+                              description=f"the controller's force on {actuator.name}")
+        self.variables = {**plant.variables, **{g.name: g for g in gains},
+                          REFERENCE: self.reference, actuator.name: self.force}
+        self.parameters = [*plant.parameters, *gains]
+        self.calculated_parameters = plant.calculated_parameters
+        self.inputs = [self.reference]
+        self.outputs = [*plant.outputs, self.force]
+        self.states = [*plant.states, *controller.states]
+        self._gains: dict[str, float] = {}
+        self._steps: dict[tuple, float] = {}
+        if plant.interface == "ModelExchange" and (plant._md.numberOfEventIndicators or 0) > 0:
+            raise BadInput(f"{plant.name} has event indicators, which cosim's Model Exchange "
+                           "loop does not locate; close the loop through Co-Simulation "
+                           "([plant] interface = \"CoSimulation\")")
+
+    # -- what the loop is ----------------------------------------------------------------
+
+    @property
+    def input(self) -> Variable:
+        return self.reference
+
+    def variable(self, name: str, causality=None) -> Variable:
+        if name not in self.variables:
+            return self.plant.variable(name, causality)  # its message, with close names
+        variable = self.variables[name]
+        wanted = (causality,) if isinstance(causality, str) else causality
+        if wanted is not None and variable.causality not in wanted:
+            raise BadInput(f"{name!r} in the closed loop of {self.name} is a "
+                           f"{variable.causality} variable, not {' or '.join(wanted)}")
+        return variable
+
+    def set_parameters(self, values: dict[str, float]) -> None:
+        gains = {k: v for k, v in values.items() if k in self.variables
+                 and self.variables[k].value_reference == -1 and k != REFERENCE}
+        for name, value in gains.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                    value > 0 and math.isfinite(value)):
+                raise BadInput(f"controller gain {name} must be a positive number, not {value!r}")
+        self.plant.set_parameters({k: v for k, v in values.items() if k not in gains})
+        self._gains.update({k: float(v) for k, v in gains.items()})
+
+    @property
+    def parameter_values(self) -> dict[str, float]:
+        return {**self.plant.parameter_values, **self._gains}
+
+    def current_controller(self) -> Controller:
+        """The controller with the gains set so far; BadInput if one is missing."""
+        controller = self.controller.with_gains(self._gains)
+        controller.check_gains()
+        return controller
+
+    # -- running -------------------------------------------------------------------------
+
+    def run(self, shaper: Shaper | None = None, stop_time: float | None = None,
+            initial: float = 0.0, final: float = 1.0, trajectory=None) -> ClosedLoopResult:
+        """As cosim.plant.Plant.run, with the shaper driving the reference ``r``."""
+        shaper = shaper or Shaper.step()
+        if stop_time is None:
+            stop_time = shaper.final_time
+            if stop_time <= 0:
+                stop_time = self.default_experiment.get("stop_time", 1.0)
+        stop_time = float(stop_time)
+        if not (stop_time > 0 and math.isfinite(stop_time)):
+            raise BadInput(f"the stop time must be a positive number, not {stop_time}")
+        points = _points(shaper, stop_time)
+        record = None
+        if trajectory is not None:
+            if isinstance(trajectory, (int, np.integer)):
+                record = np.linspace(0.0, stop_time, int(trajectory))
+            else:
+                record = np.asarray(trajectory, dtype=float)
+                record = record[(record >= 0) & (record <= stop_time)]
+            points = sorted(set(points) | {float(t) for t in record if t > 0})
+        run = self._start(stop_time, shaper, initial, final)
+        levels = [shaper.level(t, initial, final) for t in [0.0, *points[:-1]]]
+        if record is None:
+            run.advance(points, levels)
+            return run.finish(stop_time, shaper.level(points[-1], initial, final))
+        wanted = {float(t) for t in record}
+        rows = [run.row(0.0, levels[0])] if 0.0 in wanted else []
+        for point, level in zip(points, levels):
+            run.advance([point], [level])
+            if point in wanted:
+                rows.append(run.row(point, shaper.level(point, initial, final)))
+        result = run.finish(stop_time, shaper.level(points[-1], initial, final))
+        names = ["time", REFERENCE, *(v.name for v in self.outputs), *self.states]
+        result.trajectory = np.array([tuple(r) for r in rows], dtype=[(n, float) for n in names])
+        return result
+
+    def run_family(self, base: Shaper, variants: list[Shaper], stop_time: float,
+                   initial: float = 0.0, final: float = 1.0) -> list[ClosedLoopResult]:
+        """As cosim.plant.Plant.run_family: a Co-Simulation plant that can get and set its
+        state restarts each variant at the last switching time it shares with ``base``;
+        otherwise (and through Model Exchange, where a run is cheap) the runs are separate."""
+        stop_time = float(stop_time)
+        if not (self.interface == "CoSimulation" and self.plant._can_restore()):
+            return [self.run(s, stop_time, initial, final) for s in [base, *variants]]
+        run = self._start(stop_time, base, initial, final)
+        saved = {}
+        try:
+            saved[0.0] = run.save()
+            points = _points(base, stop_time)
+            levels = [base.level(t, initial, final) for t in [0.0, *points[:-1]]]
+            for k, point in enumerate(points):
+                run.advance([point], [levels[k]])
+                saved[point] = run.save()
+            results = [run.finish(stop_time, base.level(points[-1], initial, final))]
+            for variant in variants:
+                restart = _restart_point(base, variant, stop_time, initial, final)
+                if restart is None:
+                    results.append(results[0])
+                    continue
+                run.restore(saved[restart])
+                later = [p for p in _points(variant, stop_time) if p > restart]
+                levels = [variant.level(t, initial, final) for t in [restart, *later[:-1]]]
+                run.advance(later, levels)
+                results.append(run.finish(stop_time, variant.level(later[-1], initial, final)))
+            return results
+        finally:
+            for state in saved.values():
+                run.release(state)
+
+    def _start(self, stop_time: float, shaper: Shaper, initial: float, final: float) -> _Run:
+        controller = self.current_controller()
+        native = _native_library()
+        if self.interface == "ModelExchange":
+            return _MeRun(self, controller, stop_time, initial, native)
+        return _CsRun(self, controller, stop_time, initial, native, self.step(controller))
+
+    def step(self, controller: Controller | None = None) -> float:
+        """The Co-Simulation communication step: ``[controller] step``, or STEP_FRACTION of the
+        period of the fastest closed-loop mode at the current parameters (from the Model
+        Exchange linearization)."""
+        controller = controller or self.current_controller()
+        if controller.step is not None:
+            return controller.step
+        key = tuple(sorted(self.parameter_values.items()))
+        if key not in self._steps:
+            self._steps[key] = STEP_FRACTION * 2 * math.pi / self.fastest_frequency()
+        return self._steps[key]
+
+    def fastest_frequency(self) -> float:
+        """The largest |eigenvalue| [rad/s] among the closed loop's oscillatory modes (all
+        modes where none oscillates) at the equilibrium of r = 0."""
+        if "ModelExchange" not in self.kinds:
+            raise BadInput(f"{self.name} has no Model Exchange interface to find its modes from; "
+                           "give the communication step as [controller] step")
+        from cosim.linearize import linearize
+
+        functions = self.model_functions(energy_output=None)
+        try:
+            eigenvalues = np.linalg.eigvals(np.asarray(linearize(functions, np.zeros(1)).A))
+        finally:
+            functions.close()
+        oscillating = eigenvalues[np.abs(eigenvalues.imag) > 1e-9 * np.abs(eigenvalues)]
+        chosen = oscillating if oscillating.size else eigenvalues
+        fastest = float(np.max(np.abs(chosen), initial=0.0))
+        if not fastest > 0:
+            raise BadInput(f"the closed loop of {self.name} has no mode to take the "
+                           "communication step from; give it as [controller] step")
+        return fastest
+
+    # -- linearization -------------------------------------------------------------------
+
+    def model_functions(self, energy_output: str | None = _OWN) -> ClosedLoopFunctions:
+        """The closed loop's right-hand side and outputs (cosim.linearize's ModelFunctions)
+        at the parameters set so far: the plant's Model Exchange functions composed with the
+        control law. ``energy_output``: default the loop's own energy output, None for none."""
+        controller = self.current_controller()
+        functions = self.plant.model_functions(energy_output=None,
+                                               inputs=[controller.actuator])
+        if energy_output is _OWN:
+            energy_output = self.energy
+        energy = energy_output if energy_output in {v.name for v in self.plant.outputs} else None
+        return ClosedLoopFunctions(functions, controller, self.plant, energy)
+
+    # -- lifetime ------------------------------------------------------------------------
+
+    def close(self) -> None:
+        if self.owns:
+            self.plant.close()
+
+    def __enter__(self) -> ClosedLoop:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"ClosedLoop({self.plant!r}, {self.controller.describe()})"
+
+
+class ClosedLoopFunctions:
+    """The closed loop as functions of its states (the plant's, then the controller's) and
+    its input r (cosim.linearize.ModelFunctions): the plant's functions composed with the
+    control law; the energy output gains the controller's virtual spring 0.5 kp (p - r)^2."""
+
+    def __init__(self, functions, controller: Controller, plant: Plant, energy: str | None):
+        self._plant = functions
+        self.controller = controller
+        self.states = [*functions.states, *controller.states]
+        self.inputs = [REFERENCE]
+        self.outputs = [*functions.outputs, controller.actuator]
+        self.energy_output = energy
+        self.positions, self.rates = list(functions.positions), list(functions.rates)
+        n = len(controller.states)
+        self.nominals = np.concatenate([functions.nominals, np.ones(n)])
+        self.start_states = np.concatenate([functions.start_states, np.zeros(n)])
+        self._nx = len(functions.states)
+        self._measure = {}
+        for key in ("position", "velocity"):
+            name = getattr(controller, key)
+            if name is None:
+                continue
+            self._measure[key] = (("state", functions.states.index(name)) if name in plant.states
+                                  else ("output", functions.outputs.index(name)))
+        self._energy = functions.outputs.index(energy) if energy else None
+
+    def _signals(self, xp: np.ndarray, xc: np.ndarray) -> tuple[float, float]:
+        values = None
+        measured = {}
+        for key, (where, index) in self._measure.items():
+            if where == "state":
+                measured[key] = float(xp[index])
+            else:
+                if values is None:  # the measured outputs must not feed through from u
+                    values = self._plant.output_values(xp, np.zeros(1))
+                measured[key] = float(values[index])
+        velocity = self.controller.measured_velocity(measured.get("velocity"), xc)
+        return measured["position"], velocity
+
+    def _force(self, x, u) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+        x = np.asarray(x, dtype=float)
+        xp, xc = x[: self._nx], x[self._nx:]
+        r = float(np.atleast_1d(u)[0])
+        p, v = self._signals(xp, xc)
+        force = float(self.controller.force(r, p, v, self.controller.integral(xc)))
+        return xp, xc, r, p, force
+
+    def derivatives(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        xp, xc, r, p, force = self._force(x, u)
+        plant = self._plant.derivatives(xp, np.array([force]))
+        return np.concatenate([plant, self.controller.state_derivatives(r, p, xc)])
+
+    def output_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        xp, xc, r, p, force = self._force(x, u)
+        values = np.array(self._plant.output_values(xp, np.array([force])), dtype=float)
+        if self._energy is not None:
+            values[self._energy] += self.controller.virtual_spring(r, p)
+        return np.append(values, force)
+
+    def directional_jacobians(self, x, u):
+        return None  # central differences of the composition above are the composed Jacobians
+
+    def close(self) -> None:
+        self._plant.close()
+
+
+# -- the runs -------------------------------------------------------------------------------
+
+
+def _native_library():
+    from cosim import native
+
+    library = native.library()
+    if library is None and "native" not in _WARNED:
+        _WARNED.add("native")
+        warnings.warn(f"cosim's compiled closed loop is unavailable ({native.unavailable()}); "
+                      "the loop runs in Python, about a hundred times slower", RuntimeWarning,
+                      stacklevel=4)
+    return library
+
+
+class _Run:
+    """One run of the closed loop: the plant's coupled instance and the controller's states."""
+
+    def __init__(self, loop: ClosedLoop, controller: Controller, stop_time: float,
+                 initial: float, native):
+        self.loop, self.controller, self.plant = loop, controller, loop.plant
+        variables = self.plant.variables
+        self.actuator_vr = variables[controller.actuator].value_reference
+        self.position_vr = variables[controller.position].value_reference
+        self.velocity_vr = (variables[controller.velocity].value_reference
+                            if controller.velocity else self.position_vr)
+        self.output_vrs = [v.value_reference for v in self.plant.outputs]
+        self.state_vrs = [variables[n].value_reference for n in self.plant.states]
+        self.energy_index = ([v.name for v in self.plant.outputs].index(loop.energy)
+                             if loop.energy else None)
+        self.fmu = self.plant.coupled(stop_time, {controller.actuator: 0.0})
+        self.time = 0.0
+        self.peak = 0.0
+        self.saturated = 0.0
+        self.r = initial
+        self.native = native
+        position = self.fmu.get_real([self.position_vr])[0]
+        self.controller_states = np.zeros(len(controller.states))
+        if controller.filtered:  # the filter starts at rest on the measured position
+            self.controller_states[-2] = position
+
+    def measured(self) -> tuple[float, float]:
+        p, v = self.fmu.get_real([self.position_vr, self.velocity_vr])
+        return p, self.controller.measured_velocity(v, self.controller_states)
+
+    def force_now(self, r: float) -> tuple[float, float]:
+        p, v = self.measured()
+        return p, float(self.controller.force(r, p, v,
+                                              self.controller.integral(self.controller_states)))
+
+    def finish(self, stop_time: float, r: float) -> ClosedLoopResult:
+        """The result at the end: the force for the final reference applied, then the plant's
+        states and outputs read (the loop's energy with the virtual spring)."""
+        self._sync()
+        p, force = self.force_now(r)
+        self.fmu.set_real([self.actuator_vr], [force])
+        states = dict(zip(self.plant.states, self.fmu.get_real(self.state_vrs)))
+        states.update(zip(self.controller.states, (float(c) for c in self.controller_states)))
+        values = self.fmu.get_real(self.output_vrs)
+        if self.energy_index is not None:
+            values[self.energy_index] += self.controller.virtual_spring(r, p)
+        outputs = dict(zip((v.name for v in self.plant.outputs), values))
+        outputs[self.controller.actuator] = force
+        bad = [n for n, v in {**states, **outputs}.items() if not math.isfinite(v)]
+        if bad:
+            raise SimulationFailed(f"{self.plant.name} returned non-finite values for "
+                                   f"{', '.join(bad)} at t = {self.time:g} with "
+                                   f"{self.plant._describe_parameters()}")
+        return ClosedLoopResult(stop_time, r, states, outputs, actuator_peak=self.peak,
+                                saturated_time=self.saturated)
+
+    def row(self, t: float, r: float) -> list[float]:
+        """time, r, outputs, states now (a recorded point), for the reference r."""
+        self._sync()
+        p, force = self.force_now(r)
+        self.fmu.set_real([self.actuator_vr], [force])
+        values = self.fmu.get_real(self.output_vrs)
+        if self.energy_index is not None:
+            values[self.energy_index] += self.controller.virtual_spring(r, p)
+        states = [*self.fmu.get_real(self.state_vrs), *self.controller_states]
+        return [t, r, *values, force, *states]
+
+    def _sync(self) -> None:
+        """Bring the FMU's states up to date with the run's (Model Exchange)."""
+
+
+def _loop_struct(run: _Run, functions: list[str], nx: int):
+    from cosim import native
+
+    addresses = run.fmu.addresses(functions)
+    if addresses is None:
+        return None
+    component, pointers = addresses
+    c = run.controller
+    loop = native.Loop()
+    loop.component = component
+    for field_name, function in (("set_time", "fmi2SetTime"),
+                                 ("set_states", "fmi2SetContinuousStates"),
+                                 ("get_derivatives", "fmi2GetDerivatives"),
+                                 ("set_real", "fmi2SetReal"), ("get_real", "fmi2GetReal"),
+                                 ("completed_step", "fmi2CompletedIntegratorStep"),
+                                 ("do_step", "fmi2DoStep")):
+        setattr(loop, field_name, pointers.get(function) or 0)
+    md = run.plant._md.modelExchange
+    loop.call_completed = int(md is not None and not md.completedIntegratorStepNotNeeded)
+    loop.nx = nx
+    loop.actuator_vr, loop.position_vr, loop.velocity_vr = (run.actuator_vr, run.position_vr,
+                                                           run.velocity_vr)
+    states = run.plant.states
+    loop.position_index = states.index(c.position) if nx and c.position in states else -1
+    loop.velocity_index = (states.index(c.velocity)
+                           if nx and c.velocity and c.velocity in states else -1)
+    loop.pid, loop.filtered = int(c.kind == "pid"), int(c.filtered)
+    loop.kp, loop.kd, loop.ki = c.kp, c.kd, c.ki or 0.0
+    loop.limit = c.limit or 0.0
+    loop.tau = c.filter_time if c.filtered else 0.0
+    loop.rtol = run.plant.tolerance * TOLERANCE_FACTOR
+    loop.h = 0.0
+    loop.max_steps = MAX_STEPS
+    return loop
+
+
+def _array(values) -> ctypes.Array:
+    return (ctypes.c_double * len(values))(*values)
+
+
+class _MeRun(_Run):
+    """Exact coupling through Model Exchange: one ODE over the plant's and the controller's
+    states, restarted at every communication point."""
+
+    def __init__(self, loop, controller, stop_time, initial, native):
+        super().__init__(loop, controller, stop_time, initial, native)
+        self.nx = self.fmu.nx
+        self.x = np.concatenate([self.fmu.continuous_states(), self.controller_states])
+        self.struct = _loop_struct(self, _ME_FUNCTIONS, self.nx) if native else None
+
+    def advance(self, points: list[float], levels: list[float]) -> None:
+        """Integrate through ``points``, the reference at ``levels[k]`` up to ``points[k]``."""
+        if self.struct is not None:
+            self._advance_native(points, levels)
+        else:
+            self._advance_python(points, levels)
+
+    def _advance_native(self, points, levels) -> None:
+        from cosim import native
+
+        x = _array(self.x)
+        done = ctypes.c_int(0)
+        loop = self.struct
+        loop.time = self.time
+        loop.peak = self.peak
+        loop.saturated = self.saturated
+        pts, lvl = _array(points), _array(levels)
+        while True:
+            status = self.native.cosim_me_run(ctypes.byref(loop), len(points), pts, lvl, x, None,
+                                              ctypes.byref(done))
+            if status != native.EVENT:
+                break
+            self.fmu.handle_event()  # a step event: the FMU may reinitialize its states
+            x[: self.nx] = list(self.fmu.continuous_states())
+            loop.h = 0.0
+        self.time, self.peak, self.saturated = loop.time, loop.peak, loop.saturated
+        self.x = np.array(x[:])
+        if status != native.OK:
+            raise self.fmu.failure(loop.message.decode(errors="replace"))
+        self.controller_states = self.x[self.nx:]
+
+    def _rhs(self, r: float):
+        fmu, c, nx = self.fmu, self.controller, self.nx
+        position_index = (self.plant.states.index(c.position)
+                          if c.position in self.plant.states else None)
+
+        def rhs(t, x):
+            fmu.set_time(t)
+            fmu.set_continuous_states(x[:nx])
+            p = x[position_index] if position_index is not None else fmu.get_real(
+                [self.position_vr])[0]
+            xc = x[nx:]
+            v = c.measured_velocity(None if c.filtered else fmu.get_real([self.velocity_vr])[0],
+                                    xc)
+            u = float(c.force(r, p, v, c.integral(xc)))
+            fmu.set_real([self.actuator_vr], [u])
+            return np.concatenate([fmu.derivatives(), c.state_derivatives(r, p, xc)]), u
+
+        return rhs
+
+    def _advance_python(self, points, levels) -> None:
+        """The same loop in Python: scipy's Dormand-Prince (RK45) over the composed right-hand
+        side, restarted at every point."""
+        from scipy.integrate import solve_ivp
+
+        rtol = self.plant.tolerance * TOLERANCE_FACTOR
+        for point, r in zip(points, levels):
+            rhs = self._rhs(r)
+            if point - self.time > MERGE_INTERVAL * points[-1]:
+                solution = solve_ivp(lambda t, x, f=rhs: f(t, x)[0], (self.time, point), self.x,
+                                     method="RK45", rtol=rtol, atol=1e-3 * rtol)
+                if not solution.success:
+                    raise self.fmu.failure(f"the integrator failed: {solution.message}")
+                for t, x in zip(solution.t, solution.y.T):
+                    u = rhs(t, x)[1]
+                    self._track(u, t)
+                self.x = solution.y[:, -1].copy()
+            self.time = point
+            self.controller_states = self.x[self.nx:]
+
+    def _track(self, u: float, t: float) -> None:
+        previous = getattr(self, "_last", None)
+        limit = self.controller.limit
+        saturated = limit is not None and abs(u) >= limit
+        if previous is not None and t > previous[0]:
+            self.saturated += 0.5 * (t - previous[0]) * (saturated + previous[1])
+        self._last = (t, saturated)
+        self.peak = max(self.peak, abs(u))
+
+    def _sync(self) -> None:
+        self.fmu.set_continuous_states(self.x[: self.nx])
+        self.controller_states = self.x[self.nx:]
+
+
+class _CsRun(_Run):
+    """The loop closed at communication points of at most ``step``, the force held over each."""
+
+    def __init__(self, loop, controller, stop_time, initial, native, step: float):
+        super().__init__(loop, controller, stop_time, initial, native)
+        self.step = step
+        self.struct = _loop_struct(self, _CS_FUNCTIONS, 0) if native else None
+
+    def advance(self, points: list[float], levels: list[float]) -> None:
+        """Step through ``points``, the reference at ``levels[k]`` up to ``points[k]``."""
+        if self.struct is not None:
+            self._advance_native(points, levels)
+        else:
+            self._advance_python(points, levels)
+
+    def _advance_native(self, points, levels) -> None:
+        from cosim import native
+
+        nc = len(self.controller_states)
+        c = _array(self.controller_states) if nc else (ctypes.c_double * 1)()
+        done = ctypes.c_int(0)
+        loop = self.struct
+        loop.time, loop.peak, loop.saturated = self.time, self.peak, self.saturated
+        status = self.native.cosim_cs_run(ctypes.byref(loop), len(points), _array(points),
+                                          _array(levels), self.step, c, None, ctypes.byref(done))
+        self.time, self.peak, self.saturated = loop.time, loop.peak, loop.saturated
+        self.controller_states = np.array(c[:nc])
+        if status != native.OK:
+            raise self.fmu.failure(loop.message.decode(errors="replace"))
+
+    def _advance_python(self, points, levels) -> None:
+        c = self.controller
+        for point, r in zip(points, levels):
+            while point - self.time > 1e-12 * max(1.0, point):
+                h = min(self.step, point - self.time)
+                if point - (self.time + h) < 1e-9 * self.step:
+                    h = point - self.time
+                p, u = self.force_now(r)
+                self.peak = max(self.peak, abs(u))
+                if c.limit is not None and abs(u) >= c.limit:
+                    self.saturated += h
+                self.fmu.set_real([self.actuator_vr], [u])
+                self.fmu.do_step(self.time, h)
+                self.controller_states = _advance_controller(c, self.controller_states, r, p, h)
+                self.time += h
+            self.time = point
+
+    def save(self):
+        return (self.fmu.get_state(), self.time, self.controller_states.copy(), self.peak,
+                self.saturated)
+
+    def restore(self, saved) -> None:
+        state, self.time, states, self.peak, self.saturated = saved
+        self.fmu.set_state(state)
+        self.controller_states = states.copy()
+
+    def release(self, saved) -> None:
+        self.fmu.free_state(saved[0])
+
+
+def _advance_controller(c: Controller, states: np.ndarray, r: float, p: float,
+                        h: float) -> np.ndarray:
+    """The controller's states after a communication step h with the position p held: the
+    integral of r - p, and the exact step of the critically damped derivative filter."""
+    out = np.array(states, dtype=float)
+    if c.kind == "pid":
+        out[0] += (r - p) * h
+    if c.filtered:
+        a = 1.0 / c.filter_time
+        e = math.exp(-a * h)
+        d, w = out[-2] - p, out[-1]
+        out[-2] = p + e * ((1.0 + a * h) * d + h * w)
+        out[-1] = e * (-a * a * h * d + (1.0 - a * h) * w)
+    return out

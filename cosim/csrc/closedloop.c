@@ -1,0 +1,333 @@
+/* The closed loop of a bare plant FMU (FMI 2.0) and cosim's PD/PID controller, run in compiled
+ * code: the integration loop, the control law and every per-step FMI call, through the FMU
+ * binary's own function pointers (handed over by cosim.closedloop, which loads this file with
+ * ctypes after cosim.native has compiled it).
+ *
+ * Model Exchange (cosim_me_run): the plant's states and the controller's states are one ODE,
+ * integrated by an embedded Dormand-Prince 5(4) pair with error control (Hairer, Norsett &
+ * Wanner, Solving ODE I, II.4-5), restarted at every communication point (the shaper's switching
+ * times, where the reference jumps).
+ * Co-Simulation (cosim_cs_run): the controller's force is held over each communication step of
+ * the FMU's doStep, and the controller's states advance with the position held.
+ *
+ * u = kp (r - position) - kd velocity + ki integral, clipped to +-limit (limit <= 0: none);
+ * the velocity is a plant variable, or the filter s / (1 + tau s)^2 applied to the position.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+
+typedef void *fmi2Component;
+typedef unsigned int fmi2ValueReference;
+typedef int fmi2Status; /* fmi2OK 0, fmi2Warning 1, fmi2Discard 2, fmi2Error 3, fmi2Fatal 4 */
+typedef int fmi2Boolean;
+
+typedef fmi2Status (*SetTime)(fmi2Component, double);
+typedef fmi2Status (*SetStates)(fmi2Component, const double *, size_t);
+typedef fmi2Status (*GetDerivatives)(fmi2Component, double *, size_t);
+typedef fmi2Status (*SetReal)(fmi2Component, const fmi2ValueReference *, size_t, const double *);
+typedef fmi2Status (*GetReal)(fmi2Component, const fmi2ValueReference *, size_t, double *);
+typedef fmi2Status (*Completed)(fmi2Component, fmi2Boolean, fmi2Boolean *, fmi2Boolean *);
+typedef fmi2Status (*DoStep)(fmi2Component, double, double, fmi2Boolean);
+
+#define MAX_STATES 256
+#define ATOL_FACTOR 1e-3 /* absolute tolerance = ATOL_FACTOR * relative, as the bundled FMUs */
+
+enum { LOOP_OK = 0, LOOP_FMI_ERROR = 1, LOOP_INTEGRATOR = 2, LOOP_EVENT = 3 };
+
+typedef struct {
+    /* the FMU */
+    fmi2Component component;
+    SetTime set_time;
+    SetStates set_states;
+    GetDerivatives get_derivatives;
+    SetReal set_real;
+    GetReal get_real;
+    Completed completed_step;
+    DoStep do_step;
+    int call_completed; /* 0 where the FMU says completedIntegratorStep is not needed */
+    int nx;             /* plant states (Model Exchange), 0 for Co-Simulation */
+    fmi2ValueReference actuator_vr, position_vr, velocity_vr;
+    int position_index, velocity_index; /* index among the plant states, -1: read by value ref. */
+    /* the controller */
+    int pid, filtered;
+    double kp, kd, ki, limit, tau;
+    /* the integrator */
+    double rtol, h;
+    long max_steps;
+    /* what the run did */
+    double time, peak, saturated;
+    long steps, rejected, evaluations;
+    char message[256];
+} Loop;
+
+static const double C[7] = {0.0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0, 1.0};
+static const double A[7][6] = {
+    {0},
+    {1.0 / 5},
+    {3.0 / 40, 9.0 / 40},
+    {44.0 / 45, -56.0 / 15, 32.0 / 9},
+    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
+    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
+    {35.0 / 384, 0.0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+static const double E[7] = {71.0 / 57600, 0.0, -71.0 / 16695, 71.0 / 1920,
+                            -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
+
+static int fmi_failed(Loop *L, fmi2Status status, const char *call) {
+    if (status <= 1) return 0; /* OK or Warning */
+    snprintf(L->message, sizeof L->message, "%s returned status %d at t = %.17g", call, status,
+             L->time);
+    return 1;
+}
+
+static int controller_states(const Loop *L) { return L->pid + 2 * L->filtered; }
+
+/* The control law; sets *sat when the force was clipped. */
+static double force(const Loop *L, double r, double p, double v, double integral, int *sat) {
+    double u = L->kp * (r - p) - L->kd * v + (L->pid ? L->ki * integral : 0.0);
+    *sat = 0;
+    if (L->limit > 0.0 && fabs(u) > L->limit) {
+        u = u > 0 ? L->limit : -L->limit;
+        *sat = 1;
+    }
+    return u;
+}
+
+/* The measured position and rate of the plant now (its states already set). */
+static int measure(Loop *L, const double *x, double *p, double *v) {
+    if (L->position_index >= 0) *p = x[L->position_index];
+    else if (fmi_failed(L, L->get_real(L->component, &L->position_vr, 1, p), "fmi2GetReal")) return 1;
+    if (L->filtered) *v = x[L->nx + L->pid + 1];
+    else if (L->velocity_index >= 0) *v = x[L->velocity_index];
+    else if (fmi_failed(L, L->get_real(L->component, &L->velocity_vr, 1, v), "fmi2GetReal")) return 1;
+    return 0;
+}
+
+/* The closed loop's right-hand side at (t, x) for the reference r; the force in *u. */
+static int rhs(Loop *L, double r, double t, const double *x, double *dx, double *u, int *sat) {
+    double p, v;
+    int n = L->nx;
+    L->evaluations++;
+    if (fmi_failed(L, L->set_time(L->component, t), "fmi2SetTime")) return 1;
+    if (fmi_failed(L, L->set_states(L->component, x, (size_t)n), "fmi2SetContinuousStates")) return 1;
+    if (measure(L, x, &p, &v)) return 1;
+    *u = force(L, r, p, v, L->pid ? x[n] : 0.0, sat);
+    if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, u), "fmi2SetReal")) return 1;
+    if (fmi_failed(L, L->get_derivatives(L->component, dx, (size_t)n), "fmi2GetDerivatives")) return 1;
+    if (L->pid) dx[n] = r - p;
+    if (L->filtered) {
+        int i = n + L->pid;
+        double tau = L->tau;
+        dx[i] = x[i + 1];
+        dx[i + 1] = (p - x[i] - 2.0 * tau * x[i + 1]) / (tau * tau);
+    }
+    return 0;
+}
+
+static double err_norm(const Loop *L, int n, const double *e, const double *x0, const double *x1) {
+    double s = 0.0, atol = ATOL_FACTOR * L->rtol;
+    for (int i = 0; i < n; i++) {
+        double q = e[i] / (atol + L->rtol * fmax(fabs(x0[i]), fabs(x1[i])));
+        s += q * q;
+    }
+    return sqrt(s / n);
+}
+
+static double initial_step(Loop *L, int n, double r, double t, const double *x, const double *f0,
+                           double hmax, double *tmp, double *f1) {
+    double d0 = 0, d1 = 0, d2 = 0, h0, h1, u, atol = ATOL_FACTOR * L->rtol;
+    int sat;
+    for (int i = 0; i < n; i++) {
+        double sc = atol + L->rtol * fabs(x[i]);
+        d0 += (x[i] / sc) * (x[i] / sc);
+        d1 += (f0[i] / sc) * (f0[i] / sc);
+    }
+    d0 = sqrt(d0 / n);
+    d1 = sqrt(d1 / n);
+    h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    h0 = fmin(h0, hmax);
+    for (int i = 0; i < n; i++) tmp[i] = x[i] + h0 * f0[i];
+    if (rhs(L, r, t + h0, tmp, f1, &u, &sat)) return -1.0;
+    for (int i = 0; i < n; i++) {
+        double q = (f1[i] - f0[i]) / (atol + L->rtol * fabs(x[i]));
+        d2 += q * q;
+    }
+    d2 = sqrt(d2 / n) / h0;
+    h1 = (fmax(d1, d2) <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / 5);
+    return fmin(fmin(100 * h0, h1), hmax);
+}
+
+static void track(Loop *L, double u, int sat, double u_before, int sat_before, double h) {
+    if (fabs(u) > L->peak) L->peak = fabs(u);
+    L->saturated += 0.5 * h * (sat + sat_before);
+    (void)u_before;
+}
+
+/* Integrate from L->time to t_end with the reference r; x (plant then controller states) in
+ * and out. Returns LOOP_EVENT with x and L->time at the step where the FMU asked for one. */
+static int me_segment(Loop *L, double r, double t_end, double *x) {
+    int n = L->nx + controller_states(L);
+    double k[7][MAX_STATES], tmp[MAX_STATES], xn[MAX_STATES], err[MAX_STATES];
+    double t = L->time, u, u_old, errold = 1e-4;
+    int sat, sat_old, reject = 0;
+    if (t_end <= t) return LOOP_OK;
+    if (rhs(L, r, t, x, k[0], &u_old, &sat_old)) return LOOP_FMI_ERROR;
+    if (fabs(u_old) > L->peak) L->peak = fabs(u_old); /* the force right after the jump of r */
+    if (!(L->h > 0.0)) {
+        L->h = initial_step(L, n, r, t, x, k[0], t_end - t, tmp, err);
+        if (L->h < 0) return LOOP_FMI_ERROR;
+    }
+    double h = L->h;
+    while (t < t_end) {
+        double hstep = h, errn, fac;
+        int last = 0;
+        if (++L->steps > L->max_steps) {
+            snprintf(L->message, sizeof L->message, "more than %ld integrator steps by t = %g",
+                     L->max_steps, t);
+            return LOOP_INTEGRATOR;
+        }
+        if (t + hstep >= t_end || t_end - (t + hstep) < 1e-10 * hstep) {
+            hstep = t_end - t;
+            last = 1;
+        }
+        if (hstep < 1e-14 * fmax(1.0, fabs(t)) && !last) {
+            snprintf(L->message, sizeof L->message, "step size %g too small at t = %g", hstep, t);
+            return LOOP_INTEGRATOR;
+        }
+        for (int s = 1; s < 7; s++) {
+            for (int i = 0; i < n; i++) {
+                double acc = 0.0;
+                for (int j = 0; j < s; j++) acc += A[s][j] * k[j][i];
+                tmp[i] = x[i] + hstep * acc;
+            }
+            if (s == 6) memcpy(xn, tmp, (size_t)n * sizeof(double));
+            if (rhs(L, r, t + C[s] * hstep, tmp, k[s], &u, &sat)) return LOOP_FMI_ERROR;
+        }
+        for (int i = 0; i < n; i++) {
+            double e = 0.0;
+            for (int s = 0; s < 7; s++) e += E[s] * k[s][i];
+            err[i] = hstep * e;
+        }
+        errn = err_norm(L, n, err, x, xn);
+        if (!isfinite(errn)) {
+            h = hstep * 0.1;
+            reject = 1;
+            L->rejected++;
+            continue;
+        }
+        if (errn <= 1.0) {
+            double hnew;
+            fac = pow(errn, 0.17) * pow(errold, -0.04) / 0.9; /* PI step control, DOPRI5's */
+            fac = fmax(0.2, fmin(10.0, fac));
+            hnew = hstep / fac;
+            if (reject) hnew = fmin(hnew, hstep);
+            errold = fmax(errn, 1e-4);
+            t = last ? t_end : t + hstep;
+            memcpy(x, xn, (size_t)n * sizeof(double));
+            memcpy(k[0], k[6], (size_t)n * sizeof(double)); /* first same as last */
+            track(L, u, sat, u_old, sat_old, hstep);
+            u_old = u;
+            sat_old = sat;
+            /* a step shortened to hit the communication point does not shrink the memory */
+            h = (last && hstep < h) ? fmax(h, hnew) : hnew;
+            reject = 0;
+            L->time = t;
+            if (L->call_completed) {
+                fmi2Boolean event = 0, terminate = 0;
+                /* the FMU's states must be those of the accepted step */
+                if (fmi_failed(L, L->set_time(L->component, t), "fmi2SetTime") ||
+                    fmi_failed(L, L->set_states(L->component, x, (size_t)L->nx),
+                               "fmi2SetContinuousStates") ||
+                    fmi_failed(L, L->completed_step(L->component, 1, &event, &terminate),
+                               "fmi2CompletedIntegratorStep"))
+                    return LOOP_FMI_ERROR;
+                if (terminate) {
+                    snprintf(L->message, sizeof L->message,
+                             "the FMU asked to terminate at t = %.17g", t);
+                    return LOOP_FMI_ERROR;
+                }
+                if (event) {
+                    L->h = h;
+                    return LOOP_EVENT;
+                }
+            }
+        } else {
+            fac = fmin(10.0, pow(errn, 0.2) / 0.9);
+            h = hstep / fac;
+            reject = 1;
+            L->rejected++;
+        }
+    }
+    L->h = h;
+    L->time = t_end;
+    return LOOP_OK;
+}
+
+/* Model Exchange: from L->time through each of points[0..n) with the reference levels[k] up to
+ * points[k]. x: the plant's and the controller's states, in and out. record (or NULL): the
+ * states at each point, row by row. Returns a LOOP_ code; *done the points completed. */
+int cosim_me_run(Loop *L, int npoints, const double *points, const double *levels, double *x,
+                 double *record, int *done) {
+    int n = L->nx + controller_states(L);
+    if (n > MAX_STATES || n < 1) {
+        snprintf(L->message, sizeof L->message, "%d states: the compiled loop takes 1 to %d", n,
+                 MAX_STATES);
+        return LOOP_INTEGRATOR;
+    }
+    for (int kpt = *done; kpt < npoints; kpt++) {
+        int status = me_segment(L, levels[kpt], points[kpt], x);
+        if (status != LOOP_OK) return status;
+        if (record) memcpy(record + (size_t)kpt * n, x, (size_t)n * sizeof(double));
+        *done = kpt + 1;
+    }
+    return LOOP_OK;
+}
+
+/* The filter's states (pf, vf) after h with the position p held: the exact step of
+ * tau^2 pf'' + 2 tau pf' + pf = p (critically damped, a = 1/tau). */
+static void filter_step(double tau, double p, double h, double *pf, double *vf) {
+    double a = 1.0 / tau, e = exp(-a * h), d = *pf - p, w = *vf;
+    *pf = p + e * ((1.0 + a * h) * d + h * w);
+    *vf = e * (-a * a * h * d + (1.0 - a * h) * w);
+}
+
+/* Co-Simulation: from L->time through each of points[0..n), in communication steps of at most
+ * `step`, the force held over each; levels[k] is the reference up to points[k]. c: the
+ * controller's states, in and out. record (or NULL): c at each point. */
+int cosim_cs_run(Loop *L, int npoints, const double *points, const double *levels, double step,
+                 double *c, double *record, int *done) {
+    int nc = controller_states(L);
+    fmi2ValueReference vrs[2] = {L->position_vr, L->velocity_vr};
+    for (int kpt = *done; kpt < npoints; kpt++) {
+        double r = levels[kpt], t_end = points[kpt];
+        while (t_end - L->time > 1e-12 * fmax(1.0, t_end)) {
+            double t = L->time, h = fmin(step, t_end - t), m[2] = {0.0, 0.0}, u;
+            int sat;
+            if (t_end - (t + h) < 1e-9 * step) h = t_end - t; /* no sliver of a last step */
+            if (fmi_failed(L, L->get_real(L->component, vrs, L->filtered ? 1 : 2, m),
+                           "fmi2GetReal"))
+                return LOOP_FMI_ERROR;
+            u = force(L, r, m[0], L->filtered ? c[L->pid + 1] : m[1], L->pid ? c[0] : 0.0, &sat);
+            if (fabs(u) > L->peak) L->peak = fabs(u);
+            if (sat) L->saturated += h;
+            if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &u), "fmi2SetReal") ||
+                fmi_failed(L, L->do_step(L->component, t, h, 1), "fmi2DoStep"))
+                return LOOP_FMI_ERROR;
+            if (L->pid) c[0] += (r - m[0]) * h;
+            if (L->filtered) filter_step(L->tau, m[0], h, &c[L->pid], &c[L->pid + 1]);
+            L->steps++;
+            L->time = t + h;
+        }
+        L->time = t_end;
+        if (record && nc) memcpy(record + (size_t)kpt * nc, c, (size_t)nc * sizeof(double));
+        *done = kpt + 1;
+    }
+    return LOOP_OK;
+}
+
+/* One evaluation of the right-hand side (the native path's check against cosim's Python one). */
+int cosim_rhs(Loop *L, double r, double t, const double *x, double *dx, double *u) {
+    int sat;
+    return rhs(L, r, t, x, dx, u, &sat) ? LOOP_FMI_ERROR : LOOP_OK;
+}
