@@ -94,17 +94,21 @@ def check_controller(controller: Controller, plant: Plant) -> None:
         if key == "actuator":
             if variable.causality != "input":
                 inputs = ", ".join(v.name for v in plant.inputs) or "none"
-                raise ControllerError(key, f"{name!r} in {plant.name} is a {variable.causality} "
+                raise ControllerError(key, f"{name!r} in {plant.name} is {_a(variable.causality)} "
                                       f"variable, not an input (real inputs: {inputs})")
         else:
             measurable = variable.causality == "output" or name in plant.states
             if not measurable:
                 choices = ", ".join([v.name for v in plant.outputs] + list(plant.states))
-                raise ControllerError(key, f"{name!r} in {plant.name} is a {variable.causality} "
+                raise ControllerError(key, f"{name!r} in {plant.name} is {_a(variable.causality)} "
                                       f"variable; the controller measures an output or a state "
                                       f"({choices})")
     if controller.position == controller.actuator or controller.velocity == controller.actuator:
         raise ControllerError("position", "the controller cannot measure its own actuator")
+
+
+def _a(word: str) -> str:
+    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
 
 
 class ClosedLoop:
@@ -386,7 +390,58 @@ class ClosedLoopFunctions:
         return np.append(values, force)
 
     def directional_jacobians(self, x, u):
-        return None  # central differences of the composition above are the composed Jacobians
+        """(A, B, C, D) of the closed loop composed from the plant's linearization (its
+        directional derivatives, else central differences) and the control law's: with
+        u_a = Kx x + Kc x_c + Kr r the actuator's force (zero gains where it is saturated),
+        A = [[A_p + B_p Kx, B_p Kc], [controller rows]], B = [[B_p Kr], [controller column]],
+        C = [[C_p + D_p Kx, D_p Kc], [Kx, Kc]], D = [[D_p Kr], [Kr]], and the energy row gains
+        the gradient of the virtual spring. The measured signals are taken as having no direct
+        feedthrough from the actuator (as ``derivatives`` evaluates them)."""
+        from cosim.linearize import finite_difference_jacobians
+
+        x = np.asarray(x, dtype=float)
+        xp, xc, r, p, force = self._force(x, u)
+        c, nx, nc = self.controller, self._nx, len(self.controller.states)
+        plant = self._plant.directional_jacobians(xp, np.array([force]))
+        if plant is None:
+            plant = finite_difference_jacobians(self._plant, xp, np.array([force]))
+        Ap, Bp, Cp, Dp = (np.asarray(m, dtype=float) for m in plant)
+        rows = {"state": np.eye(nx), "output": Cp}
+        where, index = self._measure["position"]
+        cp = rows[where][index]
+        cv = np.zeros(nx)
+        if not c.filtered:
+            where, index = self._measure["velocity"]
+            cv = rows[where][index]
+        Kx, Kc, Kr = -c.kp * cp - c.kd * cv, np.zeros(nc), c.kp
+        if c.kind == "pid":
+            Kc[0] = c.ki
+        if c.filtered:
+            Kc[-1] = -c.kd
+        if c.limit is not None and abs(force) >= c.limit:  # clipped: the force does not move
+            Kx, Kc, Kr = np.zeros(nx), np.zeros(nc), 0.0
+        b, d = Bp[:, 0], Dp[:, 0]
+        A = np.zeros((nx + nc, nx + nc))
+        A[:nx, :nx] = Ap + np.outer(b, Kx)
+        A[:nx, nx:] = np.outer(b, Kc)
+        B = np.zeros((nx + nc, 1))
+        B[:nx, 0] = b * Kr
+        i = 0
+        if c.kind == "pid":  # integral' = r - p
+            A[nx, :nx], B[nx, 0], i = -cp, 1.0, 1
+        if c.filtered:  # pf' = vf, vf' = (p - pf - 2 tau vf) / tau^2
+            tau = c.filter_time
+            A[nx + i, nx + i + 1] = 1.0
+            A[nx + i + 1, :nx] = cp / tau**2
+            A[nx + i + 1, nx + i] = -1.0 / tau**2
+            A[nx + i + 1, nx + i + 1] = -2.0 / tau
+        C = np.vstack([np.hstack([Cp + np.outer(d, Kx), np.outer(d, Kc)]),
+                       np.concatenate([Kx, Kc])[None, :]])
+        D = np.append(d * Kr, Kr)[:, None]
+        if self._energy is not None:
+            C[self._energy, :nx] += c.kp * (p - r) * cp
+            D[self._energy, 0] -= c.kp * (p - r)
+        return A, B, C, D
 
     def close(self) -> None:
         self._plant.close()

@@ -430,7 +430,7 @@ def check_against(spec: Spec, plant) -> None:
         from cosim.closedloop import ClosedLoop, ControllerError
 
         try:
-            plant = ClosedLoop(plant, spec.controller)
+            plant = ClosedLoop(plant, spec.controller, spec.energy)
         except ControllerError as error:
             reader.fail("controller", error.key, str(error))
 

@@ -1,0 +1,215 @@
+"""A bare plant closed by cosim's controller (cosim.closedloop) against the FMUs with the loop
+compiled in (Kumar & Singh 2010, Sect. 5; Sect. 6.1 Eq. 8 and 6.2 Eqs. 39-41 are the two loops).
+
+Through Model Exchange the closed loop is the compiled-in loop's ODE, integrated with the same
+Dormand-Prince pair at the same tolerance, so the final states agree far inside 1e-7; through
+Co-Simulation the held force makes a first-order coupling error, measured here as the step
+halves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cosim.closedloop as closedloop
+from cosim.closedloop import ClosedLoop
+from cosim.controller import Controller
+from cosim.linearize import linear_model
+from cosim.modal import modal_analysis
+from cosim.plant import Plant
+from cosim.shaper import Shaper, read_shaper
+from cosim.spec import load_spec
+
+ROOT = Path(__file__).resolve().parent.parent
+FMUS, SPECS = ROOT / "fmus", ROOT / "specs"
+#: bare plant spec -> compiled-in FMU, a paper shaper, the sample's parameters
+CASES = {
+    "oscillator": ("oscillator-plant.toml", "ThreeMassOscillator.fmu", "table1-modal.toml",
+                   {"k": 0.7}),
+    "crane": ("crane-plant.toml", "DoublePendulumCrane.fmu", "table3-modal.toml",
+              {"ratio": 3.0, "l2": 0.3}),
+}
+AGREEMENT = 1e-7  # final states at T, closed here vs compiled in (the issue's bound)
+
+
+def loop_and_reference(case, interface="ModelExchange", controller=None):
+    spec_name, reference, shaper, parameters = CASES[case]
+    spec = load_spec(SPECS / spec_name)
+    loop = ClosedLoop(Plant(spec.fmu, interface=interface), controller or spec.controller,
+                      spec.energy, owns=True)
+    loop.set_parameters(parameters)
+    twin = Plant(FMUS / reference)
+    twin.set_parameters(parameters)
+    return loop, twin, read_shaper(SPECS / "paper" / shaper), spec.final_time
+
+
+def worst(a, b, names):
+    return max(abs(a[n] - b[n]) for n in names)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_model_exchange_loop_ends_where_the_compiled_in_loop_does(case):
+    loop, twin, shaper, T = loop_and_reference(case)
+    with loop, twin:
+        closed, compiled = loop.run(shaper, T), twin.run(shaper, T)
+        states = list(twin.states)
+        assert worst(closed.states, compiled.states, states) <= AGREEMENT
+        # the closed loop's energy is the plant's plus the PD's virtual spring: the twin's E
+        assert closed.outputs["E"] == pytest.approx(compiled.outputs["E"], abs=AGREEMENT)
+        assert closed.outputs["y"] == pytest.approx(compiled.outputs["y"], abs=AGREEMENT)
+        # the force at T is the law's at the final reference
+        c = loop.controller
+        assert closed.outputs["force"] == pytest.approx(
+            c.kp * (1.0 - closed.outputs["drive_pos"]) - c.kd * closed.outputs["drive_vel"])
+        assert closed.actuator_peak >= abs(closed.outputs["force"]) and closed.saturated_time == 0
+
+
+def test_the_python_loop_is_the_compiled_loop():
+    """The fallback (scipy's Dormand-Prince over a Python right-hand side) and the compiled loop
+    integrate the same ODE at the same tolerance: PD with measured rate, PID with the filtered
+    derivative."""
+    spec_controller = load_spec(SPECS / "oscillator-plant.toml").controller
+    pid = dataclasses.replace(spec_controller, kind="pid", ki=0.5, velocity=None)
+    for controller in (spec_controller, pid):
+        loop, twin, shaper, T = loop_and_reference("oscillator", controller=controller)
+        twin.close()
+        with loop:
+            compiled = loop.run(shaper, T)
+            saved = closedloop._native_library
+            closedloop._native_library = lambda: None
+            try:
+                python = loop.run(shaper, T)
+            finally:
+                closedloop._native_library = saved
+        assert worst(compiled.states, python.states, loop.states) <= 1e-7
+        # the peak at the Python solver's own steps, a few percent apart at most
+        assert python.actuator_peak == pytest.approx(compiled.actuator_peak, rel=0.05)
+
+
+def test_co_simulation_coupling_error_is_first_order_in_the_step():
+    """A force held over each step lags the exact loop by about half a step: halving the step
+    halves the error at T (order one)."""
+    loop, twin, shaper, T = loop_and_reference("oscillator")
+    exact = loop.run(shaper, T)
+    loop.close()
+    twin.close()
+    errors = []
+    default = None
+    for fraction in (1, 2, 4, 8):
+        spec = load_spec(SPECS / "oscillator-plant.toml")
+        cs, _, _, _ = loop_and_reference("oscillator", "CoSimulation")
+        if default is None:
+            default = cs.step()
+            # 1/50 of the fastest closed-loop mode's period (omega_max ~ 2.41 rad/s at k = 0.7)
+            assert default == pytest.approx(2 * np.pi / 50 / cs.fastest_frequency())
+        cs.controller = dataclasses.replace(spec.controller, step=default / fraction)
+        with cs:
+            errors.append(worst(cs.run(shaper, T).states, exact.states, cs.plant.states))
+    assert 0.04 < default < 0.06
+    ratios = [a / b for a, b in zip(errors, errors[1:])]
+    # the second-order part fades as the step shrinks: 2.30, 2.14, 2.07 measured
+    assert all(1.9 < q < 2.4 for q in ratios) and ratios[-1] < 2.1, (errors, ratios)
+
+
+def test_co_simulation_restarts_from_saved_states_give_separate_runs():
+    loop, twin, shaper, T = loop_and_reference("crane", "CoSimulation")
+    twin.close()
+    variants = [Shaper(shaper.amplitudes, (*shaper.times[:3], shaper.times[3] + 1e-3,
+                                           *shaper.times[4:])), Shaper.step()]
+    with loop:
+        family = loop.run_family(shaper, variants, T)
+        separate = [loop.run(s, T) for s in [shaper, *variants]]
+    for a, b in zip(family, separate):
+        assert a.states == b.states and a.actuator_peak == b.actuator_peak
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_linearization_is_the_compiled_in_loops(case):
+    """A, M and K of the closed loop (the plant's Jacobians composed with the law's; the
+    plant's energy plus 0.5 kp (position - r)^2) are those of the compiled-in loop."""
+    loop, twin, _, _ = loop_and_reference(case)
+    with loop, twin:
+        closed = linear_model(loop.model_functions(), np.array([1.0]))
+        compiled = linear_model(twin.model_functions(), np.array([1.0]))
+    assert closed.jacobian_source == "directional derivatives"
+    A, A0 = np.asarray(closed.system.A), np.asarray(compiled.system.A)
+    assert np.max(np.abs(A - A0)) <= 1e-9 * np.max(np.abs(A0))
+    np.testing.assert_allclose(closed.mass_stiffness.K, compiled.mass_stiffness.K, atol=1e-9)
+    np.testing.assert_allclose(closed.mass_stiffness.M, compiled.mass_stiffness.M, atol=1e-9)
+    a, b = modal_analysis(closed, "y"), modal_analysis(compiled, "y")
+    np.testing.assert_allclose(a.frequencies, b.frequencies, rtol=1e-9)
+    for method in ("modal", "observability"):
+        np.testing.assert_allclose(a.weights[method], b.weights[method], rtol=1e-6, atol=1e-12)
+
+
+def test_filtered_derivative_adds_its_poles_and_little_else():
+    """Without a measured rate the law differentiates the position through s / (1 + tau s)^2:
+    a double pole at -1/tau joins the loop's, and the run ends within O(kd tau) of the
+    measured-rate loop's (tau = 1 ms here)."""
+    spec = load_spec(SPECS / "oscillator-plant.toml")
+    filtered = dataclasses.replace(spec.controller, velocity=None)
+    loop, twin, shaper, T = loop_and_reference("oscillator", controller=filtered)
+    with loop, twin:
+        tau = filtered.filter_time
+        assert tau == pytest.approx(0.1 / (20 * 5.0))
+        lin = linear_model(loop.model_functions(), np.array([1.0]))
+        poles = np.linalg.eigvals(np.asarray(lin.system.A))
+        # the filter's double pole, split a little by the loop
+        assert np.sum(np.abs(poles + 1 / tau) < 0.05 / tau) == 2
+        compiled = np.linalg.eigvals(np.asarray(linear_model(twin.model_functions(),
+                                                             np.array([1.0])).system.A))
+        near = poles[np.abs(poles) < 0.1 / tau]
+        assert np.max([np.min(np.abs(near - p)) for p in compiled]) < 0.01
+        run = loop.run(shaper, T)
+        assert worst(run.states, twin.run(shaper, T).states, twin.states) < 5e-3
+        assert run.states["controller.position_filtered"] == pytest.approx(
+            run.states["x1"], abs=0.01)
+
+
+def test_a_saturated_drive_reports_its_limit_and_time_there():
+    spec = load_spec(SPECS / "oscillator-plant.toml")
+    limited = dataclasses.replace(spec.controller, limit=1.0)
+    loop, twin, shaper, T = loop_and_reference("oscillator", controller=limited)
+    twin.close()
+    with loop:
+        step = loop.run(Shaper.step(), T)
+        # a step asks kp * 1 = 5 N at t = 0: clipped to 1 N for a while
+        assert step.actuator_peak == 1.0 and 0.5 < step.saturated_time < T
+        saved = closedloop._native_library
+        closedloop._native_library = lambda: None
+        try:
+            python = loop.run(Shaper.step(), T)
+        finally:
+            closedloop._native_library = saved
+        assert python.saturated_time == pytest.approx(step.saturated_time, abs=0.02)
+
+
+def test_a_trajectory_records_reference_force_and_controller_states():
+    spec = load_spec(SPECS / "oscillator-plant.toml")
+    loop, twin, shaper, T = loop_and_reference(
+        "oscillator", controller=dataclasses.replace(spec.controller, kind="pid", ki=0.2))
+    with loop, twin:
+        trajectory = loop.run(shaper, T, trajectory=601).trajectory
+        reference = twin.run(shaper, T, trajectory=601).trajectory
+    assert trajectory.dtype.names[:2] == ("time", "r")
+    assert {"force", "controller.integral", "x1"} <= set(trajectory.dtype.names)
+    np.testing.assert_allclose(trajectory["r"], reference["r"])
+    assert trajectory["force"][0] == pytest.approx(5.0 * shaper.amplitudes[0])
+    # the integral of r - x1, by the trapezoid rule over the recorded points
+    integral = np.concatenate([[0], np.cumsum(np.diff(trajectory["time"]) * 0.5 * (
+        (trajectory["r"] - trajectory["x1"])[1:] + (trajectory["r"] - trajectory["x1"])[:-1]))])
+    assert np.max(np.abs(integral - trajectory["controller.integral"])) < 0.03
+
+
+def test_a_plant_without_model_exchange_needs_a_step():
+    controller = Controller("pd", "force", "drive_pos", "drive_vel", 5.0, 0.1)
+    loop = ClosedLoop(Plant(FMUS / "ThreeMassOscillatorPlant.fmu", interface="CoSimulation"),
+                      controller, owns=True)
+    with loop:
+        loop.kinds = ["CoSimulation"]
+        with pytest.raises(Exception, match=r"give the communication step as \[controller\] step"):
+            loop.step()
