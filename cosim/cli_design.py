@@ -78,10 +78,24 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
     header = f"  {'shaper':<24} {'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}"
+    if study.actuator:  # the loop cosim closed: what each shaper asks of the drive
+        header += f" {'peak |' + spec.controller.actuator + '|':>14}"
+        if spec.controller.limit is not None:
+            header += f" {'saturated s':>12}"
     click.echo(header + "   (validation samples)")
     for label, evaluation in study.evaluations["validation"].items():
         s = evaluation.summary()
-        click.echo(f"  {label:<24} {s['max']:>12.5g} {s['mean']:>12.5g}")
+        line = f"  {label:<24} {s['max']:>12.5g} {s['mean']:>12.5g}"
+        if label in study.actuator:
+            d = study.actuator[label]
+            line += f" {d.peak:>14.5g}"
+            if spec.controller.limit is not None:
+                line += f" {d.saturated_time:>12.4g}" + ("  short of r at T" if d.short_of_reference else "")
+        click.echo(line)
+    if study.coupling is not None:
+        k = study.coupling
+        click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
+                   f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
 
 

@@ -24,6 +24,7 @@ the time spent saturated (``ClosedLoopResult``).
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -312,7 +313,10 @@ class ClosedLoop:
         if energy_output is _OWN:
             energy_output = self.energy
         energy = energy_output if energy_output in {v.name for v in self.plant.outputs} else None
-        return ClosedLoopFunctions(functions, controller, self.plant, energy)
+        # about an equilibrium the drive holds without saturating, the limit plays no part
+        # (and the clipped law's flat regions would stall the equilibrium's root finding)
+        unlimited = dataclasses.replace(controller, limit=None)
+        return ClosedLoopFunctions(functions, unlimited, self.plant, energy)
 
     # -- lifetime ------------------------------------------------------------------------
 

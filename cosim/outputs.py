@@ -64,6 +64,8 @@ def results_document(study) -> dict:
                 "costs": {m: e.summary(c) for m, c in e.costs.items()},
                 "samples": sample_rows(e, study.sets[set_name], True),
             }
+        if label in study.actuator:
+            entry["actuator"] = actuator_entry(study.actuator[label])
         shapers.append(entry)
     designs = {
         method: {
@@ -92,7 +94,28 @@ def results_document(study) -> dict:
         "elapsed_seconds": study.elapsed,
         "co_simulations": study.runs,
         "notes": study.notes,
+        **({"controller": controller_entry(study)} if spec.controller is not None else {}),
     })
+
+
+def actuator_entry(d) -> dict:
+    """A shaper's actuator demand (cosim.demand.ActuatorDemand) in results.json."""
+    return {"worst_sample": d.parameters, "peak": d.peak, "saturated_seconds": d.saturated_time,
+            "position_error_at_T": d.position_error, "reaches_reference": d.reached}
+
+
+def controller_entry(study) -> dict:
+    """The loop cosim closed: the controller, how it was coupled, the coupling error."""
+    c = study.spec.controller
+    entry = {"kind": c.kind, "actuator": c.actuator, "position": c.position,
+             "velocity": c.velocity, "kp": c.kp, "kd": c.kd, "ki": c.ki, "limit": c.limit,
+             "coupling": "communication points" if study.coupling else "exact (Model Exchange)"}
+    if study.coupling is not None:
+        k = study.coupling
+        entry.update({"step": k.step, "coupling_error": k.error,
+                      "coupling_error_half_step": k.half_step_error, "coupling_order": k.order,
+                      "coupling_error_against": k.against, "restarts_from_saved_states": k.restores})
+    return entry
 
 
 def write_design(study, out_dir) -> Path:

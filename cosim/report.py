@@ -148,8 +148,8 @@ def render(study, shown: list[tuple[str, str]]) -> str:
     for number, (source, caption) in enumerate(shown, start=1):
         parts.append(f'<figure><img src="{_e(source)}" alt="{_e(caption[:120])}">'
                      f"<figcaption><b>Figure {number}.</b> {_e(caption)}</figcaption></figure>")
-    parts += [_shaper_table(study), _cost_table(study), _design_details(study),
-              _run_details(study), "</body></html>"]
+    parts += [_shaper_table(study), _cost_table(study), _controller_section(study),
+              _design_details(study), _run_details(study), "</body></html>"]
     return "\n".join(parts)
 
 
@@ -315,6 +315,57 @@ def _design_details(study) -> str:
                      f"<td>{len(result.starts)}</td><td>{result.nfev}</td><td>{result.runs}</td>"
                      f'<td class="name">{_e(starts)}</td></tr>')
     lines.append("</table></div>")
+    return "\n".join(lines)
+
+
+def _controller_section(study) -> str:
+    """The loop cosim closed around a bare plant: the law, the coupling and its error, and
+    what each shaper asks of the drive at its worst validation sample."""
+    c = study.spec.controller
+    if c is None:
+        return ""
+    law = f"u = {c.kp:g} (r - {c.position})" if c.kp is not None else f"u = kp (r - {c.position})"
+    rate = c.velocity or f"d{c.position}/dt (filtered, tau = kd/(20 kp))"
+    law += f" - {c.kd:g} {rate}" if c.kd is not None else f" - kd {rate}"
+    if c.kind == "pid":
+        law += f" + {c.ki:g} integral(r - {c.position})" if c.ki is not None else " + ki integral"
+    if c.limit is not None:
+        law += f", clipped to |{c.actuator}| <= {c.limit:g}"
+    lines = ["<h2>Controller</h2>",
+             f"<p>cosim closes the bare plant with a {_e(c.kind.upper())} loop on "
+             f"<code>{_e(c.actuator)}</code>: {_e(law)}. The shaper drives its reference r; the "
+             "closed loop's energy is the plant's plus 0.5 kp (position - r)<sup>2</sup>.</p>"]
+    k = study.coupling
+    if k is None:
+        lines.append("<p>Coupling: exact. The plant's Model Exchange equations and the "
+                     "controller are one ODE, integrated with error control and restarted at "
+                     "every switching time.</p>")
+    else:
+        restarts = ("the design's neighbouring candidates restart from saved FMU states"
+                    if k.restores else "the FMU cannot get and set its state, so every design "
+                    "candidate's finite-difference neighbours are co-simulated from t = 0 (slower)")
+        lines.append(
+            f"<p>Coupling: at communication points every {_number(k.step)} s, the force held "
+            f"over each step. The coupling error at T (largest state difference against "
+            f"{_e(k.against)}, first shaper, nominal parameters) is {_number(k.error, 3)} at "
+            f"this step and {_number(k.half_step_error, 3)} at half of it (order "
+            f"{_number(k.order, 2)}; a held force is order one); {_e(restarts)}.</p>")
+    if study.actuator:
+        head = "<tr><th class=\"name\">shaper</th><th>worst sample</th>"
+        head += f"<th>peak |{_e(c.actuator)}|</th>"
+        if c.limit is not None:
+            head += "<th>saturated [s]</th><th>saturated short of r at T</th>"
+        rows = [head + "</tr>"]
+        for label, d in study.actuator.items():
+            where = ", ".join(f"{n} = {v:g}" for n, v in d.parameters.items())
+            row = (f'<tr><td class="name">{_e(label)}</td><td>{_e(where)}</td>'
+                   f"<td>{_number(d.peak)}</td>")
+            if c.limit is not None:
+                row += (f"<td>{_number(d.saturated_time)}</td>"
+                        f"<td>{'yes' if d.short_of_reference else 'no'}</td>")
+            rows.append(row + "</tr>")
+        lines += ["<p>Actuator demand over the manoeuvre at each shaper's worst validation "
+                  "sample:</p>", '<table id="actuator-table">', *rows, "</table>"]
     return "\n".join(lines)
 
 

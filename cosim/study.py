@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import classic
+from cosim import classic, demand
 from cosim.closedloop import ClosedLoop, loop_interface
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
+from cosim.demand import ActuatorDemand, Coupling
 from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.errors import BadInput, SimulationFailed
 from cosim.evaluation import (
@@ -91,6 +92,9 @@ class Study:
     elapsed: float = 0.0
     runs: int = 0
     notes: list[str] = field(default_factory=list)
+    # a loop cosim closes (cosim.demand): label -> the actuator at the worst validation sample
+    actuator: dict[str, ActuatorDemand] = field(default_factory=dict)
+    coupling: Coupling | None = None  # the Co-Simulation coupling error, where the loop has one
 
     def shapers(self) -> dict[str, Evaluation]:
         return self.evaluations["design"]
@@ -397,10 +401,17 @@ def run_study(spec: Spec, workers: int | None = None,
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
                        for s in (design, validation)}
         responses = session.responses(labelled, spec.nominal)
+        actuator, coupling = {}, None
+        if spec.controller is not None:
+            actuator, coupling = demand.measure(session, labelled, evaluations["validation"],
+                                                validation.samples)
+            notes += [demand.short_note(label, d) for label, d in actuator.items()
+                      if d.short_of_reference]
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes)
+                      input_name=session.plant.input.name, notes=notes,
+                      actuator=actuator, coupling=coupling)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
