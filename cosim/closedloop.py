@@ -149,6 +149,9 @@ class ClosedLoop:
         self.states = [*plant.states, *controller.states]
         self._gains: dict[str, float] = {}
         self._steps: dict[tuple, float] = {}
+        self._aliases: dict[str, str] | None = None
+        self._layouts: dict[Controller, dict] = {}
+        self._structs: dict[tuple, object] = {}
         if plant.interface == "ModelExchange" and (plant._md.numberOfEventIndicators or 0) > 0:
             raise BadInput(f"{plant.name} has event indicators, which cosim's Model Exchange "
                            "loop does not locate; close the loop through Co-Simulation "
@@ -255,11 +258,53 @@ class ClosedLoop:
                 later = [p for p in _points(variant, stop_time) if p > restart]
                 levels = [variant.level(t, initial, final) for t in [restart, *later[:-1]]]
                 run.advance(later, levels)
-                results.append(run.finish(stop_time, variant.level(later[-1], initial, final)))
+                results.append(run.finish(stop_time, variant.level(stop_time, initial, final)))
             return results
         finally:
             for state in saved.values():
                 run.release(state)
+
+    def measured_states(self) -> dict[str, str]:
+        """Measured outputs that are one of the plant's states under another name (equal at
+        random states): the compiled loop reads the state instead of asking the FMU for its
+        outputs, which would evaluate the whole model once more per right-hand side."""
+        if self._aliases is None:
+            self._aliases = {}
+            names = [n for n in (self.controller.position, self.controller.velocity)
+                     if n is not None and n not in self.plant.states]
+            if names and "ModelExchange" in self.kinds:
+                functions = self.plant.model_functions(energy_output=None,
+                                                       inputs=[self.controller.actuator])
+                try:
+                    rng = np.random.default_rng(7)
+                    points = [rng.uniform(-1.0, 1.0, len(functions.states)) for _ in range(2)]
+                    values = [functions.output_values(x, np.zeros(1)) for x in points]
+                    for name in names:
+                        j = functions.outputs.index(name)
+                        same = [s for i, s in enumerate(functions.states)
+                                if all(v[j] == x[i] for v, x in zip(values, points))]
+                        if len(same) == 1:
+                            self._aliases[name] = same[0]
+                finally:
+                    functions.close()
+        return self._aliases
+
+    def _layout(self, controller: Controller) -> dict:
+        """What every run with ``controller`` reads and writes, worked out once."""
+        if controller not in self._layouts:
+            v = self.plant.variables
+            names = [v.name for v in self.plant.outputs]
+            self._layouts[controller] = {
+                "vrs": (v[controller.actuator].value_reference,
+                        v[controller.position].value_reference,
+                        v[controller.velocity or controller.position].value_reference),
+                "read": [*(x.value_reference for x in self.plant.outputs),
+                         *(v[n].value_reference for n in self.plant.states)],
+                "energy": names.index(self.energy) if self.energy else None,
+                "states": [*self.plant.states, *controller.states],
+                "outputs": [*names, controller.actuator],
+            }
+        return self._layouts[controller]
 
     def _start(self, stop_time: float, shaper: Shaper, initial: float, final: float) -> _Run:
         controller = self.current_controller()
@@ -313,10 +358,11 @@ class ClosedLoop:
         if energy_output is _OWN:
             energy_output = self.energy
         energy = energy_output if energy_output in {v.name for v in self.plant.outputs} else None
+        # the loop's energy output carries the virtual spring whether or not M, K are wanted
         # about an equilibrium the drive holds without saturating, the limit plays no part
         # (and the clipped law's flat regions would stall the equilibrium's root finding)
         unlimited = dataclasses.replace(controller, limit=None)
-        return ClosedLoopFunctions(functions, unlimited, self.plant, energy)
+        return ClosedLoopFunctions(functions, unlimited, self.plant, energy, self.energy)
 
     # -- lifetime ------------------------------------------------------------------------
 
@@ -339,7 +385,10 @@ class ClosedLoopFunctions:
     its input r (cosim.linearize.ModelFunctions): the plant's functions composed with the
     control law; the energy output gains the controller's virtual spring 0.5 kp (p - r)^2."""
 
-    def __init__(self, functions, controller: Controller, plant: Plant, energy: str | None):
+    def __init__(self, functions, controller: Controller, plant: Plant, energy: str | None,
+                 loop_energy: str | None = None):
+        """``energy``: the energy output for M and K (or None); ``loop_energy``: the output
+        that carries the virtual spring (default ``energy``)."""
         self._plant = functions
         self.controller = controller
         self.states = [*functions.states, *controller.states]
@@ -358,7 +407,8 @@ class ClosedLoopFunctions:
                 continue
             self._measure[key] = (("state", functions.states.index(name)) if name in plant.states
                                   else ("output", functions.outputs.index(name)))
-        self._energy = functions.outputs.index(energy) if energy else None
+        loop_energy = loop_energy or energy
+        self._energy = functions.outputs.index(loop_energy) if loop_energy else None
 
     def _signals(self, xp: np.ndarray, xc: np.ndarray) -> tuple[float, float]:
         values = None
@@ -472,25 +522,18 @@ class _Run:
     def __init__(self, loop: ClosedLoop, controller: Controller, stop_time: float,
                  initial: float, native):
         self.loop, self.controller, self.plant = loop, controller, loop.plant
-        variables = self.plant.variables
-        self.actuator_vr = variables[controller.actuator].value_reference
-        self.position_vr = variables[controller.position].value_reference
-        self.velocity_vr = (variables[controller.velocity].value_reference
-                            if controller.velocity else self.position_vr)
-        self.output_vrs = [v.value_reference for v in self.plant.outputs]
-        self.state_vrs = [variables[n].value_reference for n in self.plant.states]
-        self.energy_index = ([v.name for v in self.plant.outputs].index(loop.energy)
-                             if loop.energy else None)
+        layout = loop._layout(controller)
+        self.actuator_vr, self.position_vr, self.velocity_vr = layout["vrs"]
+        self.read_vrs, self.energy_index = layout["read"], layout["energy"]
+        self.state_names, self.output_names = layout["states"], layout["outputs"]
         self.fmu = self.plant.coupled(stop_time, {controller.actuator: 0.0})
         self.time = 0.0
         self.peak = 0.0
         self.saturated = 0.0
-        self.r = initial
         self.native = native
-        position = self.fmu.get_real([self.position_vr])[0]
-        self.controller_states = np.zeros(len(controller.states))
+        self.controller_states = np.zeros(len(self.state_names) - len(self.plant.states))
         if controller.filtered:  # the filter starts at rest on the measured position
-            self.controller_states[-2] = position
+            self.controller_states[-2] = self.fmu.get_real([self.position_vr])[0]
 
     def measured(self) -> tuple[float, float]:
         p, v = self.fmu.get_real([self.position_vr, self.velocity_vr])
@@ -504,16 +547,10 @@ class _Run:
     def finish(self, stop_time: float, r: float) -> ClosedLoopResult:
         """The result at the end: the force for the final reference applied, then the plant's
         states and outputs read (the loop's energy with the virtual spring)."""
-        self._sync()
-        p, force = self.force_now(r)
-        self.fmu.set_real([self.actuator_vr], [force])
-        states = dict(zip(self.plant.states, self.fmu.get_real(self.state_vrs)))
-        states.update(zip(self.controller.states, (float(c) for c in self.controller_states)))
-        values = self.fmu.get_real(self.output_vrs)
-        if self.energy_index is not None:
-            values[self.energy_index] += self.controller.virtual_spring(r, p)
-        outputs = dict(zip((v.name for v in self.plant.outputs), values))
-        outputs[self.controller.actuator] = force
+        values = self.row(stop_time, r)[2:]
+        n = len(self.output_names)
+        outputs = dict(zip(self.output_names, values[:n]))
+        states = dict(zip(self.state_names, values[n:]))
         bad = [n for n, v in {**states, **outputs}.items() if not math.isfinite(v)]
         if bad:
             raise SimulationFailed(f"{self.plant.name} returned non-finite values for "
@@ -527,17 +564,19 @@ class _Run:
         self._sync()
         p, force = self.force_now(r)
         self.fmu.set_real([self.actuator_vr], [force])
-        values = self.fmu.get_real(self.output_vrs)
+        values = self.fmu.get_real(self.read_vrs)  # the plant's outputs, then its states
         if self.energy_index is not None:
             values[self.energy_index] += self.controller.virtual_spring(r, p)
-        states = [*self.fmu.get_real(self.state_vrs), *self.controller_states]
-        return [t, r, *values, force, *states]
+        n = len(self.plant.outputs)
+        return [t, r, *values[:n], force, *values[n:], *self.controller_states]
 
     def _sync(self) -> None:
         """Bring the FMU's states up to date with the run's (Model Exchange)."""
 
 
 def _loop_struct(run: _Run, functions: list[str], nx: int):
+    """The C loop's settings for this run (made once per instance and controller, then only
+    its counters reset)."""
     from cosim import native
 
     addresses = run.fmu.addresses(functions)
@@ -545,7 +584,13 @@ def _loop_struct(run: _Run, functions: list[str], nx: int):
         return None
     component, pointers = addresses
     c = run.controller
+    key = (component, c, nx)
+    loop = run.loop._structs.get(key)
+    if loop is not None:
+        loop.h, loop.steps, loop.rejected, loop.evaluations = 0.0, 0, 0, 0
+        return loop
     loop = native.Loop()
+    run.loop._structs = {key: loop}  # the instance of earlier runs is this one, or gone
     loop.component = component
     for field_name, function in (("set_time", "fmi2SetTime"),
                                  ("set_states", "fmi2SetContinuousStates"),
@@ -560,9 +605,12 @@ def _loop_struct(run: _Run, functions: list[str], nx: int):
     loop.actuator_vr, loop.position_vr, loop.velocity_vr = (run.actuator_vr, run.position_vr,
                                                            run.velocity_vr)
     states = run.plant.states
-    loop.position_index = states.index(c.position) if nx and c.position in states else -1
-    loop.velocity_index = (states.index(c.velocity)
-                           if nx and c.velocity and c.velocity in states else -1)
+    aliases = run.loop.measured_states() if nx else {}
+    position = aliases.get(c.position, c.position)
+    velocity = aliases.get(c.velocity, c.velocity)
+    loop.position_index = states.index(position) if nx and position in states else -1
+    loop.velocity_index = (states.index(velocity)
+                           if nx and velocity and velocity in states else -1)
     loop.pid, loop.filtered = int(c.kind == "pid"), int(c.filtered)
     loop.kp, loop.kd, loop.ki = c.kp, c.kd, c.ki or 0.0
     loop.limit = c.limit or 0.0
@@ -667,7 +715,8 @@ class _MeRun(_Run):
         self.peak = max(self.peak, abs(u))
 
     def _sync(self) -> None:
-        self.fmu.set_continuous_states(self.x[: self.nx])
+        if self.struct is None:  # the compiled loop's last evaluation was at these states
+            self.fmu.set_continuous_states(self.x[: self.nx])
         self.controller_states = self.x[self.nx:]
 
 

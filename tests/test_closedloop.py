@@ -135,6 +135,11 @@ def test_linearization_is_the_compiled_in_loops(case):
     with loop, twin:
         closed = linear_model(loop.model_functions(), np.array([1.0]))
         compiled = linear_model(twin.model_functions(), np.array([1.0]))
+        # the loop's energy output carries the PD's spring even where M and K are not asked for
+        bare, whole = loop.model_functions(energy_output=None), twin.model_functions()
+        x = np.linspace(0.1, 0.6, len(twin.states))
+        assert bare.output_values(x, [1.0])[bare.outputs.index("E")] == pytest.approx(
+            whole.output_values(x, [1.0])[whole.outputs.index("E")], rel=1e-12)
     assert closed.jacobian_source == "directional derivatives"
     A, A0 = np.asarray(closed.system.A), np.asarray(compiled.system.A)
     assert np.max(np.abs(A - A0)) <= 1e-9 * np.max(np.abs(A0))
@@ -213,3 +218,70 @@ def test_a_plant_without_model_exchange_needs_a_step():
         loop.kinds = ["CoSimulation"]
         with pytest.raises(Exception, match=r"give the communication step as \[controller\] step"):
             loop.step()
+
+
+REDUCED = """
+[plant]
+fmu = "{fmu}"
+output = "y"
+performance = "{performance}"
+{controller}
+[parameters]
+{parameters}
+[uncertainty]
+samples = 3
+validation_factor = 2
+[uncertainty.parameters.{name}]
+range = [{low}, {high}]
+[manoeuvre]
+final_time = {T}
+[filter]
+impulses = 4
+[design]
+methods = [{methods}]
+starts = 2
+seed = 3
+max_iterations = 8
+[execution]
+workers = 2
+"""
+DESIGNS = {
+    "oscillator": dict(name="k", low=0.7, high=1.3, T=12.0, gains="kp = 5.0\nkd = 0.1",
+                       # the loop's energy (Eq. 33) on both sides: E closed here is the
+                       # plant's plus the PD's spring, the compiled-in FMU's E
+                       compiled=("ThreeMassOscillator.fmu", "E"),
+                       bare=("ThreeMassOscillatorPlant.fmu", "E"),
+                       methods=("energy", "modal", "observability", "direct")),
+    "crane": dict(name="ratio", low=3.0, high=7.0, T=6.0, gains="kp = 10.0\nkd = 1.0",
+                  compiled=("DoublePendulumCrane.fmu", "F"),
+                  bare=("DoublePendulumCranePlant.fmu", "F"),
+                  methods=("energy", "modal", "observability")),
+}
+
+
+@pytest.mark.parametrize("case", DESIGNS)
+def test_designs_from_the_bare_plant_reach_the_compiled_in_designs(tmp_path, case):
+    """The same reduced spec on both sides: every method's worst design cost from the bare
+    plant closed here is the compiled-in loop's within 1e-6 relative."""
+    from cosim.study import run_study
+
+    d = DESIGNS[case]
+    worst = {}
+    for side in ("compiled", "bare"):
+        fmu, performance = d[side]
+        controller = ("[controller]\nkind = \"pd\"\nactuator = \"force\"\nposition = "
+                      f"\"drive_pos\"\nvelocity = \"drive_vel\"\n{d['gains']}\n"
+                      if side == "bare" else "")
+        parameters = ("l2 = 0.3\n" if case == "crane" else "") + (
+            d["gains"] + "\n" if side == "compiled" else "")
+        path = tmp_path / f"{side}.toml"
+        path.write_text(REDUCED.format(
+            fmu=(FMUS / fmu).as_posix(), performance=performance, controller=controller,
+            parameters=parameters, name=d["name"], low=d["low"], high=d["high"], T=d["T"],
+            methods=", ".join(f'"{m}"' for m in d["methods"])))
+        study = run_study(load_spec(path))
+        worst[side] = {m: r.worst for m, r in study.designs.items()}
+        if side == "bare":
+            assert set(study.actuator) >= set(d["methods"]) and study.coupling is None
+    for method in d["methods"]:
+        assert worst["bare"][method] == pytest.approx(worst["compiled"][method], rel=1e-6), method

@@ -96,6 +96,15 @@ static double force(const Loop *L, double r, double p, double v, double integral
 
 /* The measured position and rate of the plant now (its states already set). */
 static int measure(Loop *L, const double *x, double *p, double *v) {
+    if (L->position_index < 0 && !L->filtered && L->velocity_index < 0) {
+        /* both are outputs: one call, one evaluation of the model */
+        fmi2ValueReference vrs[2] = {L->position_vr, L->velocity_vr};
+        double m[2];
+        if (fmi_failed(L, L->get_real(L->component, vrs, 2, m), "fmi2GetReal")) return 1;
+        *p = m[0];
+        *v = m[1];
+        return 0;
+    }
     if (L->position_index >= 0) *p = x[L->position_index];
     else if (fmi_failed(L, L->get_real(L->component, &L->position_vr, 1, p), "fmi2GetReal")) return 1;
     if (L->filtered) *v = x[L->nx + L->pid + 1];
@@ -158,10 +167,11 @@ static double initial_step(Loop *L, int n, double r, double t, const double *x, 
     return fmin(fmin(100 * h0, h1), hmax);
 }
 
-static void track(Loop *L, double u, int sat, double u_before, int sat_before, double h) {
+/* The actuator's demand over an accepted step: the peak |u| and, by the trapezoid rule over
+ * the step's ends, the time at the limit. */
+static void track(Loop *L, double u, int sat, int sat_before, double h) {
     if (fabs(u) > L->peak) L->peak = fabs(u);
     L->saturated += 0.5 * h * (sat + sat_before);
-    (void)u_before;
 }
 
 /* Integrate from L->time to t_end with the reference r; x (plant then controller states) in
@@ -169,11 +179,11 @@ static void track(Loop *L, double u, int sat, double u_before, int sat_before, d
 static int me_segment(Loop *L, double r, double t_end, double *x) {
     int n = L->nx + controller_states(L);
     double k[7][MAX_STATES], tmp[MAX_STATES], xn[MAX_STATES], err[MAX_STATES];
-    double t = L->time, u, u_old, errold = 1e-4;
+    double t = L->time, u, u_start, errold = 1e-4;
     int sat, sat_old, reject = 0;
     if (t_end <= t) return LOOP_OK;
-    if (rhs(L, r, t, x, k[0], &u_old, &sat_old)) return LOOP_FMI_ERROR;
-    if (fabs(u_old) > L->peak) L->peak = fabs(u_old); /* the force right after the jump of r */
+    if (rhs(L, r, t, x, k[0], &u_start, &sat_old)) return LOOP_FMI_ERROR;
+    if (fabs(u_start) > L->peak) L->peak = fabs(u_start); /* the force right after r jumps */
     if (!(L->h > 0.0)) {
         L->h = initial_step(L, n, r, t, x, k[0], t_end - t, tmp, err);
         if (L->h < 0) return LOOP_FMI_ERROR;
@@ -226,8 +236,7 @@ static int me_segment(Loop *L, double r, double t_end, double *x) {
             t = last ? t_end : t + hstep;
             memcpy(x, xn, (size_t)n * sizeof(double));
             memcpy(k[0], k[6], (size_t)n * sizeof(double)); /* first same as last */
-            track(L, u, sat, u_old, sat_old, hstep);
-            u_old = u;
+            track(L, u, sat, sat_old, hstep);
             sat_old = sat;
             /* a step shortened to hit the communication point does not shrink the memory */
             h = (last && hstep < h) ? fmax(h, hnew) : hnew;
