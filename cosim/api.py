@@ -194,6 +194,12 @@ class Evaluation:
         Each design method's cost at each sample (only with ``costs=True``).
     stop_time : float
         When the performance was read: the final time T, or the shaper's end if later.
+    residual : numpy.ndarray
+        The peak of |y - y_f| over each sample's settle window after the stop time (y the
+        spec's output, y_f its value at the final equilibrium).
+    settling_time : numpy.ndarray
+        Seconds after the stop time from which |y - y_f| stays in the settle band (inf: not
+        within the window).
     """
 
     shaper: Shaper
@@ -202,6 +208,8 @@ class Evaluation:
     performance: np.ndarray
     stop_time: float
     costs: dict[str, np.ndarray] = field(default_factory=dict)
+    residual: np.ndarray | None = None
+    settling_time: np.ndarray | None = None
 
     def summary(self) -> dict[str, float]:
         """Max, mean, median, quartiles and min of the performance over the samples."""
@@ -212,7 +220,8 @@ class Evaluation:
 
 
 def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bool = False,
-             workers: int | None = None, scheduler: str | None = None) -> list[Evaluation]:
+             cycle_time: float | None = None, workers: int | None = None,
+             scheduler: str | None = None) -> list[Evaluation]:
     """The performance of given shapers over the spec's uncertainty, as ``cosim evaluate``.
 
     Parameters
@@ -227,6 +236,10 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
     costs : bool
         Also compute each design method's cost at every sample (Eqs. 17, 28, 31 of [1]_;
         this linearizes every sample).
+    cycle_time : float, optional
+        Evaluate each shaper as a controller of this cycle time [s] runs it: its impulse times
+        rounded to whole cycles (``cosim.export.round_to_cycles``, as ``cosim export`` writes
+        it); ``Evaluation.shaper`` is then the rounded shaper.
     workers, scheduler
         Where the runs go, as for ``design``.
 
@@ -245,6 +258,10 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
 
     spec = _spec(spec)
     labelled = _labelled(shapers)
+    if cycle_time is not None:
+        from cosim.export import round_to_cycles
+
+        labelled = [(label, round_to_cycles(s, cycle_time).shaper) for label, s in labelled]
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
     with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
         points = _samples(spec, samples)
@@ -253,7 +270,8 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
         found = [session.evaluate([(label, "given", shaper)], sample_set, methods)[label]
                  for label, shaper in labelled]
     rows = list(points)
-    return [Evaluation(e.shaper, label, rows, e.performance, e.stop_time, e.costs)
+    return [Evaluation(e.shaper, label, rows, e.performance, e.stop_time, e.costs, e.residual,
+                       e.settling_time)
             for (label, _), e in zip(labelled, found)]
 
 

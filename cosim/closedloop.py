@@ -34,6 +34,7 @@ import numpy as np
 from cosim.controller import GAINS, REFERENCE, Controller
 from cosim.errors import BadInput, SimulationFailed
 from cosim.plant import MERGE_INTERVAL, Plant, RunResult, Variable, _points, _restart_point
+from cosim.settle import Residual, Window, measure
 from cosim.shaper import Shaper
 
 __all__ = ["ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult", "ControllerError",
@@ -196,8 +197,10 @@ class ClosedLoop:
     # -- running -------------------------------------------------------------------------
 
     def run(self, shaper: Shaper | None = None, stop_time: float | None = None,
-            initial: float = 0.0, final: float = 1.0, trajectory=None) -> ClosedLoopResult:
-        """As cosim.plant.Plant.run, with the shaper driving the reference ``r``."""
+            initial: float = 0.0, final: float = 1.0, trajectory=None,
+            window: Window | None = None) -> ClosedLoopResult:
+        """As cosim.plant.Plant.run, with the shaper driving the reference ``r`` (and the run
+        continued over the settle ``window`` with r held)."""
         shaper = shaper or Shaper.step()
         if stop_time is None:
             stop_time = shaper.final_time
@@ -215,11 +218,13 @@ class ClosedLoop:
                 record = np.asarray(trajectory, dtype=float)
                 record = record[(record >= 0) & (record <= stop_time)]
             points = sorted(set(points) | {float(t) for t in record if t > 0})
-        run = self._start(stop_time, shaper, initial, final)
+        run = self._start(stop_time + (window.duration if window else 0.0), shaper, initial,
+                          final)
         levels = [shaper.level(t, initial, final) for t in [0.0, *points[:-1]]]
         if record is None:
             run.advance(points, levels)
-            return run.finish(stop_time, shaper.level(points[-1], initial, final))
+            return run.settle(run.finish(stop_time, shaper.level(points[-1], initial, final)),
+                              window)
         wanted = {float(t) for t in record}
         rows = [run.row(0.0, levels[0])] if 0.0 in wanted else []
         for point, level in zip(points, levels):
@@ -229,17 +234,19 @@ class ClosedLoop:
         result = run.finish(stop_time, shaper.level(points[-1], initial, final))
         names = ["time", REFERENCE, *(v.name for v in self.outputs), *self.states]
         result.trajectory = np.array([tuple(r) for r in rows], dtype=[(n, float) for n in names])
-        return result
+        return run.settle(result, window)
 
     def run_family(self, base: Shaper, variants: list[Shaper], stop_time: float,
-                   initial: float = 0.0, final: float = 1.0) -> list[ClosedLoopResult]:
+                   initial: float = 0.0, final: float = 1.0,
+                   window: Window | None = None) -> list[ClosedLoopResult]:
         """As cosim.plant.Plant.run_family: a Co-Simulation plant that can get and set its
         state restarts each variant at the last switching time it shares with ``base``;
         otherwise (and through Model Exchange, where a run is cheap) the runs are separate."""
         stop_time = float(stop_time)
         if not (self.interface == "CoSimulation" and self.plant._can_restore()):
-            return [self.run(s, stop_time, initial, final) for s in [base, *variants]]
-        run = self._start(stop_time, base, initial, final)
+            return [self.run(s, stop_time, initial, final, window=window)
+                    for s in [base, *variants]]
+        run = self._start(stop_time + (window.duration if window else 0.0), base, initial, final)
         saved = {}
         try:
             saved[0.0] = run.save()
@@ -248,7 +255,8 @@ class ClosedLoop:
             for k, point in enumerate(points):
                 run.advance([point], [levels[k]])
                 saved[point] = run.save()
-            results = [run.finish(stop_time, base.level(points[-1], initial, final))]
+            results = [run.settle(run.finish(stop_time, base.level(stop_time, initial, final)),
+                                  window)]
             for variant in variants:
                 restart = _restart_point(base, variant, stop_time, initial, final)
                 if restart is None:
@@ -258,7 +266,8 @@ class ClosedLoop:
                 later = [p for p in _points(variant, stop_time) if p > restart]
                 levels = [variant.level(t, initial, final) for t in [restart, *later[:-1]]]
                 run.advance(later, levels)
-                results.append(run.finish(stop_time, variant.level(stop_time, initial, final)))
+                results.append(run.settle(
+                    run.finish(stop_time, variant.level(stop_time, initial, final)), window))
             return results
         finally:
             for state in saved.values():
@@ -558,6 +567,39 @@ class _Run:
                                    f"{self.plant._describe_parameters()}")
         return ClosedLoopResult(stop_time, r, states, outputs, actuator_peak=self.peak,
                                 saturated_time=self.saturated)
+
+    def settle(self, result: ClosedLoopResult, window: Window | None) -> ClosedLoopResult:
+        """Continue the run from its end over ``window`` with r held at its final value, and put
+        what the output did there in ``result.residual`` (as cosim.plant.Plant's runs do): the
+        output at each communication point of the window, and between them the window's
+        linear increments from the closed loop's state there."""
+        if window is None:
+            return result
+        index = self.output_names.index(window.output)
+        n, r = len(self.output_names), result.reference
+        target = 0.0 if window.target is None else window.target
+        y = result.outputs[window.output]
+        x = np.array([result.states[name] for name in self.state_names])
+        blocks = []
+        for point in window.communication_points:
+            if window.increments is None:
+                blocks.append([y - target])
+            else:
+                blocks.append(y - target + window.increments @ (x - window.equilibrium))
+            self.advance([result.time + point], [r])
+            values = self.row(result.time + point, r)[2:]
+            y, x = values[index], np.array(values[n:])
+        if not math.isfinite(y) or not np.all(np.isfinite(x)):
+            raise SimulationFailed(f"{self.plant.name} returned non-finite values in the settle "
+                                   f"window after T with {self.plant._describe_parameters()}")
+        blocks.append([y - target])
+        values = np.concatenate(blocks)
+        times = window.step * np.arange(len(values))
+        if window.target is None:  # y_f unknown: the values are y itself, for a fit of y_f
+            result.residual = Residual(math.nan, math.nan, times, values)
+        else:
+            result.residual = measure(times, values, window.band)
+        return result
 
     def row(self, t: float, r: float) -> list[float]:
         """time, r, outputs, states now (a recorded point), for the reference r."""
