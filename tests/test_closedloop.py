@@ -285,3 +285,21 @@ def test_designs_from_the_bare_plant_reach_the_compiled_in_designs(tmp_path, cas
             assert set(study.actuator) >= set(d["methods"]) and study.coupling is None
     for method in d["methods"]:
         assert worst["bare"][method] == pytest.approx(worst["compiled"][method], rel=1e-6), method
+
+
+def test_an_uncertain_gain_is_set_per_sample_like_a_parameter():
+    """``[uncertainty.parameters.kp]``: a sample's kp goes to the controller, and the loop is
+    the compiled-in one with that kp; a gain that is not positive is refused."""
+    spec = load_spec(SPECS / "oscillator-plant.toml")
+    loop, twin, shaper, T = loop_and_reference(
+        "oscillator", controller=dataclasses.replace(spec.controller, kp=None))
+    with loop, twin:
+        with pytest.raises(Exception, match="kp = None must be a positive number"):
+            loop.run(shaper, T)
+        loop.set_parameters({"kp": 6.5, "k": 0.8})
+        twin.set_parameters({"kp": 6.5, "k": 0.8})
+        assert loop.variable("kp", "parameter").start is None
+        assert worst(loop.run(shaper, T).states, twin.run(shaper, T).states,
+                     twin.states) <= AGREEMENT
+        with pytest.raises(Exception, match="controller gain kd must be a positive number"):
+            loop.set_parameters({"kd": -0.1})
