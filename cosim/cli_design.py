@@ -7,32 +7,58 @@ from pathlib import Path
 
 import click
 
+from cosim import workload
 from cosim.errors import BadInput
+from cosim.files import check_writable_folder, read_json, shown
 from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
 from cosim.progress import StartsBar
 
 CHECKPOINT_FILE = "checkpoint.json"
 
 
-def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
-    """An existing --out folder is reused only for the same spec, or with --force."""
+def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = True,
+                   resume: bool = False) -> None:
+    """Refuse, before any work, an --out folder that cannot be written, or whose contents the
+    design would destroy: another spec's results, another spec's interrupted design (its
+    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.Checkpoint), files that
+    are not cosim's. ``--force`` overrides the latter three."""
+    where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
-        raise BadInput(f"--out {out}: exists and is not a folder")
-    results = out / RESULTS_FILE
-    if out.is_dir() and not results.is_file() and any(out.iterdir()) and not force and not (
-            out / CHECKPOINT_FILE).is_file():
-        raise BadInput(f"--out {out} is a folder that holds other files; choose another folder "
-                       "or pass --force to write into it")
-    if out.is_dir() and results.is_file() and not force:
-        try:
-            previous = json.loads(results.read_text()).get("spec")
-        except (OSError, ValueError):
-            previous = None
-        if previous != str(spec.path.resolve()):
-            raise BadInput(f"--out {out} holds the results of another spec ({previous}); choose "
-                           "another folder or pass --force to overwrite them")
+        raise BadInput(f"{where}: exists and is not a folder")
     if explicit and not out.parent.is_dir():  # the default out/<spec name> is made as needed
-        raise BadInput(f"--out {out}: the folder {out.parent} does not exist")
+        raise BadInput(f"{where}: the folder {shown(out.parent)} does not exist")
+    check_writable_folder(out, where)
+    if not out.is_dir() or force:
+        return
+    previous = _cosim_document(out / RESULTS_FILE, "results")
+    if previous and previous.get("spec") != str(spec.path.resolve()):
+        raise BadInput(f"{where} holds the results of another spec ({previous.get('spec')}); "
+                       "choose another folder or pass --force to overwrite them")
+    checkpoint = _cosim_document(out / CHECKPOINT_FILE, "checkpoint")
+    if checkpoint and checkpoint.get("digest") != digest and not resume:
+        owner = checkpoint.get("spec") or "another spec or FMU, or this spec before it changed"
+        raise BadInput(f"{where} holds an interrupted design of {owner} ({CHECKPOINT_FILE}); "
+                       "resume it with that spec, choose another folder, or pass --force to "
+                       "discard it")
+    if previous is None and checkpoint is None and any(out.iterdir()):
+        raise BadInput(f"{where} is a folder that holds other files; choose another folder "
+                       "or pass --force to write into it")
+
+
+def _cosim_document(path: Path, what: str) -> dict | None:
+    """The JSON object cosim wrote at ``path``, None if there is no such file; anything else
+    there is refused."""
+    if not path.exists():
+        return None
+    try:
+        document = read_json(path, what)
+    except BadInput as error:
+        raise BadInput(f"{error}; choose another folder or pass --force to overwrite it") from None
+    if not isinstance(document, dict):
+        raise BadInput(f"{shown(path)}: not a {what} file cosim wrote (it holds a JSON "
+                       f"{type(document).__name__}, not an object); choose another folder or "
+                       "pass --force to overwrite it")
+    return document
 
 
 @click.command("design")
@@ -56,9 +82,10 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
-    _check_out_dir(out, spec, force, explicit=out_dir is not None)
-    bar = StartsBar(f"designing {spec.name}")
+    _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, explicit=out_dir is not None,
+                   resume=resume)
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
+    bar = StartsBar(f"designing {spec.name}")
     try:
         study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                           checkpoint=checkpoint,
@@ -66,10 +93,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     except KeyboardInterrupt:
         bar.close()
         saved = len(checkpoint.done)
-        where = f"{saved} finished starts are saved in {checkpoint.path}" if saved else \
-            "no start had finished"
-        click.echo(f"cosim: interrupted; {where}: continue with cosim design {spec_file} "
-                   f"--out {out} --resume", err=True)
+        if saved:
+            click.echo(f"cosim: interrupted; {saved} finished starts are saved in "
+                       f"{checkpoint.path}: continue with cosim design {spec_file} --out {out} "
+                       "--resume", err=True)
+        else:
+            click.echo("cosim: interrupted before any start had finished; nothing was saved, "
+                       "so run the design again to start it", err=True)
         raise SystemExit(130) from None
     finally:
         bar.close()
@@ -120,7 +150,7 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
     from cosim.cli_common import parse_number
     from cosim.costs import MODAL_METHODS
     from cosim.export import round_to_cycles
-    from cosim.sampling import design_samples, validation_samples
+    from cosim.sampling import check_count, design_samples, validation_samples
     from cosim.shaper import read_shaper
     from cosim.spec import load_spec
     from cosim.study import Session
@@ -133,8 +163,11 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         shapers = [r.shaper for r in rounded]
     if count is not None and count < (2 if spec.sampling == "grid" else 1):
         raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
+    points = (workload.points(spec.sampling, spec.samples, len(spec.uncertain)) if count is None
+              else check_count(spec, count, "--samples"))
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
+    with Session(spec, workers, need_modes=costs, scheduler=scheduler, samples=points,
+                 shapers=len(shapers)) as session:
         samples = design_samples(spec) if count is None else validation_samples(spec, count)
         sample_set = session.sample_set("evaluate", samples)
         labelled = [(path, "given", shaper) for path, shaper in zip(shaper_files, shapers)]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.files import write_atomically
+from cosim.files import read_json, write_atomically
 from cosim.shaper import write_shaper
 
 __all__ = ["RESULTS_FILE", "results_document", "write_design"]
@@ -139,6 +139,8 @@ def write_design(study, out_dir) -> Path:
     out = Path(out_dir)
     spec = study.spec
     out.mkdir(parents=True, exist_ok=True)
+    stale = [out / f"shaper-{m}.toml" for m in _listed_methods(out / RESULTS_FILE)
+             if m not in study.designs]
     document = results_document(study)
     for method, result in study.designs.items():
         validation = study.evaluations["validation"][method]
@@ -152,4 +154,21 @@ def write_design(study, out_dir) -> Path:
                                   "residual_max": float(validation.residual.max()),
                                   "residual_mean": float(validation.residual.mean())})
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
+    for path in stale:  # the shaper files of methods the results no longer list go with them
+        path.unlink(missing_ok=True)
     return write_report(study, out)
+
+
+def _listed_methods(results: Path) -> list[str]:
+    """The design methods a results file in the folder lists (none if it is not cosim's)."""
+    from cosim.errors import BadInput
+    from cosim.spec import METHODS
+
+    if not results.is_file():
+        return []
+    try:
+        document = read_json(results, "results")
+    except BadInput:
+        return []
+    designs = document.get("designs") if isinstance(document, dict) else None
+    return [m for m in designs if m in METHODS] if isinstance(designs, dict) else []
