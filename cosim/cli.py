@@ -36,6 +36,10 @@ class _Group(click.Group):
         except KeyboardInterrupt:
             click.echo("cosim: interrupted", err=True)
             ctx.exit(130)
+        except click.UsageError as error:  # click's own would add the usage: one line instead
+            where = error.ctx.command_path if error.ctx else ctx.command_path
+            click.echo(f"cosim: error: {error.format_message()} (see {where} --help)", err=True)
+            ctx.exit(2)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
         except Exception as error:

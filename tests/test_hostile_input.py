@@ -252,6 +252,17 @@ def test_command_line_numbers_are_finite_and_bounded(args, words):
     refused(run(*args), *words)
 
 
+@pytest.mark.parametrize("args, words", [
+    (("linearize", OSCILLATOR, "--reference", "0"), ("No such option", "--reference", "--help")),
+    (("design",), ("Missing argument", "SPEC.toml")),
+    (("design", "s.toml", "--workers", "0"), ("--workers", "0 is not in the range")),
+    (("simulate", OSCILLATOR, "--points", "1e9"), ("--points", "not a valid integer")),
+    (("desing", "s.toml"), ("No such command", "desing")),
+])
+def test_usage_errors_are_one_line_too(args, words):
+    refused(run(*args), *words)
+
+
 # -- every file argument: /dev/zero, a folder, a FIFO, too large, not UTF-8, unreadable ---------
 
 def _spec_file(tmp_path, write):
