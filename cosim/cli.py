@@ -39,6 +39,10 @@ class _Group(click.Group):
         except BrokenPipeError:
             _quiet_broken_pipe()
             ctx.exit(BROKEN_PIPE)
+        except click.UsageError as error:  # click's own would add the usage: one line instead
+            where = error.ctx.command_path if error.ctx else ctx.command_path
+            click.echo(f"cosim: error: {error.format_message()} (see {where} --help)", err=True)
+            ctx.exit(2)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
         except Exception as error:

@@ -56,7 +56,7 @@ class Phases:
             return
         if note:
             self.bar.set_postfix_str(note, refresh=False)
-        self.bar.update(count)
+        self.bar.update(min(count, self.bar.total - self.bar.n))  # never past the total
 
     def finish(self, note: str | None = None) -> None:
         """Fill the phase: the steps it might have needed and did not (exchange rounds that

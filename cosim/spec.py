@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim import workload
+from cosim.controller import GAINS, Controller, read_controller
 from cosim.errors import BadInput
 from cosim.export import MAX_HISTORY
 from cosim.expression import Expression, parse_expression
@@ -85,6 +86,7 @@ class Spec:
     time_limit: float
     skip_failed_samples: bool
     superposition: str
+    controller: Controller | None = None
     max_samples: int = workload.MAX_SAMPLES
     max_work: int = workload.MAX_WORK
     max_memory: int = workload.MAX_MEMORY
@@ -161,6 +163,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "max_work": (int, False, workload.MAX_WORK),
         "max_memory": (int, False, workload.MAX_MEMORY),
     },
+    "controller": {},  # cosim.controller.read_controller checks it
 }
 _UNCERTAIN_KEYS = {"range": (list, True, None), "nominal": (_NUMBER, False, None),
                    "distribution": (str, False, "uniform"), "mean": (_NUMBER, False, None),
@@ -359,6 +362,7 @@ def load_spec(path: str | Path) -> Spec:
                                             mean, None if std is None else float(std)))
     if not uncertain:
         reader.fail("uncertainty.parameters", None, "name at least one uncertain parameter")
+    controller = _controller(reader, document, plant, uncertain, manoeuvre)
 
     if uncertainty["sampling"] not in SAMPLINGS:
         reader.fail("uncertainty", "sampling", f"must be one of {', '.join(SAMPLINGS)}")
@@ -506,12 +510,35 @@ def load_spec(path: str | Path) -> Spec:
         time_limit=float(execution["time_limit"]),
         skip_failed_samples=execution["skip_failed_samples"],
         superposition=execution["superposition"],
+        controller=controller,
         max_samples=execution["max_samples"],
         max_work=execution["max_work"],
         max_memory=execution["max_memory"],
         extra={"text": text},
         cycle_time=None if cycle_time is None else float(cycle_time),
     )
+
+
+def _controller(reader: _Reader, document: dict, plant: dict, uncertain, manoeuvre):
+    """The ``[controller]`` table, or None; with it the shaper drives the controller's
+    reference, so ``[plant] input`` is not given, and uncertain gains must stay positive."""
+    if "controller" not in document:
+        return None
+    if plant["input"] is not None:
+        reader.fail("plant", "input", "with a [controller] the shaper drives the controller's "
+                    "reference r; drop 'input' (the controller's 'actuator' names the plant input)")
+    names = {p.name for p in uncertain}
+    final_time = manoeuvre["final_time"]
+    final_time = float(final_time) if isinstance(final_time, _NUMBER) else math.inf
+    controller = read_controller(document["controller"],
+                                 lambda key, message: reader.fail("controller", key, message),
+                                 names, final_time)
+    for parameter in uncertain:
+        if parameter.name in GAINS and not parameter.low > 0:
+            reader.fail(f"uncertainty.parameters.{parameter.name}", "range",
+                        f"the controller gain {parameter.name} must stay positive, not "
+                        f"[{parameter.low:g}, {parameter.high:g}]")
+    return controller
 
 
 def _check_samples(reader: _Reader, uncertainty: dict, dimensions: int, limit: int) -> None:
@@ -533,8 +560,16 @@ def _check_samples(reader: _Reader, uncertainty: dict, dimensions: int, limit: i
 
 
 def check_against(spec: Spec, plant) -> None:
-    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant)."""
+    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant, or the
+    cosim.closedloop.ClosedLoop around it where the spec has a controller)."""
     reader = _Reader(spec.path, spec.extra.get("text", ""))
+    if spec.controller is not None and not getattr(plant, "closed_loop", False):
+        from cosim.closedloop import ClosedLoop, ControllerError
+
+        try:
+            plant = ClosedLoop(plant, spec.controller, spec.energy)
+        except ControllerError as error:
+            reader.fail("controller", error.key, str(error))
 
     def known(table, key, name, causality):
         try:

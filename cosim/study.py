@@ -19,8 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import classic, workload
+from cosim import classic, demand, workload
+from cosim.closedloop import ClosedLoop, loop_interface
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
+from cosim.demand import ActuatorDemand, Coupling
 from cosim.errors import BadInput, SimulationFailed
 from cosim.evaluation import (
     LINEARITY_TOLERANCE,
@@ -96,6 +98,9 @@ class Study:
     elapsed: float = 0.0
     runs: int = 0
     notes: list[str] = field(default_factory=list)
+    # a loop cosim closes (cosim.demand): label -> the actuator at the worst validation sample
+    actuator: dict[str, ActuatorDemand] = field(default_factory=dict)
+    coupling: Coupling | None = None  # the Co-Simulation coupling error, where the loop has one
     # at the spec's [manoeuvre] cycle_time: method -> (the design rounded to whole cycles, its
     # evaluation on the validation samples)
     at_cycle: dict[str, tuple] = field(default_factory=dict)
@@ -119,21 +124,25 @@ class Session:
         largest sample set and the number of shapers it will evaluate (default: the spec's
         design), whose memory is checked against ``[execution] max_memory`` before any work."""
         self.spec = spec
-        self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
+        interface = loop_interface(spec.fmu, spec.interface) if spec.controller else spec.interface
+        self.plant = Plant(spec.fmu, interface=interface, tolerance=spec.tolerance)
         self.executor = None
         self._owns_executor = executor is None
         self.notes: list[str] = []
         try:
             check_against(spec, self.plant)
+            if spec.controller is not None:
+                self.plant = ClosedLoop(self.plant, spec.controller, spec.energy, owns=True)
             self.need_modes = need_modes
             self._check_memory(samples, shapers)
             if executor is None and not scheduler:
                 workers = self._useful_workers(workers or spec.workers)
-            self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
+            self.setup = RunSetup.from_file(spec.fmu, interface=interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
                                             initial=spec.initial, final=spec.final,
-                                            time_limit=spec.time_limit)
+                                            time_limit=spec.time_limit,
+                                            controller=spec.controller, energy=spec.energy)
             self.executor, self.capacity = executor or make_executor(workers or spec.workers,
                                                                      scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
@@ -543,7 +552,8 @@ def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = 
         progress.finish("no more exchange rounds needed")
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
-        progress.phase("validating", 3 + (spec.cycle_time is not None), unit="set")
+        progress.phase("validating", 3 + (spec.cycle_time is not None)
+                       + (spec.controller is not None), unit="set")
         evaluations = {}
         for sample_set in (design, validation):
             evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
@@ -551,12 +561,20 @@ def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = 
         responses = session.responses(labelled, spec.nominal)
         progress.step("nominal responses")
         at_cycle = at_cycle_time(session, designs, validation)
+        actuator, coupling = {}, None
+        if spec.controller is not None:
+            actuator, coupling = demand.measure(session, labelled, evaluations["validation"],
+                                                validation.samples)
+            notes += [demand.short_note(label, d) for label, d in actuator.items()
+                      if d.short_of_reference]
+            progress.step("actuator demand")
         progress.finish(f"at the cycle time {spec.cycle_time:g} s" if at_cycle else None)
         progress.close()
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle)
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
+                      actuator=actuator, coupling=coupling)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
