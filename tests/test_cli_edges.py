@@ -3,6 +3,7 @@ reader that goes away (``| head``), help in a user's words."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -61,3 +62,16 @@ def test_help_speaks_a_users_words(command):
     text = result.stdout.lower()
     assert "contract" not in text and "../shared" not in text
     assert "usage: " in text
+
+
+def test_the_readme_quotes_the_design_times_bench_measured():
+    """The Quick start's times are bench/design.py's latest figures on two cores, rounded."""
+    results = (ROOT / "bench" / "RESULTS.md").read_text(encoding="utf-8")
+    latest = results[results.index("## Latest figures"):results.index("## Machine")]
+    wall = {name: float(seconds) for name, seconds in
+            re.findall(r"^\| (oscillator|crane) \(\d methods\) \| \*\*([\d.]+) s", latest, re.M)}
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    quick = readme[readme.index("## Quick start"):readme.index("## Commands")]
+    assert f"crane: {wall['crane']:.0f} s\non two idle cores" in quick
+    assert f"(the oscillator: {wall['oscillator']:.0f} s;" in quick
+    assert "`bench/design.py`" in quick and "about a\nminute" not in quick
