@@ -7,32 +7,58 @@ from pathlib import Path
 
 import click
 
+from cosim import workload
 from cosim.errors import BadInput
+from cosim.files import check_writable_folder, read_json, shown
 from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
-from cosim.progress import StartsBar
+from cosim.progress import Phases
 
 CHECKPOINT_FILE = "checkpoint.json"
 
 
-def _check_out_dir(out: Path, spec, force: bool, explicit: bool = True) -> None:
-    """An existing --out folder is reused only for the same spec, or with --force."""
+def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = True,
+                   resume: bool = False) -> None:
+    """Refuse, before any work, an --out folder that cannot be written, or whose contents the
+    design would destroy: another spec's results, another spec's interrupted design (its
+    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.Checkpoint), files that
+    are not cosim's. ``--force`` overrides the latter three."""
+    where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
-        raise BadInput(f"--out {out}: exists and is not a folder")
-    results = out / RESULTS_FILE
-    if out.is_dir() and not results.is_file() and any(out.iterdir()) and not force and not (
-            out / CHECKPOINT_FILE).is_file():
-        raise BadInput(f"--out {out} is a folder that holds other files; choose another folder "
-                       "or pass --force to write into it")
-    if out.is_dir() and results.is_file() and not force:
-        try:
-            previous = json.loads(results.read_text()).get("spec")
-        except (OSError, ValueError):
-            previous = None
-        if previous != str(spec.path.resolve()):
-            raise BadInput(f"--out {out} holds the results of another spec ({previous}); choose "
-                           "another folder or pass --force to overwrite them")
+        raise BadInput(f"{where}: exists and is not a folder")
     if explicit and not out.parent.is_dir():  # the default out/<spec name> is made as needed
-        raise BadInput(f"--out {out}: the folder {out.parent} does not exist")
+        raise BadInput(f"{where}: the folder {shown(out.parent)} does not exist")
+    check_writable_folder(out, where)
+    if not out.is_dir() or force:
+        return
+    previous = _cosim_document(out / RESULTS_FILE, "results")
+    if previous and previous.get("spec") != str(spec.path.resolve()):
+        raise BadInput(f"{where} holds the results of another spec ({previous.get('spec')}); "
+                       "choose another folder or pass --force to overwrite them")
+    checkpoint = _cosim_document(out / CHECKPOINT_FILE, "checkpoint")
+    if checkpoint and checkpoint.get("digest") != digest and not resume:
+        owner = checkpoint.get("spec") or "another spec or FMU, or this spec before it changed"
+        raise BadInput(f"{where} holds an interrupted design of {owner} ({CHECKPOINT_FILE}); "
+                       "resume it with that spec, choose another folder, or pass --force to "
+                       "discard it")
+    if previous is None and checkpoint is None and any(out.iterdir()):
+        raise BadInput(f"{where} is a folder that holds other files; choose another folder "
+                       "or pass --force to write into it")
+
+
+def _cosim_document(path: Path, what: str) -> dict | None:
+    """The JSON object cosim wrote at ``path``, None if there is no such file; anything else
+    there is refused."""
+    if not path.exists():
+        return None
+    try:
+        document = read_json(path, what)
+    except BadInput as error:
+        raise BadInput(f"{error}; choose another folder or pass --force to overwrite it") from None
+    if not isinstance(document, dict):
+        raise BadInput(f"{shown(path)}: not a {what} file cosim wrote (it holds a JSON "
+                       f"{type(document).__name__}, not an object); choose another folder or "
+                       "pass --force to overwrite it")
+    return document
 
 
 @click.command("design")
@@ -56,9 +82,10 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
-    _check_out_dir(out, spec, force, explicit=out_dir is not None)
-    bar = StartsBar(f"designing {spec.name}")
+    _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, explicit=out_dir is not None,
+                   resume=resume)
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
+    bar = Phases(spec.name)
     try:
         study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                           checkpoint=checkpoint,
@@ -66,26 +93,47 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     except KeyboardInterrupt:
         bar.close()
         saved = len(checkpoint.done)
-        where = f"{saved} finished starts are saved in {checkpoint.path}" if saved else \
-            "no start had finished"
-        click.echo(f"cosim: interrupted; {where}: continue with cosim design {spec_file} "
-                   f"--out {out} --resume", err=True)
+        if saved:
+            click.echo(f"cosim: interrupted; {saved} finished starts are saved in "
+                       f"{checkpoint.path}: continue with cosim design {spec_file} --out {out} "
+                       "--resume", err=True)
+        else:
+            click.echo("cosim: interrupted before any start had finished; nothing was saved, "
+                       "so run the design again to start it", err=True)
         raise SystemExit(130) from None
+    except BaseException:
+        bar.close()
+        raise
+    try:
+        report = write_design(study, out, bar)
     finally:
         bar.close()
-    report = write_design(study, out)
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
     header = (f"  {'shaper':<24} {'max residual':>12} {'mean residual':>13} "
               f"{'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}")
+    if study.actuator:  # the loop cosim closed: what each shaper asks of the drive
+        header += f" {'peak |' + spec.controller.actuator + '|':>14}"
+        if spec.controller.limit is not None:
+            header += f" {'saturated s':>12}"
     click.echo(header + "   (validation samples; residual: peak |y - y_f| after T)")
     for label, evaluation in study.evaluations["validation"].items():
         s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
         name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
-        click.echo(f"  {name:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
-                   f"{s['mean']:>12.5g}")
+        line = (f"  {name:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+                f"{s['mean']:>12.5g}")
+        if label in study.actuator:
+            d = study.actuator[label]
+            line += f" {d.peak:>14.5g}"
+            if spec.controller.limit is not None:
+                line += f" {d.saturated_time:>12.4g}" + ("  short of r at T" if d.short_of_reference else "")
+        click.echo(line)
     _late_note([e.shaper for e in study.evaluations["validation"].values()], spec)
+    if study.coupling is not None:
+        k = study.coupling
+        click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
+                   f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
 
 
@@ -121,7 +169,7 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
     from cosim.cli_common import parse_number
     from cosim.costs import MODAL_METHODS
     from cosim.export import round_to_cycles
-    from cosim.sampling import design_samples, validation_samples
+    from cosim.sampling import check_count, design_samples, validation_samples
     from cosim.shaper import read_shaper
     from cosim.spec import load_spec
     from cosim.study import Session
@@ -134,8 +182,11 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         shapers = [r.shaper for r in rounded]
     if count is not None and count < (2 if spec.sampling == "grid" else 1):
         raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
+    points = (workload.points(spec.sampling, spec.samples, len(spec.uncertain)) if count is None
+              else check_count(spec, count, "--samples"))
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
+    with Session(spec, workers, need_modes=costs, scheduler=scheduler, samples=points,
+                 shapers=len(shapers)) as session:
         samples = design_samples(spec) if count is None else validation_samples(spec, count)
         sample_set = session.sample_set("evaluate", samples)
         labelled = [(path, "given", shaper) for path, shaper in zip(shaper_files, shapers)]

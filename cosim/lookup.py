@@ -16,7 +16,7 @@ The table file (TOML)::
     final_times = [10.0, 11.0, 12.0]      # the T axis [s], strictly ascending
     distances = [0.5, 1.0]                # the d axis (final - initial), strictly ascending
     initial = 0.0                         # the initial reference of every manoeuvre
-    impulses = 6                          # the filter every entry has (cosim.design.Filter)
+    impulses = 6                          # the filter every entry has (cosim.minimax.Filter)
     amplitude_bounds = [0.0, 1.0]
     min_spacing = 0.0
 
@@ -37,7 +37,7 @@ gets that entry, exactly ("exact"). Otherwise its enclosing cell's corner entrie
 axis, or 4) are interpolated, linearly along each axis (bilinear in (T, d)), in *normalised*
 times tau_i = t_i / T_k and in amplitudes; the result's times are tau * T, so the last impulse
 sits at the requested T, and the amplitudes are divided by their sum (a convex combination of
-sums equal to 1 already is 1, up to rounding); cosim.design.Filter.repair then restores the
+sums equal to 1 already is 1, up to rounding); cosim.minimax.Filter.repair then restores the
 minimum spacing. That is done only when the corners share one impulse structure: between any
 two corners every amplitude differs by at most ``AMPLITUDE_TOLERANCE`` (0.05) and every
 impulse's tau_i by at most ``TAU_TOLERANCE`` (0.05, i.e. 5 % of T) -- except impulses below
@@ -89,6 +89,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import sys
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -97,8 +98,9 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from cosim import workload
 from cosim.errors import BadInput
-from cosim.files import write_atomically
+from cosim.files import read_text, shown, write_atomically
 from cosim.shaper import Shaper
 from cosim.spec import METHODS, Spec
 
@@ -107,7 +109,7 @@ TAU_TOLERANCE = 0.05
 AMPLITUDE_TOLERANCE = 0.05
 # An impulse this small in every corner does nothing; its time is not compared.
 NEGLIGIBLE_AMPLITUDE = 1e-3
-# Impulses kept at least this fraction of T apart in the designs. cosim.design.solve_start
+# Impulses kept at least this fraction of T apart in the designs. cosim.minimax.solve_start
 # repairs its end point with Filter.repair, which with a minimum spacing of 0 can leave two
 # merged impulses at one time, which Shaper refuses ("times must be strictly ascending"); seen
 # on the oscillator at T = 8 s. A spacing of 1e-9 T changes no design measurably.
@@ -192,8 +194,8 @@ def design_table(spec: Spec, final_times: Sequence[float],
     run_study calls it: ``progress(None)`` once the spec has passed its checks,
     ``progress(None, more=n)`` when n starts are sent out, ``progress(label)`` as each ends."""
     from cosim.costs import MODAL_METHODS
-    from cosim.design import Filter, Problem, best_of, start_task
     from cosim.executors import make_executor
+    from cosim.minimax import Filter, Problem, best_of, start_task
     from cosim.sampling import design_samples, nominal_samples, validation_samples
     from cosim.study import (
         REFINE_SAMPLES,
@@ -221,9 +223,22 @@ def design_table(spec: Spec, final_times: Sequence[float],
                            f"not fit (at least {spec.min_spacing * (n - 1):g} s)")
     if rounds < 0:
         raise BadInput("rounds must not be negative")
+    design_points = workload.points(spec.sampling, spec.samples, len(spec.uncertain))
+    work = workload.design_work(design_points, spec.starts,
+                                len(final_times) * len(distances) * len(methods), n)
+    if work > spec.max_work:
+        raise BadInput(f"the table's work, {len(final_times)} final times x {len(distances)} "
+                       f"distances x {len(methods)} methods x {design_points:,} samples x "
+                       f"{spec.starts} starts x {n} impulses = {workload.largest(work)}, exceeds "
+                       f"[execution] max_work = {spec.max_work:,} of {shown(spec.path)}; give "
+                       "fewer final times or distances, or raise max_work there")
     base = dataclasses.replace(spec, methods=methods)
     need_modes = any(m in MODAL_METHODS for m in methods)
-    executor, capacity = make_executor(workers or spec.workers, scheduler)
+    requested = workers or spec.workers
+    if not scheduler:  # no more processes than the starts that go out at once, or the CPUs
+        requested = workload.useful_workers(requested, len(final_times) * len(distances)
+                                            * len(methods) * spec.starts)
+    executor, capacity = make_executor(requested, scheduler)
     sessions: dict[float, Session] = {}
     try:
         for d in distances:
@@ -426,7 +441,7 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
         tau = weights @ taus
         a = weights @ amps
         a = a / a.sum()
-        from cosim.design import Filter
+        from cosim.minimax import Filter
 
         filt = Filter(table.impulses, final_time, table.amplitude_bounds,
                       max(table.min_spacing, SPACING_FLOOR * final_time))
@@ -489,7 +504,8 @@ def write_table(table: LookupTable, path) -> None:
 
 
 def _number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and abs(value) <= sys.float_info.max)
 
 
 def _numbers(value) -> bool:
@@ -499,19 +515,14 @@ def _numbers(value) -> bool:
 def read_table(path) -> LookupTable:
     """Read and check a table file; BadInput naming the file and what is wrong."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput(f"{path}: table file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise BadInput(f"{path}: cannot read the table ({error})") from None
+    text = read_text(path, "table")
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise BadInput(f"{path}: not valid TOML: {error}") from None
+        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
 
     def fail(message):
-        raise BadInput(f"{path}: {message}")
+        raise BadInput(f"{shown(path)}: {message}")
 
     header = document.get("table")
     if not isinstance(header, dict):
