@@ -507,6 +507,16 @@ def design_starts(spec: Spec, filt: Filter, nominal: SampleModel | None,
     return starts
 
 
+def check_direct(spec: Spec, windows: list[Window]) -> None:
+    """Refuse ``direct`` where the residual it minimises cannot be measured: without the final
+    equilibrium's output y_f (a plant without Model Exchange, whose equilibrium cosim cannot
+    solve for, and no identified modes to give it)."""
+    if "direct" in spec.methods and any(w.target is None for w in windows):
+        raise BadInput(f"{spec.path}: [design] methods: direct minimises the residual after T, "
+                       "which needs the output's value at the final equilibrium; this FMU has "
+                       "no Model Exchange interface to find it by")
+
+
 def design_windows(method: str, windows: list[Window] | None) -> tuple[Window, ...] | None:
     """The settle windows a method's design runs over: direct minimises the residual in them;
     the modal methods' costs are read at T, so their candidates' runs end there."""
@@ -538,6 +548,7 @@ def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = 
             notes += dropped + more
         design = session.sample_set("design", design_points)
         validation = session.sample_set("validation", validation_points)
+        check_direct(spec, design.windows)
         nominal = session.models(nominal_points)[0] if need_modes else None
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
         superpose, note = linearity(session, design.samples, filt, nominal)

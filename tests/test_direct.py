@@ -1,6 +1,7 @@
 """The direct method: the minimax of the residual vibration after T (cosim.design's epigraph over
 the settle windows' time points), through the command line a user runs."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -69,3 +70,20 @@ def test_direct_meets_the_residual_target_on_the_crane(tmp_path):
     worst = {m: e["residual_max"] for m, e in zip(methods, evaluate(
         spec, [out / f"shaper-{m}.toml" for m in methods], "--samples", 33))}
     assert worst["direct"] <= min(worst[m] for m in methods[1:]), worst
+
+
+def test_direct_is_refused_where_the_residual_cannot_be_measured(tmp_path):
+    """A window without y_f (a plant without Model Exchange, no identified modes) has no
+    residual to minimise: direct is refused with a line saying why; other methods pass."""
+    from cosim.errors import BadInput
+    from cosim.settle import window_for
+    from cosim.spec import load_spec
+    from cosim.study import check_direct
+
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(OSCILLATOR))
+    loaded = load_spec(spec)
+    unknown = [window_for(None, "y", 0.02, duration=10.0)]
+    with pytest.raises(BadInput, match="needs the output's value at the final equilibrium"):
+        check_direct(loaded, unknown)
+    check_direct(dataclasses.replace(loaded, methods=("modal",)), unknown)
