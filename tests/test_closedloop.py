@@ -263,6 +263,8 @@ DESIGNS = {
 def test_designs_from_the_bare_plant_reach_the_compiled_in_designs(tmp_path, case):
     """The same reduced spec on both sides: every method's worst design cost from the bare
     plant closed here is the compiled-in loop's within 1e-6 relative."""
+    from cosim.outputs import results_document
+    from cosim.report import render
     from cosim.study import run_study
 
     d = DESIGNS[case]
@@ -283,6 +285,13 @@ def test_designs_from_the_bare_plant_reach_the_compiled_in_designs(tmp_path, cas
         worst[side] = {m: r.worst for m, r in study.designs.items()}
         if side == "bare":
             assert set(study.actuator) >= set(d["methods"]) and study.coupling is None
+            document = results_document(study)
+            assert document["controller"]["coupling"] == "exact (Model Exchange)"
+            for entry in document["shapers"]:
+                demand = study.actuator[entry["label"]]
+                assert entry["actuator"]["peak"] == demand.peak > 0
+                assert entry["actuator"]["worst_sample"] == demand.parameters
+            assert 'id="actuator-table"' in render(study, [])
     for method in d["methods"]:
         assert worst["bare"][method] == pytest.approx(worst["compiled"][method], rel=1e-6), method
 
@@ -303,3 +312,15 @@ def test_an_uncertain_gain_is_set_per_sample_like_a_parameter():
                      twin.states) <= AGREEMENT
         with pytest.raises(Exception, match="controller gain kd must be a positive number"):
             loop.set_parameters({"kd": -0.1})
+
+
+def test_a_saturated_loop_short_of_the_reference_says_so():
+    from cosim.demand import ActuatorDemand, Coupling, short_note
+
+    short = ActuatorDemand({"k": 0.7}, 2.0, 3.4, 0.057, 2.0, 1.0)
+    assert short.short_of_reference and not short.reached
+    assert "cannot reach the reference by T" in short_note("step", short)
+    assert "k = 0.7" in short_note("step", short)
+    fits = ActuatorDemand({"k": 0.7}, 1.5, 0.0, 0.057, 2.0, 1.0)  # never saturated
+    assert not fits.short_of_reference
+    assert Coupling(0.05, 0.2, 0.1, "the Model Exchange loop", True).order == pytest.approx(1.0)
