@@ -124,46 +124,59 @@ def info(fmu):
 @click.option("--set", "assignments", multiple=True, metavar="NAME=VALUE",
               help="Set a parameter (repeatable).")
 @click.option("--shaper", "shaper_file", metavar="S.toml", help="Drive the input with this shaper.")
-@click.option("--stop-time", type=FINITE, help="End of the run [s] (default: the shaper's final "
-              "time, or the FMU's default stop time for a step).")
+@click.option("--stop-time", type=FINITE, help="End of the run [s] (default: the shaper's end "
+              "plus the settle window, so the plot shows what the machine does afterwards).")
+@click.option("--settle-window", type=FINITE, metavar="S", help="How long to run past the "
+              "shaper's end [s] (default: three periods of the slowest flexible mode).")
 @click.option("--final", "final", type=FINITE, default=1.0, show_default=True,
               help="Final value of the reference (the step's height).")
+@click.option("--compare-step", is_flag=True, help="Also run the unshaped step and draw it "
+              "beside the shaped run (and add its columns to --csv).")
+@click.option("--plot-var", "plot_vars", multiple=True, metavar="NAME", help="A variable to "
+              "plot (repeatable; default: the input and the outputs).")
 @click.option("--interface", type=click.Choice(["CoSimulation", "ModelExchange"]),
               help="Which FMI interface to run (default: Co-Simulation where there is one).")
-@click.option("--csv", "csv_file", metavar="F.csv", help="Write the trajectory as CSV.")
-@click.option("--plot", "plot_file", metavar="F.png", help="Plot the reference and the outputs.")
+@click.option("--csv", "csv_file", metavar="F.csv", help="Write the trajectory as CSV, each "
+              "column headed with its name and unit.")
+@click.option("--plot", "plot_file", metavar="F.png", help="Plot the reference and the outputs "
+              "(or the --plot-var variables), axes with their units.")
 @click.option("--points", type=click.IntRange(2, 1_000_000), default=601, show_default=True,
               help="Number of trajectory points for --csv and --plot.")
-def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_file, plot_file, points):
-    """One run of FMU: an unshaped step of the input, or the reference shaped by --shaper."""
+def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, compare_step,
+             plot_vars, interface, csv_file, plot_file, points):
+    """One run of FMU: an unshaped step of the input, or the reference shaped by --shaper, run
+    on past the shaper's end so that the residual vibration shows."""
     from cosim.files import write_atomically
     from cosim.shaper import Shaper, read_shaper
-    from cosim.spec import MAX_SECONDS
+    from cosim.simulate import csv_text, look
 
     values = parse_assignments(assignments)
     csv_path = output_path(csv_file, (".csv",))
     plot_path = output_path(plot_file, (".png",))
     if stop_time is not None and not stop_time > 0:
         raise BadInput(f"--stop-time must be positive, not {stop_time:g}")
-    if stop_time is not None and stop_time > MAX_SECONDS:
-        raise BadInput(f"--stop-time must be at most {MAX_SECONDS:g} s, not {stop_time:g}")
+    if settle_window is not None and not settle_window > 0:
+        raise BadInput(f"--settle-window must be positive, not {settle_window:g}")
+    if settle_window is not None and stop_time is not None:
+        raise BadInput("give --stop-time or --settle-window, not both")
     shaper = read_shaper(shaper_file) if shaper_file else Shaper.step()
     with _open(fmu, interface) as plant:
         plant.set_parameters(values)
-        wanted = points if (csv_path or plot_path) else None
-        result = plant.run(shaper, stop_time=stop_time, final=final, trajectory=wanted)
+        seen = look(plant, shaper, final, points, stop_time, settle_window, compare_step,
+                    tuple(plot_vars))
+        result = seen.result
         click.echo(f"{plant.model_name}: {shaper.method} reference to {final:g}, "
                    f"{plant.interface}, t = {result.time:g} s")
-        click.echo(f"  {plant.input.name:<10} {result.reference: .9g}")
-        for name, value in result.outputs.items():
-            click.echo(f"  {name:<10} {value: .9g}   (output)")
-        for name, value in result.states.items():
-            click.echo(f"  {name:<10} {value: .9g}   (state)")
+        if seen.window_note:
+            click.echo(f"  (ran {seen.window_note})")
+        units = seen.units
+        for name, value, kind in ([(plant.input.name, result.reference, "input")]
+                                  + [(n, v, "output") for n, v in result.outputs.items()]
+                                  + [(n, v, "state") for n, v in result.states.items()]):
+            unit = f" {units[name]}" if units.get(name) else ""
+            click.echo(f"  {name:<10} {value: .9g}{unit}   ({kind})")
         if csv_path:
-            trajectory = result.trajectory
-            lines = [",".join(trajectory.dtype.names)]
-            lines += [",".join(f"{value:.12g}" for value in row) for row in trajectory]
-            write_atomically(csv_path, "\n".join(lines) + "\n")
+            write_atomically(csv_path, csv_text(seen))
             click.echo(f"wrote {csv_path}")
         if plot_path:
             from cosim.figures import png_bytes, trajectory_figure
@@ -171,8 +184,9 @@ def simulate(fmu, assignments, shaper_file, stop_time, final, interface, csv_fil
             title = f"{plant.model_name}: {shaper.method} reference"
             if values:
                 title += " (" + ", ".join(f"{k}={v:g}" for k, v in values.items()) + ")"
-            figure = trajectory_figure(result.trajectory, plant.input.name,
-                                       [v.name for v in plant.outputs], title)
+            names = list(plot_vars) or [plant.input.name, *(v.name for v in plant.outputs)]
+            figure = trajectory_figure(seen.trajectory, names, plant.input.name, title, units,
+                                       seen.step, shaper.final_time)
             write_atomically(plot_path, png_bytes(figure))
             click.echo(f"wrote {plot_path}")
 

@@ -14,20 +14,36 @@ import numpy as np
 import scipy.optimize
 
 
-def trajectory_figure(trajectory: np.ndarray, input_name: str, outputs: list[str], title: str):
-    """The reference and each output over time, one panel each, sharing the time axis."""
-    names = [input_name, *outputs]
+def trajectory_figure(trajectory: np.ndarray, names: list[str], input_name: str, title: str,
+                      units: dict[str, str] | None = None, step: np.ndarray | None = None,
+                      shaper_end: float | None = None):
+    """``names`` over time, one panel each sharing the time axis, each axis labelled with its
+    unit; the input drawn as the staircase it is. ``step``: the unshaped step's run over the
+    same times, dashed beside the shaped one. ``shaper_end``: a vertical line at the last
+    impulse, after which the plant runs with the input held."""
+    units = units or {}
+
+    def label(name):
+        return f"{name} [{units[name]}]" if units.get(name) else name
+
     figure, axes = plt.subplots(len(names), 1, sharex=True, figsize=(8, 1.9 * len(names) + 0.8),
                                 squeeze=False)
     time = trajectory["time"]
     for axis, name in zip(axes[:, 0], names):
-        if name == input_name:
-            axis.step(time, trajectory[name], where="post", color="black")
-        else:
-            axis.plot(time, trajectory[name])
-        axis.set_ylabel(name)
+        draw = axis.step if name == input_name else axis.plot
+        extra = {"where": "post"} if name == input_name else {}
+        if step is not None:
+            draw(time, step[name], color="#888888", linestyle=(0, (5, 3)), label="unshaped step",
+                 **extra)
+        draw(time, trajectory[name], color="black" if name == input_name else None,
+             label="shaped" if step is not None else None, **extra)
+        if shaper_end is not None and shaper_end > 0:
+            axis.axvline(shaper_end, color="#999999", linewidth=0.8)
+        axis.set_ylabel(label(name))
         axis.grid(True, alpha=0.3)
-    axes[-1, 0].set_xlabel("time [s]")
+    if step is not None:
+        axes[0, 0].legend(loc="best", fontsize="small")
+    axes[-1, 0].set_xlabel(label("time") if units.get("time") else "time [s]")
     axes[0, 0].set_title(title)
     figure.tight_layout()
     return figure

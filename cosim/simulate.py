@@ -45,7 +45,7 @@ def settle_window(plant, final: float) -> tuple[float, str]:
     from cosim.settle import WINDOW_PERIODS, settle_model
 
     if "ModelExchange" in plant.kinds and plant.outputs:
-        model = settle_model(plant, plant.parameter_values(), plant.outputs[0].name, final)
+        model = settle_model(plant, plant.parameter_values, plant.outputs[0].name, final)
         if model.slowest_period is not None:
             window = WINDOW_PERIODS * model.slowest_period
             return window, (f"{window:.4g} s past the shaper's end: {WINDOW_PERIODS} periods of "

@@ -77,6 +77,9 @@ def test_the_readme_example_runs_as_a_plain_script(tmp_path):
     [worst] = [line for line in lines if line.startswith("worst F over 17 samples")]
     ours, paper = map(float, re.findall(r"(?:ours|paper) ([0-9.eE+-]+)", worst))
     assert 0 < ours < 0.2 and 0 < paper < 0.2  # F of Eq. 38 for a unit move: well under 0.5
+    [residual] = [line for line in lines if line.startswith("worst residual after T")]
+    ours, paper = map(float, re.findall(r"(?:ours|paper) ([0-9.eE+-]+)", residual))
+    assert 0 < ours < 0.5 and 0 < paper < 0.5  # peak |y - y_f| after a unit move, shaped
     assert_phases(result.stderr, "oscillator")
 
 
