@@ -98,8 +98,34 @@ class RunResult:
 
 
 class Plant:
-    """An FMU as a plant.
+    """An FMU as a plant: its variables, parameters set by name, runs driven by a shaper.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The FMU file (FMI 2.0 or 3.0, Model Exchange and/or Co-Simulation).
+    interface : {"CoSimulation", "ModelExchange"}, optional
+        Which interface runs (default: Co-Simulation where there is one).
+    tolerance : float, optional
+        The integrator's relative tolerance (default: the FMU's default experiment, else 1e-8).
+    name : str, optional
+        What messages call the FMU (default: its file name).
+
+    Attributes
+    ----------
+    variables : dict of str to Variable
+        Every model variable as the FMU declares it (start, min, max, unit).
+    parameters, inputs, outputs : list of Variable
+    states : list of str
+        The continuous states, in the FMU's order.
+
+    Raises
+    ------
+    BadInput
+        The file is not a usable FMU.
+
+    Examples
+    --------
     >>> with Plant("fmus/ThreeMassOscillator.fmu") as plant:
     ...     plant.set_parameters({"k": 0.6})
     ...     result = plant.run(Shaper.step(), stop_time=12.0)

@@ -29,7 +29,31 @@ MAX_IMPULSES = 10_000
 
 @dataclass(frozen=True)
 class Shaper:
-    """Amplitudes ``A_i`` at times ``T_i`` of Eq. 16, ascending times, same length."""
+    """A time-delay filter, Eq. 16 of Kumar & Singh (2010): G(s) = sum_i A_i exp(-s T_i).
+
+    Parameters
+    ----------
+    amplitudes : sequence of float
+        The impulses' amplitudes ``A_i``; they sum to 1 for a rest-to-rest move.
+    times : sequence of float
+        Their times ``T_i`` in seconds, strictly ascending, from 0 or later; the last is the
+        final time T.
+    method : str
+        What made it ("modal", "zv", ...), written to its file.
+    extra : dict
+        Further tables of its file (provenance, achieved costs), kept as read.
+
+    Raises
+    ------
+    BadInput
+        Lengths differ, a value is not finite, or the times are not ascending.
+
+    Examples
+    --------
+    >>> zv = Shaper([0.5, 0.5], [0.0, 2.0], "zv")
+    >>> zv.reference([0.0, 1.0, 2.0])      # the staircase, right-continuous
+    array([0.5, 0.5, 1. ])
+    """
 
     amplitudes: tuple[float, ...]
     times: tuple[float, ...]

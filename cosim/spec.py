@@ -53,6 +53,22 @@ class UncertainParameter:
 
 @dataclass(frozen=True)
 class Spec:
+    """A design spec as ``load_spec`` read and checked it: one field per key of its tables.
+
+    Attributes
+    ----------
+    path, fmu : Path
+        The spec file, and the FMU it names (resolved against the spec's folder).
+    input, output, performance, energy : str
+        The FMU's names (or expressions, for output and performance) the design uses.
+    uncertain : tuple of UncertainParameter
+        The uncertain parameters, each with its range and nominal value (Eq. 15's box).
+    final_time, cycle_time : float
+        The manoeuvre's final time T, and the controller's cycle time (None if not given).
+    methods : tuple of str
+        The design methods asked for, in order.
+    """
+
     path: Path
     fmu: Path
     input: str

@@ -53,6 +53,21 @@ def test_the_public_names_are_declared_and_importable():
     assert callable(cosim.evaluate) and run_study.__module__ == "cosim.study"
 
 
+def test_every_public_name_has_numpy_sections_and_the_examples_run():
+    import doctest
+    import inspect
+
+    import cosim.shaper
+
+    for name in ("load_spec", "design", "evaluate", "Study", "Evaluation", "Shaper", "Plant",
+                 "Spec"):
+        doc = inspect.getdoc(getattr(cosim, name)) or ""
+        sections = re.findall(r"^(Parameters|Returns|Attributes|Raises)\n-{4,}$", doc, re.M)
+        assert sections, name
+    failures, tried = doctest.testmod(cosim.shaper, extraglobs={}, report=False)[:2]
+    assert tried >= 2 and failures == 0
+
+
 def test_the_readme_example_runs_as_a_plain_script(tmp_path):
     """As written, from a copy of the repository's specs and FMUs, with no main guard: the
     design's workers must not run the script again (each line printed once) and it writes what
