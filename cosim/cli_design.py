@@ -11,7 +11,7 @@ from cosim import workload
 from cosim.errors import BadInput
 from cosim.files import check_writable_folder, read_json, shown
 from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
-from cosim.progress import StartsBar
+from cosim.progress import Phases
 
 CHECKPOINT_FILE = "checkpoint.json"
 
@@ -85,7 +85,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, explicit=out_dir is not None,
                    resume=resume)
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
-    bar = StartsBar(f"designing {spec.name}")
+    bar = Phases(spec.name)
     try:
         study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                           checkpoint=checkpoint,
@@ -101,9 +101,13 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
             click.echo("cosim: interrupted before any start had finished; nothing was saved, "
                        "so run the design again to start it", err=True)
         raise SystemExit(130) from None
+    except BaseException:
+        bar.close()
+        raise
+    try:
+        report = write_design(study, out, bar)
     finally:
         bar.close()
-    report = write_design(study, out)
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")

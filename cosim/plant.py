@@ -62,20 +62,25 @@ class Variable:
         if self.unit:
             parts.append(f"[{self.unit}]")
         if self.min is not None or self.max is not None:
-            parts.append(f"in [{_fmt(self.min)}, {_fmt(self.max)}]")
+            parts.append(_range(self.min, self.max))
         if self.description:
             parts.append(f"  {self.description}")
         return " ".join(parts)
 
 
-def _fmt(value: float | None) -> str:
-    return "-inf" if value is None else f"{value:g}"
+def _range(low: float | None, high: float | None) -> str:
+    """A declared range as people write it: ``in [0, 1]``, ``>= 0`` or ``<= 5``."""
+    if high is None:
+        return f">= {low:g}"
+    if low is None:
+        return f"<= {high:g}"
+    return f"in [{low:g}, {high:g}]"
 
 
 @dataclass
 class RunResult:
     """What one run of the plant ends in, read at ``time`` after the input has been set to its
-    final value (CONTRACT: "The final time")."""
+    final value (README: "The final time")."""
 
     time: float
     reference: float
@@ -93,8 +98,34 @@ class RunResult:
 
 
 class Plant:
-    """An FMU as a plant.
+    """An FMU as a plant: its variables, parameters set by name, runs driven by a shaper.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The FMU file (FMI 2.0 or 3.0, Model Exchange and/or Co-Simulation).
+    interface : {"CoSimulation", "ModelExchange"}, optional
+        Which interface runs (default: Co-Simulation where there is one).
+    tolerance : float, optional
+        The integrator's relative tolerance (default: the FMU's default experiment, else 1e-8).
+    name : str, optional
+        What messages call the FMU (default: its file name).
+
+    Attributes
+    ----------
+    variables : dict of str to Variable
+        Every model variable as the FMU declares it (start, min, max, unit).
+    parameters, inputs, outputs : list of Variable
+    states : list of str
+        The continuous states, in the FMU's order.
+
+    Raises
+    ------
+    BadInput
+        The file is not a usable FMU.
+
+    Examples
+    --------
     >>> with Plant("fmus/ThreeMassOscillator.fmu") as plant:
     ...     plant.set_parameters({"k": 0.6})
     ...     result = plant.run(Shaper.step(), stop_time=12.0)
@@ -289,10 +320,8 @@ class Plant:
             if variable.min is not None and number < variable.min or (
                 variable.max is not None and number > variable.max
             ):
-                raise BadInput(
-                    f"{name} = {number:g} is outside its declared range "
-                    f"[{_fmt(variable.min)}, {_fmt(variable.max)}]"
-                )
+                raise BadInput(f"{name} = {number:g} is outside its declared range: "
+                               f"{name} {_range(variable.min, variable.max)}")
             checked[name] = number
         self._parameters.update(checked)
 
