@@ -6,16 +6,19 @@ PD of Eq. 35), under names of its own. The equations are linear and the setpoint
 communication step, so a step of length h is exact:
     s <- exp(A h) s + A^-1 (exp(A h) - I) b u,
 with exp(A h) = V diag(exp(lambda h)) V^-1 from the eigendecomposition A = V diag(lambda) V^-1
-(numpy), kept per parameter set (A is invertible and its eigenvalues distinct for positive gains).
+(numpy), kept per parameter set (A is invertible and its eigenvalues distinct for positive gains),
+and the step's two real matrices kept per step length (a run repeats a few lengths many times).
 No model exchange, no FMU state access, no energy output: a black box.
 """
 
 import numpy as np
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
-#: eigendecompositions by parameter set, shared by the instances of a process (fmi2Reset makes a
-#: new instance)
+#: eigendecompositions by parameter set, and steps by (parameter set, length), shared by the
+#: instances of a process (fmi2Reset makes a new instance)
 _MODES = {}
+_STEPS = {}
+_STEPS_KEPT = 4096
 
 
 class CartChain(Fmi2Slave):
@@ -63,14 +66,24 @@ class CartChain(Fmi2Slave):
             v_inv = np.linalg.inv(v)
             found = (lam, v, v_inv, v_inv @ b)
             _MODES[key] = found
+        return key, found
+
+    def _step(self, h):
+        """(exp(A h), A^-1 (exp(A h) - I) b), both real."""
+        key, (lam, v, v_inv, b_modal) = self._modes()
+        found = _STEPS.get((key, h))
+        if found is None:
+            grow = np.exp(lam * h)
+            found = ((v * grow) @ v_inv).real, (v @ ((grow - 1.0) / lam * b_modal)).real
+            if len(_STEPS) >= _STEPS_KEPT:
+                _STEPS.clear()
+            _STEPS[(key, h)] = found
         return found
 
     def do_step(self, current_time, step_size):
         if step_size > 0.0:
-            lam, v, v_inv, b_modal = self._modes()
-            grow = np.exp(lam * step_size)
-            modal = grow * (v_inv @ self._state) + (grow - 1.0) / lam * b_modal * self.setpoint
-            self._state = (v @ modal).real
+            phi, gamma = self._step(step_size)
+            self._state = phi @ self._state + gamma * self.setpoint
         self.tip = float(self._state[2])
         self.tip_speed = float(self._state[5])
         return True
