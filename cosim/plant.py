@@ -26,6 +26,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from cosim.errors import BadInput, SimulationFailed
+from cosim.settle import Residual, Window, measure
 from cosim.shaper import Shaper
 
 DEFAULT_TOLERANCE = 1e-8
@@ -61,26 +62,32 @@ class Variable:
         if self.unit:
             parts.append(f"[{self.unit}]")
         if self.min is not None or self.max is not None:
-            parts.append(f"in [{_fmt(self.min)}, {_fmt(self.max)}]")
+            parts.append(_range(self.min, self.max))
         if self.description:
             parts.append(f"  {self.description}")
         return " ".join(parts)
 
 
-def _fmt(value: float | None) -> str:
-    return "-inf" if value is None else f"{value:g}"
+def _range(low: float | None, high: float | None) -> str:
+    """A declared range as people write it: ``in [0, 1]``, ``>= 0`` or ``<= 5``."""
+    if high is None:
+        return f">= {low:g}"
+    if low is None:
+        return f"<= {high:g}"
+    return f"in [{low:g}, {high:g}]"
 
 
 @dataclass
 class RunResult:
     """What one run of the plant ends in, read at ``time`` after the input has been set to its
-    final value (CONTRACT: "The final time")."""
+    final value (README: "The final time")."""
 
     time: float
     reference: float
     states: dict[str, float]
     outputs: dict[str, float]
     trajectory: np.ndarray | None = field(default=None, repr=False)
+    residual: Residual | None = None  # what the run did in its settle window past ``time``
 
     def __getitem__(self, name: str) -> float:
         if name in self.outputs:
@@ -91,8 +98,34 @@ class RunResult:
 
 
 class Plant:
-    """An FMU as a plant.
+    """An FMU as a plant: its variables, parameters set by name, runs driven by a shaper.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The FMU file (FMI 2.0 or 3.0, Model Exchange and/or Co-Simulation).
+    interface : {"CoSimulation", "ModelExchange"}, optional
+        Which interface runs (default: Co-Simulation where there is one).
+    tolerance : float, optional
+        The integrator's relative tolerance (default: the FMU's default experiment, else 1e-8).
+    name : str, optional
+        What messages call the FMU (default: its file name).
+
+    Attributes
+    ----------
+    variables : dict of str to Variable
+        Every model variable as the FMU declares it (start, min, max, unit).
+    parameters, inputs, outputs : list of Variable
+    states : list of str
+        The continuous states, in the FMU's order.
+
+    Raises
+    ------
+    BadInput
+        The file is not a usable FMU.
+
+    Examples
+    --------
     >>> with Plant("fmus/ThreeMassOscillator.fmu") as plant:
     ...     plant.set_parameters({"k": 0.6})
     ...     result = plant.run(Shaper.step(), stop_time=12.0)
@@ -287,10 +320,8 @@ class Plant:
             if variable.min is not None and number < variable.min or (
                 variable.max is not None and number > variable.max
             ):
-                raise BadInput(
-                    f"{name} = {number:g} is outside its declared range "
-                    f"[{_fmt(variable.min)}, {_fmt(variable.max)}]"
-                )
+                raise BadInput(f"{name} = {number:g} is outside its declared range: "
+                               f"{name} {_range(variable.min, variable.max)}")
             checked[name] = number
         self._parameters.update(checked)
 
@@ -308,6 +339,7 @@ class Plant:
         initial: float = 0.0,
         final: float = 1.0,
         trajectory: np.ndarray | int | None = None,
+        window: Window | None = None,
     ) -> RunResult:
         """Drive the input with ``shaper``'s staircase from ``initial`` to ``final`` and return the
         state and outputs at ``stop_time`` (default: the shaper's final time, or the FMU's default
@@ -315,6 +347,8 @@ class Plant:
 
         ``trajectory``: output times (an array) or their number (an int, evenly spaced) at which to
         record the reference, outputs and states; these become extra communication points.
+        ``window``: then continue the same run over this settle window with the input held, and
+        put what the output did there in ``result.residual`` (cosim.settle).
         """
         shaper = shaper or Shaper.step()
         if stop_time is None:
@@ -333,7 +367,7 @@ class Plant:
                 record = np.asarray(trajectory, dtype=float)
                 record = record[(record >= 0) & (record <= stop_time)]
             points = sorted(set(points) | {t for t in record if t > 0})
-        instance = self._begin(stop_time, initial)
+        instance = self._begin(stop_time + (window.duration if window else 0.0), initial)
         rows = []
         wanted = set(record) if record is not None else set()
 
@@ -342,24 +376,65 @@ class Plant:
                 rows.append((point, r, *self._outputs_now(instance), *self._states_now(instance)))
 
         t, r = self._drive(instance, shaper, 0.0, points, initial, final, sample)
-        result = self._result(instance, stop_time, t, r)
+        result = self._ended(instance, stop_time, t, r, window)
         if record is not None:
             names = ["time", self.input.name, *(v.name for v in self.outputs), *self.states]
             result.trajectory = np.array(rows, dtype=[(n, float) for n in names])
         return result
 
+    def _settle(self, instance: _Instance, window: Window, t: float,
+                result: RunResult) -> Residual:
+        """Continue a run from its end ``t`` (its ``result``) over ``window`` with the input held
+        at its last value: the output at every fine point of the window, from the co-simulated
+        state at each communication point and the window's linear increments between them."""
+        output_vr = self.variable(window.output).value_reference
+        state_vrs = [self.variables[n].value_reference for n in self.states]
+        target = 0.0 if window.target is None else window.target
+        y, x = result.outputs[window.output], np.array([result.states[n] for n in self.states])
+        blocks = []
+        try:
+            for point in window.communication_points:
+                if window.increments is None:
+                    blocks.append([y - target])
+                else:
+                    blocks.append(y - target + window.increments @ (x - window.equilibrium))
+                end = result.time + point
+                instance.advance(t, end - t)
+                t = end
+                if window.increments is None:
+                    [y] = instance.get_real([output_vr])
+                else:
+                    *x, y = instance.get_real(state_vrs + [output_vr])
+                    x = np.array(x)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(f"{message} (in the settle window after T)") from None
+        if not math.isfinite(y) or not np.all(np.isfinite(x)):
+            raise SimulationFailed(f"{self.name} returned non-finite values in the settle window "
+                                   f"after T with {self._describe_parameters()}")
+        blocks.append([y - target])
+        values = np.concatenate(blocks)
+        times = window.step * np.arange(len(values))
+        if window.target is None:  # y_f unknown: the values are y itself, for a fit of y_f
+            return Residual(math.nan, math.nan, times, values)
+        return measure(times, values, window.band)
+
     def run_family(self, base: Shaper, variants: list[Shaper], stop_time: float,
-                   initial: float = 0.0, final: float = 1.0) -> list[RunResult]:
+                   initial: float = 0.0, final: float = 1.0,
+                   window: Window | None = None) -> list[RunResult]:
         """The runs of ``base`` and of each of ``variants`` to ``stop_time``, such as an
         optimizer's point and its finite-difference neighbours. A variant restarts from the FMU
         state the base run saved at the last switching time up to which the two agree, so only
         what differs is integrated again. The results are those of separate runs, bit for bit:
         a fresh run reaches exactly the restored state there. Without get/set FMU state (or
-        through Model Exchange) the runs are simply separate."""
+        through Model Exchange) the runs are simply separate. ``window``: each run continues
+        over it, as in ``run``."""
         stop_time = float(stop_time)
         if not self._can_restore():
-            return [self.run(s, stop_time, initial, final) for s in [base, *variants]]
-        instance = self._begin(stop_time, initial)
+            return [self.run(s, stop_time, initial, final, window=window)
+                    for s in [base, *variants]]
+        instance = self._begin(stop_time + (window.duration if window else 0.0), initial)
         saved: dict[float, tuple] = {}
         try:
             saved[0.0] = (instance.get_state(), 0.0)
@@ -369,7 +444,7 @@ class Plant:
 
             points = _points(base, stop_time)
             t, r = self._drive(instance, base, 0.0, points, initial, final, save_state=save)
-            results = [self._result(instance, stop_time, t, r)]
+            results = [self._ended(instance, stop_time, t, r, window)]
             for variant in variants:
                 restart = _restart_point(base, variant, stop_time, initial, final)
                 if restart is None:
@@ -384,7 +459,7 @@ class Plant:
                     instance.set_real([self.input.value_reference], [r])
                 t, r = self._drive(instance, variant, t, later, initial, final,
                                    first=(restart == 0.0))
-                results.append(self._result(instance, stop_time, t, r))
+                results.append(self._ended(instance, stop_time, t, r, window))
             return results
         except _FmuFailed as failure:
             message = self._failure_message(failure)
@@ -394,6 +469,13 @@ class Plant:
             if self._instance is not None:
                 for state, _ in saved.values():
                     self._instance.free_state(state)
+
+    def _ended(self, instance: _Instance, stop_time: float, t: float, r: float,
+               window: Window | None) -> RunResult:
+        result = self._result(instance, stop_time, t, r)
+        if window is not None:
+            result.residual = self._settle(instance, window, t, result)
+        return result
 
     def _can_restore(self) -> bool:
         element = self._md.coSimulation
@@ -510,9 +592,11 @@ class Plant:
 
     # -- Model Exchange view for linearization -----------------------------------------------
 
-    def model_functions(self, energy_output: str | None = "E") -> ModelFunctions:
+    def model_functions(self, energy_output: str | None = "E",
+                        inputs: list[str] | None = None) -> ModelFunctions:
         """The model's right-hand side and outputs as functions of states and inputs, through its
-        Model Exchange interface, with the parameters set so far (cosim.linearize's protocol)."""
+        Model Exchange interface, with the parameters set so far (cosim.linearize's protocol).
+        ``inputs``: the real inputs u stands for (default: the plant's one real input)."""
         if "ModelExchange" not in self.kinds:
             raise BadInput(
                 f"{self.name} has no Model Exchange interface; linearization needs it to set "
@@ -523,12 +607,33 @@ class Plant:
         instance = self._new_instance("ModelExchange")
         self._log.clear()
         try:
-            instance.start(self.tolerance, None, self._start_values(0.0), continuous=True)
+            values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+            for name in inputs or [self.input.name]:
+                values.setdefault(self.variables[name].value_reference, 0.0)
+            instance.start(self.tolerance, None, values, continuous=True)
         except _FmuFailed as failure:
             message = self._failure_message(failure, "refused to initialize")
             instance.discard()
             raise BadInput(message) from None
-        return ModelFunctions(self, instance, energy_output)
+        return ModelFunctions(self, instance, energy_output, inputs)
+
+    # -- for code that steps the FMU itself (cosim.closedloop) -------------------------------
+
+    def coupled(self, stop_time: float, inputs: dict[str, float]) -> Coupled:
+        """This plant's instance, reset and initialized for a run to ``stop_time`` with the
+        parameters set so far and the real ``inputs`` at the given values, for a caller that
+        steps it itself; a Model Exchange instance is left in continuous-time mode."""
+        instance = self._ready_instance()
+        self._log.clear()
+        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+        values.update({self.variables[n].value_reference: float(v) for n, v in inputs.items()})
+        try:
+            instance.start(self.tolerance, stop_time, values, continuous=True)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            self._drop_instance()
+            raise BadInput(message) from None
+        return Coupled(self, instance)
 
     # -- lifetime ----------------------------------------------------------------------------
 
@@ -550,13 +655,14 @@ class Plant:
 class ModelFunctions:
     """States -> derivatives and outputs of a Model Exchange instance (cosim.linearize.ModelFunctions)."""
 
-    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None):
+    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None,
+                 inputs: list[str] | None = None):
         self._plant = plant
         self._instance = instance
         self._finalizer = weakref.finalize(self, instance.discard)
         v = plant.variables
         self.states = list(plant.states)
-        self.inputs = [plant.input.name]
+        self.inputs = list(inputs) if inputs else [plant.input.name]
         self.outputs = [o.name for o in plant.outputs]
         self.energy_output = energy_output
         self._input_vrs = [v[n].value_reference for n in self.inputs]
@@ -613,6 +719,88 @@ class ModelFunctions:
 
     def close(self) -> None:
         self._finalizer()
+
+
+class Coupled:
+    """A started instance (``Plant.coupled``) for code that steps it itself: plain operations,
+    and for FMI 2.0 the component and function addresses a compiled loop calls directly. Every
+    failure is a SimulationFailed carrying the FMU's message; the instance is then dropped."""
+
+    def __init__(self, plant: Plant, instance: _Instance):
+        self._plant = plant
+        self._instance = instance
+        self.interface = instance.interface
+        self.nx = instance.nx if instance.interface == "ModelExchange" else 0
+
+    def _do(self, function, *args):
+        try:
+            return function(*args)
+        except _FmuFailed as failure:
+            raise self.failure(str(failure)) from None
+
+    def failure(self, what: str) -> SimulationFailed:
+        """The SimulationFailed for ``what`` went wrong, with the FMU's log; drops the instance."""
+        message = self._plant._failure_message(_FmuFailed(what))
+        self._plant._drop_instance()
+        return SimulationFailed(message)
+
+    def addresses(self, names: list[str]) -> tuple[int, dict[str, int]] | None:
+        """(component, {function name: address}) of an FMI 2.0 instance, None for FMI 3."""
+        from ctypes import c_void_p, cast
+
+        if not isinstance(self._instance, _Fmi2Instance):
+            return None
+        fmu = self._instance.fmu
+        cache = self._instance.__dict__.setdefault("_addresses", {})  # the same every run
+        key = (id(fmu), tuple(names))
+        if key not in cache:
+            cache[key] = (cast(fmu.component, c_void_p).value or 0,
+                          {n: cast(getattr(fmu.dll, n), c_void_p).value for n in names})
+        return cache[key]
+
+    def get_real(self, vrs) -> list[float]:
+        return self._do(self._instance.get_real, list(vrs))
+
+    def set_real(self, vrs, values) -> None:
+        self._do(self._instance.set_real, list(vrs), [float(v) for v in values])
+
+    def continuous_states(self) -> np.ndarray:
+        values = (c_double * self.nx)()
+        self._do(self._instance._call, self._instance.fmu.getContinuousStates, values, self.nx)
+        return np.array(values[:])
+
+    def set_continuous_states(self, x) -> None:
+        self._do(self._instance.set_continuous_states, np.asarray(x, dtype=float))
+
+    def derivatives(self) -> np.ndarray:
+        return self._do(self._instance.derivatives, self.nx)
+
+    def set_time(self, t: float) -> None:
+        self._do(self._instance._call, self._instance.fmu.setTime, t)
+
+    def completed_step(self) -> bool:
+        """The FMU's completedIntegratorStep: True where it asks for an event."""
+        return self._do(self._instance._completed_step)
+
+    def handle_event(self) -> None:
+        self._do(self._instance._handle_event)
+
+    def do_step(self, t: float, h: float) -> None:
+        self._do(self._instance._do_step, t, h)
+
+    @property
+    def can_restore(self) -> bool:
+        return self._plant._can_restore()
+
+    def get_state(self):
+        return self._do(self._instance.get_state)
+
+    def set_state(self, state) -> None:
+        self._do(self._instance.set_state, state)
+
+    def free_state(self, state) -> None:
+        if self._plant._instance is self._instance:
+            self._do(self._instance.free_state, state)
 
 
 # -- the FMI layer proper ---------------------------------------------------------------------
@@ -991,7 +1179,7 @@ def _extract(path: Path) -> Path:
             if (
                 name.startswith(("/", "\\"))
                 or "\\" in name
-                or ":" in pure.parts[0]
+                or ":" in "".join(pure.parts[:1])  # "./" has no parts: the folder itself
                 or ".." in pure.parts
             ):
                 raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} would land "

@@ -43,7 +43,12 @@ ul.summary li { margin: 0.25em 0; }
 """
 
 
-def write_report(study, out_dir) -> Path:
+def figure_count(study) -> int:
+    """How many figures ``write_report`` draws for ``study``."""
+    return len(_figure_list(study))
+
+
+def write_report(study, out_dir, progress=None) -> Path:
     """Write ``out_dir/report.html`` with its figures inline (data: URIs, so the page can be
     moved or mailed alone) and as ``out_dir/figures/*.png`` beside it, each file whole or not
     at all; returns the page's path."""
@@ -54,8 +59,12 @@ def write_report(study, out_dir) -> Path:
         png = figures.png_bytes(draw(study))
         write_atomically(out_dir / FIGURE_FOLDER / f"{name}.png", png)
         shown.append((data_uri(png), caption))
+        if progress is not None:
+            progress.step(f"figure {name}")
     page = out_dir / "report.html"
     write_atomically(page, render(study, shown))
+    if progress is not None:
+        progress.step("report.html")
     return page
 
 
@@ -148,7 +157,8 @@ def render(study, shown: list[tuple[str, str]]) -> str:
     for number, (source, caption) in enumerate(shown, start=1):
         parts.append(f'<figure><img src="{_e(source)}" alt="{_e(caption[:120])}">'
                      f"<figcaption><b>Figure {number}.</b> {_e(caption)}</figcaption></figure>")
-    parts += [_shaper_table(study), _cost_table(study), _design_details(study),
+    parts += [_shaper_table(study), _cycle_table(study), _cost_table(study),
+              _controller_section(study), _design_details(study),
               _run_details(study), "</body></html>"]
     return "\n".join(parts)
 
@@ -264,6 +274,41 @@ def _shaper_table(study) -> str:
     return "\n".join(lines)
 
 
+def _cycle_table(study) -> str:
+    """Each design as the machine runs it: rounded to the spec's controller cycle time."""
+    if not study.at_cycle:
+        return ""
+    spec = study.spec
+    F = spec.performance
+    validation = study.evaluations["validation"]
+    lines = [f"<h2>At the controller's cycle time ({spec.cycle_time:g} s)</h2>",
+             ("<p>Each designed shaper with its impulse times rounded to whole cycles of "
+              f"{spec.cycle_time:g} s, as <code>cosim export --cycle-time {spec.cycle_time:g}"
+              "</code> writes it (impulses on one cycle merged, the sum of the amplitudes "
+              "kept), evaluated again on the validation samples: the performance index at T "
+              "and the residual, the peak of |y - y_f| over the settle window after T.</p>"),
+             '<div class="wide"><table id="cycle-table"><tr><th class="name">shaper</th>'
+             "<th>largest shift [s]</th><th>impulses</th>"
+             f"<th>worst {_e(F)}<br>as designed</th><th>worst {_e(F)}<br>rounded</th>"
+             f"<th>mean {_e(F)}<br>rounded</th><th>worst residual<br>as designed</th>"
+             "<th>worst residual<br>rounded</th></tr>"]
+    for method, (rounded, evaluation) in study.at_cycle.items():
+        lines.append(
+            f'<tr><td class="name">{_e(method)}</td><td>{rounded.largest_shift:.3g}</td>'
+            f"<td>{len(rounded.delays)}</td>"
+            f"<td>{_number(float(np.max(validation[method].performance)))}</td>"
+            f"<td>{_number(float(np.max(evaluation.performance)))}</td>"
+            f"<td>{_number(float(np.mean(evaluation.performance)))}</td>"
+            f"<td>{_worst(validation[method].residual)}</td>"
+            f"<td>{_worst(evaluation.residual)}</td></tr>")
+    lines.append("</table></div>")
+    return "\n".join(lines)
+
+
+def _worst(values) -> str:
+    return "&ndash;" if values is None else _number(float(np.max(values)))
+
+
 def amplitude_text(value: float) -> str:
     """How the shaper table writes an amplitude."""
     return f"{value:.4f}"
@@ -315,6 +360,57 @@ def _design_details(study) -> str:
                      f"<td>{len(result.starts)}</td><td>{result.nfev}</td><td>{result.runs}</td>"
                      f'<td class="name">{_e(starts)}</td></tr>')
     lines.append("</table></div>")
+    return "\n".join(lines)
+
+
+def _controller_section(study) -> str:
+    """The loop cosim closed around a bare plant: the law, the coupling and its error, and
+    what each shaper asks of the drive at its worst validation sample."""
+    c = study.spec.controller
+    if c is None:
+        return ""
+    law = f"u = {c.kp:g} (r - {c.position})" if c.kp is not None else f"u = kp (r - {c.position})"
+    rate = c.velocity or f"d{c.position}/dt (filtered, tau = kd/(20 kp))"
+    law += f" - {c.kd:g} {rate}" if c.kd is not None else f" - kd {rate}"
+    if c.kind == "pid":
+        law += f" + {c.ki:g} integral(r - {c.position})" if c.ki is not None else " + ki integral"
+    if c.limit is not None:
+        law += f", clipped to |{c.actuator}| <= {c.limit:g}"
+    lines = ["<h2>Controller</h2>",
+             f"<p>cosim closes the bare plant with a {_e(c.kind.upper())} loop on "
+             f"<code>{_e(c.actuator)}</code>: {_e(law)}. The shaper drives its reference r; the "
+             "closed loop's energy is the plant's plus 0.5 kp (position - r)<sup>2</sup>.</p>"]
+    k = study.coupling
+    if k is None:
+        lines.append("<p>Coupling: exact. The plant's Model Exchange equations and the "
+                     "controller are one ODE, integrated with error control and restarted at "
+                     "every switching time.</p>")
+    else:
+        restarts = ("the design's neighbouring candidates restart from saved FMU states"
+                    if k.restores else "the FMU cannot get and set its state, so every design "
+                    "candidate's finite-difference neighbours are co-simulated from t = 0 (slower)")
+        lines.append(
+            f"<p>Coupling: at communication points every {_number(k.step)} s, the force held "
+            f"over each step. The coupling error at T (largest state difference against "
+            f"{_e(k.against)}, first shaper, nominal parameters) is {_number(k.error, 3)} at "
+            f"this step and {_number(k.half_step_error, 3)} at half of it (order "
+            f"{_number(k.order, 2)}; a held force is order one); {_e(restarts)}.</p>")
+    if study.actuator:
+        head = "<tr><th class=\"name\">shaper</th><th>worst sample</th>"
+        head += f"<th>peak |{_e(c.actuator)}|</th>"
+        if c.limit is not None:
+            head += "<th>saturated [s]</th><th>saturated short of r at T</th>"
+        rows = [head + "</tr>"]
+        for label, d in study.actuator.items():
+            where = ", ".join(f"{n} = {v:g}" for n, v in d.parameters.items())
+            row = (f'<tr><td class="name">{_e(label)}</td><td>{_e(where)}</td>'
+                   f"<td>{_number(d.peak)}</td>")
+            if c.limit is not None:
+                row += (f"<td>{_number(d.saturated_time)}</td>"
+                        f"<td>{'yes' if d.short_of_reference else 'no'}</td>")
+            rows.append(row + "</tr>")
+        lines += ["<p>Actuator demand over the manoeuvre at each shaper's worst validation "
+                  "sample:</p>", '<table id="actuator-table">', *rows, "</table>"]
     return "\n".join(lines)
 
 

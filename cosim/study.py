@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -18,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import classic
+from cosim import classic, demand, workload
+from cosim.closedloop import ClosedLoop, loop_interface
 from cosim.costs import MODAL_METHODS, CostModel, SampleModel, sample_model_task
-from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
+from cosim.demand import ActuatorDemand, Coupling
 from cosim.errors import BadInput, SimulationFailed
 from cosim.evaluation import (
     LINEARITY_TOLERANCE,
@@ -32,9 +34,12 @@ from cosim.evaluation import (
     trajectory_task,
 )
 from cosim.executors import make_executor
-from cosim.files import write_atomically
+from cosim.files import read_json, shown, write_atomically
+from cosim.minimax import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.plant import Plant
+from cosim.progress import Phases, Quiet
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
+from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import Spec, check_against
 
@@ -61,6 +66,8 @@ class Evaluation:
     stop_time: float
     performance: np.ndarray
     costs: dict[str, np.ndarray] = field(default_factory=dict)
+    residual: np.ndarray | None = None  # peak |y - y_f| over each sample's settle window
+    settling_time: np.ndarray | None = None  # seconds after T into the settle band (inf: not)
 
     def summary(self, values: np.ndarray | None = None) -> dict[str, float]:
         values = self.performance if values is None else values
@@ -75,6 +82,7 @@ class SampleSet:
     name: str  # "design" or "validation"
     samples: Samples
     models: list[SampleModel] | None  # None where the methods need no modes
+    windows: list[Window] | None = None  # each sample's settle window after T
 
 
 @dataclass
@@ -90,6 +98,12 @@ class Study:
     elapsed: float = 0.0
     runs: int = 0
     notes: list[str] = field(default_factory=list)
+    # a loop cosim closes (cosim.demand): label -> the actuator at the worst validation sample
+    actuator: dict[str, ActuatorDemand] = field(default_factory=dict)
+    coupling: Coupling | None = None  # the Co-Simulation coupling error, where the loop has one
+    # at the spec's [manoeuvre] cycle_time: method -> (the design rounded to whole cycles, its
+    # evaluation on the validation samples)
+    at_cycle: dict[str, tuple] = field(default_factory=dict)
 
     def shapers(self) -> dict[str, Evaluation]:
         return self.evaluations["design"]
@@ -102,21 +116,33 @@ class Session:
     description and directs the work."""
 
     def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True,
-                 scheduler: str | None = None, executor: tuple[Executor, int] | None = None):
+                 scheduler: str | None = None, executor: tuple[Executor, int] | None = None,
+                 samples: int | None = None, shapers: int | None = None):
         """``executor``: an (executor, capacity) pair to share, which this session then neither
-        makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``."""
+        makes nor shuts down; otherwise one is made from ``workers`` (capped to the work,
+        cosim.workload.useful_workers) or ``scheduler``. ``samples`` and ``shapers``: the
+        largest sample set and the number of shapers it will evaluate (default: the spec's
+        design), whose memory is checked against ``[execution] max_memory`` before any work."""
         self.spec = spec
-        self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
+        interface = loop_interface(spec.fmu, spec.interface) if spec.controller else spec.interface
+        self.plant = Plant(spec.fmu, interface=interface, tolerance=spec.tolerance)
         self.executor = None
         self._owns_executor = executor is None
+        self.notes: list[str] = []
         try:
             check_against(spec, self.plant)
+            if spec.controller is not None:
+                self.plant = ClosedLoop(self.plant, spec.controller, spec.energy, owns=True)
             self.need_modes = need_modes
-            self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
+            self._check_memory(samples, shapers)
+            if executor is None and not scheduler:
+                workers = self._useful_workers(workers or spec.workers)
+            self.setup = RunSetup.from_file(spec.fmu, interface=interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
                                             initial=spec.initial, final=spec.final,
-                                            time_limit=spec.time_limit)
+                                            time_limit=spec.time_limit,
+                                            controller=spec.controller, energy=spec.energy)
             self.executor, self.capacity = executor or make_executor(workers or spec.workers,
                                                                      scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
@@ -124,6 +150,37 @@ class Session:
             self.close()
             raise
         self._models: dict[tuple, SampleModel] = {}
+        self._windows: dict[tuple, Window] = {}
+
+    def _check_memory(self, samples: int | None, shapers: int | None) -> None:
+        spec = self.spec
+        if samples is None:
+            samples = max(workload.points(spec.sampling, spec.samples, len(spec.uncertain)),
+                          _validation_points(spec))
+        if shapers is None:
+            shapers = len(spec.methods) + len(spec.baselines) + 4  # step, zv, zvd, ei
+        states = len(self.plant.states)
+        quantities = states + len(self.plant.outputs)
+        need = workload.memory_bytes(samples, shapers, quantities, states, self.need_modes)
+        if need > spec.max_memory * 2**20:
+            raise BadInput(f"{shown(spec.path)}: [execution] max_memory: {workload.largest(samples)} "
+                           f"samples x {shapers} shapers of {self.plant.name} ({quantities} "
+                           f"outputs and states) need about {workload.mebibytes(need)}, more "
+                           f"than max_memory = {spec.max_memory:,} MiB; use fewer samples, or "
+                           "raise max_memory to run it anyway")
+
+    def _useful_workers(self, requested: int) -> int:
+        """``requested`` capped to the largest batch of tasks the design sends at once: its
+        starts, or the samples it linearizes."""
+        spec = self.spec
+        tasks = max(spec.starts * len(spec.methods),
+                    _validation_points(spec) if self.need_modes else 1)
+        workers = workload.useful_workers(requested, tasks)
+        if workers < requested:
+            self.notes.append(f"{workers} worker processes, not the {requested} asked for: "
+                              f"more would find no work (at most {tasks} tasks at once) or "
+                              "no CPU of their own")
+        return workers
 
     def models(self, samples: Samples) -> list[SampleModel] | None:
         """Each sample's modes, linearized once per parameter point (in the workers) and
@@ -134,12 +191,51 @@ class Session:
         missing = list(dict.fromkeys(key for key in keys if key not in self._models))
         models = self.executor.run_tasks([(sample_model_task, (self.setup, dict(key),
                                                                self.spec.output))
-                                          for key in missing])
+                                          for key in missing], self._tick("modes"))
         self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
 
+    def windows(self, samples: Samples) -> list[Window]:
+        """Each sample's settle window after T (cosim.settle), from its linearization about the
+        final equilibrium where the FMU has Model Exchange (made once per parameter point, in
+        the workers), else from the spec's settle_window alone."""
+        spec = self.spec
+        band = spec.settle_band * abs(spec.final - spec.initial)
+        keys = [tuple(sorted(p.items())) for p in samples]
+        missing = list(dict.fromkeys(key for key in keys if key not in self._windows))
+        if "ModelExchange" in self.plant.kinds:
+            models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
+                                                                   spec.output))
+                                              for key in missing], self._tick("settle windows"))
+        else:
+            models = [None] * len(missing)
+        for key, model in zip(missing, models):
+            try:
+                self._windows[key] = window_for(model, spec.output, band, spec.settle_window)
+            except BadInput as error:
+                raise BadInput(f"{spec.path}: {error}") from None
+        return [self._windows[key] for key in keys]
+
+    def linearizations(self, *sets: Samples, windows: tuple[Samples, ...] = ()) -> int:
+        """How many linearization tasks ``models`` of ``sets`` and ``windows`` of ``windows``
+        will send out: one per parameter point not yet done (the phase's total, up front)."""
+        def points(groups):
+            return {tuple(sorted(p.items())) for samples in groups for p in samples}
+
+        count = len(points(sets) - set(self._models)) if self.need_modes else 0
+        if "ModelExchange" in self.plant.kinds:
+            count += len(points(windows) - set(self._windows))
+        return count
+
+    def _tick(self, what: str):
+        """A run_tasks callback advancing ``self.progress`` (a cosim.progress.Phases) by one."""
+        progress = getattr(self, "progress", None)
+        if progress is None:
+            return None
+        return lambda i, result: progress.step(what)
+
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
-        return SampleSet(name, samples, self.models(samples))
+        return SampleSet(name, samples, self.models(samples), self.windows(samples))
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
         return CostModel(self.evaluator.names, self.spec.performance,
@@ -153,14 +249,17 @@ class Session:
                  methods: tuple[str, ...]) -> dict[str, Evaluation]:
         shapers = [s for _, _, s in labelled]
         stops = [self.stop_time(s) for s in shapers]
-        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops)
+        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops,
+                                             sample_set.windows)
         model = self.cost_model(sample_set.models)
         performance = values[..., self.evaluator.index(self.spec.performance)]
+        residual = values[..., self.evaluator.index(RESIDUAL)]
+        settling = values[..., self.evaluator.index(SETTLING_TIME)]
         costs = {m: model.costs(values, m) for m in methods
                  if m == "direct" or sample_set.models is not None}
         return {
             label: Evaluation(label, role, shaper, stop, performance[c],
-                              {m: v[c] for m, v in costs.items()})
+                              {m: v[c] for m, v in costs.items()}, residual[c], settling[c])
             for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
         }
 
@@ -235,21 +334,43 @@ class Checkpoint:
 
     def __init__(self, path: Path, spec: Spec, resume: bool):
         self.path = Path(path)
-        digest = hashlib.sha256(spec.extra.get("text", "").encode())
-        digest.update(Path(spec.fmu).read_bytes())
-        self.digest = digest.hexdigest()
+        self.spec = str(spec.path.resolve())
+        self.digest = self.digest_of(spec)
         self.done: dict[str, dict] = {}
         if resume:
-            if not self.path.is_file():
-                raise BadInput(f"--resume: there is no checkpoint {self.path} to resume from")
-            try:
-                document = json.loads(self.path.read_text())
-            except (OSError, ValueError) as error:
-                raise BadInput(f"--resume: {self.path} is not a readable checkpoint ({error})") from None
-            if document.get("digest") != self.digest:
-                raise BadInput(f"--resume: {self.path} belongs to another spec or FMU (or this "
-                               "spec changed since); start afresh without --resume")
-            self.done = document.get("starts", {})
+            self.done = self._read()
+
+    @staticmethod
+    def digest_of(spec: Spec) -> str:
+        """What ties a checkpoint to its design: the spec's text and the FMU's bytes."""
+        digest = hashlib.sha256(spec.extra.get("text", "").encode())
+        with open(spec.fmu, "rb") as stream:
+            for block in iter(lambda: stream.read(2**20), b""):
+                digest.update(block)
+        return digest.hexdigest()
+
+    def _read(self) -> dict[str, dict]:
+        """The finished starts of the checkpoint to resume from, each checked whole: one that
+        is empty, incomplete or holds a non-finite number is refused before any work."""
+        where = f"--resume: {shown(self.path)}"
+        if not self.path.is_file():
+            raise BadInput(f"--resume: there is no checkpoint {shown(self.path)} to resume "
+                           "from (none is written until a start has finished)")
+        try:
+            document = read_json(self.path, "checkpoint")
+        except BadInput as error:
+            raise BadInput(f"--resume: {error}") from None
+        if not isinstance(document, dict) or not isinstance(document.get("starts"), dict):
+            raise BadInput(f"{where} is not a checkpoint cosim wrote (no table of starts)")
+        if document.get("digest") != self.digest:
+            raise BadInput(f"{where} belongs to another spec or FMU (or this spec changed "
+                           "since); start afresh without --resume")
+        for key, entry in document["starts"].items():
+            problem = _entry_problem(entry)
+            if problem:
+                raise BadInput(f"{where}: start {key!r} {problem}; start afresh without "
+                               "--resume")
+        return document["starts"]
 
     def get(self, key: str) -> StartResult | None:
         entry = self.done.get(key)
@@ -270,10 +391,43 @@ class Checkpoint:
             "runs": result.runs,
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomically(self.path, json.dumps({"digest": self.digest, "starts": self.done}))
+        write_atomically(self.path, json.dumps({"digest": self.digest, "spec": self.spec,
+                                                "starts": self.done}))
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+
+# What a finished start in a checkpoint holds: key -> the types its value may have.
+_ENTRY = {"start": (str,), "method": (str,), "amplitudes": (list,), "times": (list,),
+          "worst": (int, float, type(None)), "costs": (list,), "success": (bool,),
+          "message": (str,), "nit": (int,), "nfev": (int,), "runs": (int,)}
+
+
+def _entry_problem(entry) -> str | None:
+    """What makes ``entry`` no finished start of Checkpoint.put, or None."""
+    if not isinstance(entry, dict) or not entry:
+        return "is empty" if entry in ({}, None, []) else "is not a table"
+    for key, kinds in _ENTRY.items():
+        if key not in entry:
+            return f"lacks {key!r}"
+        value = entry[key]
+        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
+            return f"has a {key!r} of the wrong kind ({type(value).__name__})"
+    numbers = entry["amplitudes"] + entry["times"] + entry["costs"]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+               and abs(v) <= sys.float_info.max for v in numbers):
+        return "holds amplitudes, times or costs that are not finite numbers"
+    try:
+        Shaper(entry["amplitudes"], entry["times"], entry["method"])
+    except BadInput as error:
+        return f"holds {error}"
+    return None
+
+
+def _validation_points(spec: Spec) -> int:
+    count = workload.validation_count(spec.sampling, spec.samples, spec.validation_factor)
+    return workload.points(spec.sampling, count, len(spec.uncertain))
 
 
 def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, Shaper]]:
@@ -351,30 +505,36 @@ def check_direct(session: Session) -> None:
         )
 
 
-def run_study(spec: Spec, workers: int | None = None,
-              progress: Callable[[str], None] | None = None,
+def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = None,
               scheduler: str | None = None, checkpoint: Checkpoint | None = None,
               skip_failed_samples: bool = False) -> Study:
-    """Design every method of ``spec`` and evaluate all shapers. ``progress(None)`` is called
-    once the spec has passed its checks, ``progress(None, more=n)`` when n optimizer starts are
-    sent out, and ``progress(method)`` when one of them is done."""
+    """Design every method of ``spec`` and evaluate all shapers. ``progress`` (a
+    cosim.progress.Phases) is given each phase with its total once the spec has passed its
+    checks: linearizing samples, designing (every start and exchange round), validating."""
     started = time.perf_counter()
     need_modes = any(m in MODAL_METHODS for m in spec.methods)
+    progress = progress or Quiet()
     with Session(spec, workers, need_modes, scheduler) as session:
         check_direct(session)
-        if progress:
-            progress(None)
-        notes = []
+        notes = list(session.notes)
         design_points, validation_points = design_samples(spec), validation_samples(spec)
+        nominal_points = nominal_samples(spec)
+        session.progress = progress
+        progress.phase("linearizing samples", 2 * skip_failed_samples + session.linearizations(
+            design_points, validation_points, nominal_points,
+            windows=(design_points, validation_points)) + 1)
         if skip_failed_samples:
             design_points, dropped = _drop_failed(session, design_points, "design")
+            progress.step("probing design samples")
             validation_points, more = _drop_failed(session, validation_points, "validation")
+            progress.step("probing validation samples")
             notes += dropped + more
         design = session.sample_set("design", design_points)
         validation = session.sample_set("validation", validation_points)
-        nominal = session.models(nominal_samples(spec))[0] if need_modes else None
+        nominal = session.models(nominal_points)[0] if need_modes else None
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
         superpose, note = linearity(session, design.samples, filt, nominal)
+        progress.finish("linearity check")
         notes.append(note)
         rng = np.random.default_rng(spec.seed)
         problems, starts = {}, {}
@@ -385,20 +545,54 @@ def run_study(spec: Spec, workers: int | None = None,
                                        spec.final_time, spec.max_iterations,
                                        spec.optimizer_tolerance, superpose)
             starts[method] = design_starts(spec, filt, nominal, rng)
+        progress.phase("designing", sum(len(s) for s in starts.values())
+                       + REFINE_ROUNDS * (1 + len(problems)), unit="start")
         designs = session.design(problems, starts, progress, checkpoint)
         designs = refine(session, problems, designs, validation, progress, checkpoint)
+        progress.finish("no more exchange rounds needed")
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
-        evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
-                       for s in (design, validation)}
+        progress.phase("validating", 3 + (spec.cycle_time is not None)
+                       + (spec.controller is not None), unit="set")
+        evaluations = {}
+        for sample_set in (design, validation):
+            evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
+            progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
         responses = session.responses(labelled, spec.nominal)
+        progress.step("nominal responses")
+        at_cycle = at_cycle_time(session, designs, validation)
+        actuator, coupling = {}, None
+        if spec.controller is not None:
+            actuator, coupling = demand.measure(session, labelled, evaluations["validation"],
+                                                validation.samples)
+            notes += [demand.short_note(label, d) for label, d in actuator.items()
+                      if d.short_of_reference]
+            progress.step("actuator demand")
+        progress.finish(f"at the cycle time {spec.cycle_time:g} s" if at_cycle else None)
+        progress.close()
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes)
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
+                      actuator=actuator, coupling=coupling)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
+
+
+def at_cycle_time(session: Session, designs: dict[str, DesignResult],
+                  validation: SampleSet) -> dict[str, tuple]:
+    """Each design rounded to the spec's controller cycle (cosim.export.round_to_cycles) and
+    evaluated on the validation samples: what the machine gets when it runs the filter."""
+    cycle_time = session.spec.cycle_time
+    if cycle_time is None:
+        return {}
+    from cosim.export import round_to_cycles
+
+    rounded = {m: round_to_cycles(d.shaper, cycle_time) for m, d in designs.items()}
+    labelled = [(m, "rounded", r.shaper) for m, r in rounded.items()]
+    evaluations = session.evaluate(labelled, validation, ())
+    return {m: (rounded[m], evaluations[m]) for m in rounded}
 
 
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
@@ -412,12 +606,16 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
     for round_ in range(REFINE_ROUNDS):
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         costs = session.evaluate(labelled, validation, tuple(designs))
+        if progress:
+            progress(f"exchange {round_ + 1}: validation costs")
         again, starts, added = {}, {}, {}
         for method, design in designs.items():
             weighted = weights * costs[method].costs[method]
             over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
                     if weighted[j] > design.worst * (1 + REFINE_TOLERANCE)]
             if not over:
+                if progress:
+                    progress(f"exchange {round_ + 1}: {method} holds")
                 continue
             problem = problems[method]
             models = None if problem.models is None else problem.models + tuple(
