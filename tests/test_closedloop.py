@@ -324,3 +324,36 @@ def test_a_saturated_loop_short_of_the_reference_says_so():
     fits = ActuatorDemand({"k": 0.7}, 1.5, 0.0, 0.057, 2.0, 1.0)  # never saturated
     assert not fits.short_of_reference
     assert Coupling(0.05, 0.2, 0.1, "the Model Exchange loop", True).order == pytest.approx(1.0)
+
+
+def test_without_a_compiler_the_loop_runs_in_python_and_says_so(tmp_path):
+    """A fresh machine without cc, gcc or clang: the compiled loop cannot be built, and the
+    loop still runs (in Python) after one warning that says why."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import warnings\n"
+        "from cosim.closedloop import ClosedLoop\n"
+        "from cosim.plant import Plant\n"
+        "from cosim.shaper import Shaper\n"
+        "from cosim.spec import load_spec\n"
+        f"spec = load_spec({str(SPECS / 'oscillator-plant.toml')!r})\n"
+        "loop = ClosedLoop(Plant(spec.fmu, interface='ModelExchange'), spec.controller, owns=True)\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    x1 = loop.run(Shaper.step(), 2.0).states['x1']\n"
+        "print(x1)\n"
+        "print([str(w.message) for w in caught])\n")
+    env = {**os.environ, "PATH": str(tmp_path), "XDG_CACHE_HOME": str(tmp_path / "cache"),
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env.pop("CC", None)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=env, timeout=120)
+    assert done.returncode == 0, done.stderr
+    x1, messages = done.stdout.strip().splitlines()
+    with Plant(FMUS / "ThreeMassOscillator.fmu") as twin:
+        assert float(x1) == pytest.approx(twin.run(Shaper.step(), 2.0).states["x1"], abs=1e-7)
+    assert "compiled closed loop is unavailable (no C compiler found" in messages
+    assert "runs in Python" in messages
