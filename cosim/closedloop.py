@@ -623,6 +623,11 @@ def _loop_struct(run: _Run, functions: list[str], nx: int):
 
     addresses = run.fmu.addresses(functions)
     if addresses is None:
+        if "fmi3" not in _WARNED:
+            _WARNED.add("fmi3")
+            warnings.warn(f"{run.plant.name} is an FMI {run.plant.fmi_version} FMU and cosim's "
+                          "compiled closed loop calls FMI 2.0: the loop runs in Python, about a "
+                          "hundred times slower", RuntimeWarning, stacklevel=5)
         return None
     component, pointers = addresses
     c = run.controller

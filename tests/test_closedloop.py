@@ -357,3 +357,24 @@ def test_without_a_compiler_the_loop_runs_in_python_and_says_so(tmp_path):
         assert float(x1) == pytest.approx(twin.run(Shaper.step(), 2.0).states["x1"], abs=1e-7)
     assert "compiled closed loop is unavailable (no C compiler found" in messages
     assert "runs in Python" in messages
+
+
+@pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])
+def test_an_fmi3_plant_is_closed_by_the_python_loop(foreign_fmus, interface):
+    """SpringChain3 is the bundled oscillator's equations as FMI 3.0 under other names: closed
+    again by a PD on its input, it ends where the FMI 2.0 oscillator closed alike does (the
+    compiled loop there, the Python loop here)."""
+    names = {"x1": "pos_first", "x2": "pos_middle", "x3": "pos_last", "v1": "vel_first",
+             "v2": "vel_middle", "v3": "vel_last"}
+    two = ClosedLoop(Plant(FMUS / "ThreeMassOscillator.fmu", interface=interface),
+                     Controller("pd", "r", "x1", "v1", 2.0, 0.3, step=0.01), "E", owns=True)
+    three = ClosedLoop(Plant(foreign_fmus["SpringChain3"], interface=interface),
+                       Controller("pd", "target", "pos_first", "vel_first", 2.0, 0.3, step=0.01),
+                       "stored_energy", owns=True)
+    closedloop._WARNED.discard("fmi3")
+    with two, three:
+        a = two.run(Shaper.step(), 12.0)
+        with pytest.warns(RuntimeWarning, match="FMI 3.0 FMU .* the loop runs in Python"):
+            b = three.run(Shaper.step(), 12.0)
+    assert max(abs(a.states[n] - b.states[m]) for n, m in names.items()) <= 1e-7
+    assert b.outputs["stored_energy"] == pytest.approx(a.outputs["E"], abs=1e-7)
