@@ -46,7 +46,10 @@ def _terminated(signum, frame):
 @click.version_option(package_name="cosim")
 def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
+    from cosim.threads import pin_to_one_thread
+
     signal.signal(signal.SIGTERM, _terminated)
+    pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
 
 
 def _open(fmu: str, interface: str | None = None):

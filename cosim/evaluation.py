@@ -202,9 +202,13 @@ _STATUS = _Status(None)
 
 def initialize_worker(status_folder: str) -> None:
     """A local pool's worker initializer: report into ``status_folder`` and keep temporary
-    files there; leave SIGINT to the directing process, which ends the workers itself."""
+    files there; numerical libraries on one thread (cosim.threads); leave SIGINT to the
+    directing process, which ends the workers itself."""
     global _STATUS
+    from cosim.threads import pin_to_one_thread
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    pin_to_one_thread()  # the same numbers whatever the machine's BLAS threading
     # the worker's FMU copies and extraction folders live in the pool's own folder, which the
     # pool removes even when it had to kill this process mid-run
     tempfile.tempdir = status_folder

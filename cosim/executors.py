@@ -146,7 +146,7 @@ class DaskExecutor(Executor):
 
     def submit(self, fn, /, *args, **kwargs):
         # pure=False: a task is never skipped because Dask believes it knows the answer
-        return self.client.submit(fn, *args, pure=False, **kwargs)
+        return self.client.submit(_on_dask_worker, fn, args, kwargs, pure=False)
 
     def run_tasks(self, calls, on_done=None) -> list:
         from distributed import as_completed
@@ -172,6 +172,15 @@ class DaskExecutor(Executor):
 
     def shutdown(self, wait=True, *, cancel_futures=False):
         self.client.close()
+
+
+def _on_dask_worker(fn, args, kwargs):
+    """A task as a Dask worker runs it: numerical libraries on one thread first, as in the
+    local pool's workers (cosim.threads), whatever the worker was started with."""
+    from cosim.threads import pin_to_one_thread
+
+    pin_to_one_thread()
+    return fn(*args, **kwargs)
 
 
 def make_executor(workers: int, scheduler: str | None = None) -> tuple[Executor, int]:

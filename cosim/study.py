@@ -37,6 +37,7 @@ from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import Spec, check_against
+from cosim.threads import one_thread
 
 # An index is "satisfied by not moving" when waiting until T gives less than this fraction of
 # what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
@@ -107,6 +108,9 @@ class Session:
         makes nor shuts down; otherwise one is made from ``workers`` or ``scheduler``."""
         self.spec = spec
         self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance)
+        # what this process computes (costs, exchange rounds) on one BLAS thread, as the
+        # workers do (cosim.threads); restored on close
+        self._threads = one_thread()
         self.executor = None
         self._owns_executor = executor is None
         try:
@@ -216,6 +220,7 @@ class Session:
             self.executor.shutdown(wait=True, cancel_futures=True)
         self.executor = None
         self.plant.close()
+        self._threads.restore_original_limits()
 
     def __enter__(self) -> Session:
         return self

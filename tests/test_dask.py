@@ -1,5 +1,5 @@
-"""Designs and evaluations on a real Dask distributed cluster (on loopback) give exactly what
-local worker processes give."""
+"""Designs and evaluations on a real Dask distributed cluster (``dask scheduler`` and ``dask
+worker`` processes on loopback) give exactly what local worker processes give."""
 
 import json
 import subprocess
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cluster import dask_cluster
 from small_spec import small_spec
 
 distributed = pytest.importorskip("distributed")
@@ -17,10 +18,9 @@ SPECS = ROOT / "specs"
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
-        yield cluster.scheduler_address
+def cluster(tmp_path_factory):
+    with dask_cluster(tmp_path_factory.mktemp("dask")) as address:
+        yield address
 
 
 def cosim(*args):

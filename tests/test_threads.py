@@ -1,0 +1,55 @@
+"""Shapers that do not depend on BLAS threading: every process that computes runs its numerical
+libraries on one thread (cosim.threads), so a design under OPENBLAS_NUM_THREADS=1 and one under
+the machine's default give the same files, byte for byte."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from small_spec import small_spec
+from threadpoolctl import threadpool_info
+
+from cosim.executors import WorkerPool
+from cosim.spec import load_spec
+from cosim.study import Session
+
+ROOT = Path(__file__).resolve().parents[1]
+OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def blas_threads() -> list[int]:
+    return sorted({pool["num_threads"] for pool in threadpool_info()})
+
+
+def design(spec, out, threads: int | None):
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    if threads is not None:
+        env["OPENBLAS_NUM_THREADS"] = str(threads)
+    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", str(spec), "--out",
+                             str(out)], capture_output=True, text=True, timeout=600, env=env)
+    assert result.returncode == 0, result.stderr[-2000:]
+
+
+def test_the_design_is_the_same_under_one_blas_thread_and_the_default(tmp_path):
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(OSCILLATOR))
+    design(spec, tmp_path / "one", threads=1)
+    # the default, or two threads on a machine whose default is one (the difference must show)
+    design(spec, tmp_path / "default", threads=None if (os.cpu_count() or 1) > 1 else 2)
+    for method in ("modal", "direct"):
+        one = (tmp_path / "one" / f"shaper-{method}.toml").read_bytes()
+        default = (tmp_path / "default" / f"shaper-{method}.toml").read_bytes()
+        assert one == default, method
+
+
+def test_local_workers_and_the_directing_session_run_blas_on_one_thread(tmp_path):
+    with WorkerPool(2) as pool:
+        assert pool.run_tasks([(blas_threads, ())] * 2) == [[1], [1]]
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(OSCILLATOR))
+    before = blas_threads()
+    with Session(load_spec(spec), workers=1, need_modes=False):
+        assert blas_threads() == [1]
+    assert blas_threads() == before  # a user's own session gets its threads back
