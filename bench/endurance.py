@@ -5,9 +5,10 @@ resident memory growing by less than 50 MB, and no temporary folder of cosim's l
      uncertain parameter) on one Plant per FMU, resident memory (/proc/self/statm) sampled every
      1,000 runs; then 2,000 run_family calls (a base and its finite-difference neighbours, as the
      optimizer makes them) on the same Plant, sampled every 200 calls.
-  2. The plant's extraction folder (/tmp/cosim-fmu-*) is gone after plant.close(), and after a
-     subprocess that opens a Plant exits normally, exits with an error (raises after opening),
-     and is interrupted with SIGINT (and, for information, SIGTERM).
+  2. No per-process extraction folder (/tmp/cosim-fmu-*) is left after plant.close(), nor after
+     a subprocess that opens a Plant exits normally, exits with an error (raises after
+     opening), and is interrupted with SIGINT (and, for information, SIGTERM); the FMU's
+     shared copy in /tmp/cosim-fmus-<uid>/ is kept for the next process by design.
 
 It measures; it does not gate: the exit status is 0 even when a target is MISSED.
 
@@ -154,9 +155,9 @@ def endurance(name: str, spec: Path, shaper_path: Path, runs: int, families: int
 
     existed = directory.exists()
     plant.close()
-    left = directory.exists()
+    left = directory.exists() and not _shared(directory)
     print(f"  extraction folder {directory}: existed while open {existed}, after close "
-          f"{'LEFT BEHIND: MISSED' if left else 'removed: met'}")
+          f"{'LEFT BEHIND: MISSED' if left else 'the shared copy, kept: met'}")
     return {"name": name, "run_growth": run_growth, "family_growth": family_growth,
             "total_growth": total, "left_after_close": left, "final_state": final_state,
             "ms_per_run": run_seconds / runs * 1e3,
@@ -184,6 +185,11 @@ CHILD = textwrap.dedent("""
 """)
 
 
+def _shared(directory: Path) -> bool:
+    """The machine's shared copy of an FMU (cosim.archive), which outlives every process."""
+    return directory.parent.name.startswith("cosim-fmus-")
+
+
 def child_case(mode: str, fmu: Path) -> dict:
     code = CHILD.format(root=str(ROOT), fmu=str(fmu))
     process = subprocess.Popen([sys.executable, "-c", code, mode], stdout=subprocess.PIPE,
@@ -198,7 +204,8 @@ def child_case(mode: str, fmu: Path) -> dict:
     except subprocess.TimeoutExpired:
         process.kill()
         _, stderr = process.communicate()
-    left = directory.exists() if str(directory) not in ("", ".") else None
+    left = (directory.exists() and not _shared(directory)
+            if str(directory) not in ("", ".") else None)
     if left:
         shutil.rmtree(directory, ignore_errors=True)  # ours to clean: the child made it
     last = (stderr.strip().splitlines() or [""])[-1]

@@ -16,7 +16,6 @@ import json
 import mmap
 import os
 import signal
-import tempfile
 import threading
 import time
 from concurrent.futures import Executor
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.archive import Limits, cache_folder
 from cosim.shaper import Shaper
 
 DEFAULT_TIME_LIMIT = 60.0  # seconds one run may take before its worker is stopped
@@ -44,10 +44,12 @@ class RunSetup:
     initial: float = 0.0
     final: float = 1.0
     time_limit: float = DEFAULT_TIME_LIMIT  # seconds one run may take
+    limits: Limits | None = None  # how far the FMU may unpack (the directing process's)
 
     @classmethod
     def from_file(cls, path, **options) -> RunSetup:
         data = Path(path).read_bytes()
+        options.setdefault("limits", Limits.from_environment())
         return cls(Path(path).name, hashlib.sha256(data).hexdigest(), data, **options)
 
     @property
@@ -74,7 +76,7 @@ class Runner:
 
         self.setup = setup
         self.plant = Plant(fmu_path, interface=setup.interface, tolerance=setup.tolerance,
-                           name=setup.fmu_name)
+                           name=setup.fmu_name, limits=setup.limits)
         self.plant.set_parameters(setup.parameters)
         self.states = list(self.plant.states)
         self.outputs = [v.name for v in self.plant.outputs]
@@ -165,11 +167,19 @@ class _Status:
         self.since = 0.0
         self.limit = DEFAULT_TIME_LIMIT
         self._watchdog = None
+        self.sink = None  # where a Dask worker sends its records (report_remotely)
+        self.sink_every_run = False
 
     def _write(self, record: dict) -> None:
         if self.map is not None:
             data = json.dumps(record).encode()[: _STATUS_SIZE - 1]
             self.map[:] = data + b" " * (_STATUS_SIZE - len(data))
+        state = record["state"]
+        if self.sink is not None and (state == "hung" or state == "running" and self.sink_every_run):
+            try:
+                self.sink(record)
+            except Exception:  # the report is a diagnosis, never a reason to fail a run
+                pass
 
     def running(self, what: str, limit: float) -> None:
         self.what, self.since, self.limit = what, time.monotonic(), limit
@@ -200,20 +210,27 @@ class _Status:
 _STATUS = _Status(None)
 
 
-def initialize_worker(status_folder: str) -> None:
-    """A local pool's worker initializer: report into ``status_folder`` and keep temporary
-    files there; numerical libraries on one thread (cosim.threads); leave SIGINT to the
-    directing process, which ends the workers itself."""
+def initialize_worker(status_folder: str, parent: int, signal_on_death: bool = True) -> None:
+    """A local pool's worker initializer: report into ``status_folder``; die with the process
+    ``parent`` (cosim.lifetime); numerical libraries on one thread (cosim.threads); leave
+    SIGINT to the directing process, which ends the workers itself."""
     global _STATUS
+    from cosim.lifetime import tie_to_parent
     from cosim.threads import pin_to_one_thread
 
+    tie_to_parent(parent, signal_on_death)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     pin_to_one_thread()  # the same numbers whatever the machine's BLAS threading
-    # the worker's FMU copies and extraction folders live in the pool's own folder, which the
-    # pool removes even when it had to kill this process mid-run
-    tempfile.tempdir = status_folder
     _STATUS = _Status(status_folder)
     _STATUS.idle()
+
+
+def report_remotely(sink, every_run: bool = False) -> None:
+    """Also send this worker's records to ``sink(record)``, for a worker whose status file the
+    directing process cannot read (on a Dask cluster): the watchdog's record of a hung run, and
+    with ``every_run`` what each run is about to run (to name the run that kills the process;
+    each report waits for its delivery). ``sink`` None: stop."""
+    _STATUS.sink, _STATUS.sink_every_run = sink, every_run
 
 
 @contextlib.contextmanager
@@ -235,20 +252,14 @@ def _describe(parameters: dict[str, float]) -> str:
     return ", ".join(f"{k} = {v:g}" for k, v in parameters.items()) or "the default parameters"
 
 
-def _fmu_cache() -> Path:
-    folder = Path(tempfile.gettempdir()) / f"cosim-fmus-{os.getuid() if hasattr(os, 'getuid') else 0}"
-    folder.mkdir(mode=0o700, exist_ok=True)
-    return folder
-
-
 def worker_runner(setup: RunSetup) -> Runner:
     """This process's runner for ``setup``, made on first use from the FMU's bytes (written
-    once per hash into a private cache folder)."""
+    once per hash into the machine's FMU cache, where cosim.archive unpacks it once)."""
     # one runner per thread: a Dask worker may run several tasks at once, an FMU instance not
     key = (setup.key, threading.get_ident())
     runner = _RUNNERS.get(key)
     if runner is None:
-        path = _fmu_cache() / f"{setup.fmu_hash}.fmu"
+        path = cache_folder() / f"{setup.fmu_hash}.fmu"
         if not path.is_file():
             temporary = path.with_suffix(f".{os.getpid()}.tmp")
             temporary.write_bytes(setup.fmu_data)

@@ -13,17 +13,24 @@ dies nor hangs with an FMU.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import multiprocessing.context
 import multiprocessing.spawn
+import os
 import shutil
-import tempfile
+import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from cosim.errors import BadInput, SimulationFailed
+from cosim.lifetime import owned_folder, remove_orphaned
 
+STATUS_PREFIX = "cosim-workers-"
+DASK_POLL = 1.0  # seconds between looks at a Dask run's reports while its tasks run
+DASK_REPORT_TIMEOUT = 10.0  # seconds a Dask worker waits for its report to be delivered
 WORKER_NAME = "cosim-worker"
 
 
@@ -67,14 +74,19 @@ class WorkerPool(Executor):
 
     def __init__(self, workers: int):
         self.workers = max(1, int(workers))
-        self._status = Path(tempfile.mkdtemp(prefix="cosim-workers-"))
+        remove_orphaned(STATUS_PREFIX)  # the folders of pools whose process was killed
+        self._status = owned_folder(STATUS_PREFIX)
         self._pool = self._new_pool(self.workers)
 
     def _new_pool(self, workers: int) -> ProcessPoolExecutor:
         from cosim.evaluation import initialize_worker
 
+        # the workers die with this process (cosim.lifetime); the kernel's parent-death signal
+        # follows the thread that starts them, so it is asked for only from the main thread
+        main = threading.current_thread() is threading.main_thread()
         return ProcessPoolExecutor(workers, mp_context=_WorkerContext(),
-                                   initializer=initialize_worker, initargs=(str(self._status),))
+                                   initializer=initialize_worker,
+                                   initargs=(str(self._status), os.getpid(), main))
 
     def submit(self, fn, /, *args, **kwargs):
         return self._pool.submit(fn, *args, **kwargs)
@@ -139,12 +151,7 @@ class WorkerPool(Executor):
 
     def _fail_if_hung(self) -> None:
         for status in _statuses(self._status):
-            if status.get("state") == "hung":
-                raise SimulationFailed(
-                    f"the FMU did not return within the time limit of {status['limit']:g} s at "
-                    f"{status['what']}; its worker was stopped (raise [execution] time_limit if "
-                    "runs this long are expected)"
-                )
+            _fail_if_hung(status)
 
     def _replace(self, workers: int) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -178,9 +185,25 @@ def _statuses(folder: Path) -> list[dict]:
     return [s for s in (read_status(p) for p in sorted(folder.glob("worker-*"))) if s]
 
 
+def _fail_if_hung(status: dict | None, worker: str = "worker") -> None:
+    """SimulationFailed naming the run, where a worker's watchdog recorded it as hung."""
+    if status and status.get("state") == "hung":
+        raise SimulationFailed(
+            f"the FMU did not return within the time limit of {status['limit']:g} s at "
+            f"{status['what']}; its {worker} was stopped (raise [execution] time_limit if "
+            "runs this long are expected)"
+        )
+
+
 class DaskExecutor(Executor):
     """A Dask distributed cluster as an Executor; closing it disconnects, the cluster stays.
-    Dask reschedules the tasks of a worker that dies and gives up after a few deaths."""
+
+    Dask reschedules the tasks of a worker that dies and gives up after a few deaths. The
+    workers' status files are out of reach on other machines, so each task's worker reports
+    to a Dask Variable instead: its watchdog's record of a hung run (seen while the tasks run,
+    which then stop), and, for a task whose workers kept dying, what each of its runs is about
+    to run while the task runs once more alone: its last record names the run that kills the
+    worker, as the local pool's status files do."""
 
     def __init__(self, address: str, timeout: float = 10.0):
         try:
@@ -194,42 +217,103 @@ class DaskExecutor(Executor):
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
     def submit(self, fn, /, *args, **kwargs):
+        return self._submit(fn, args, kwargs)
+
+    def _submit(self, fn, args, kwargs=None, channel: str | None = None, every_run=False):
         # pure=False: a task is never skipped because Dask believes it knows the answer
-        return self.client.submit(_on_dask_worker, fn, args, kwargs, pure=False)
+        return self.client.submit(_on_dask_worker, fn, args, kwargs or {}, channel, every_run,
+                                  pure=False)
 
     def run_tasks(self, calls, on_done=None) -> list:
-        from distributed import as_completed
+        """As ``WorkerPool.run_tasks``: results in order, a crash or a hang named by its run."""
+        import uuid
+
+        from distributed import Variable, wait
         from distributed.scheduler import KilledWorker
 
-        futures = [self.submit(fn, *args) for fn, args in calls]
+        channel = f"cosim-status-{uuid.uuid4().hex}"
+        status = Variable(channel, client=self.client)
+        status.set({"state": "idle"})
+        futures = [self._submit(fn, args, channel=channel) for fn, args in calls]
         index = {future.key: i for i, future in enumerate(futures)}
-        results = {}
+        results, lost = {}, []
+        looked = time.monotonic()
         try:
-            for future in as_completed(futures):
-                i = index[future.key]
+            pending = set(futures)
+            while pending:
                 try:
-                    results[i] = future.result()
-                except KilledWorker as error:
-                    raise SimulationFailed(f"Dask workers kept dying running a task ({error}); "
-                                           "the FMU may crash or hang there") from None
+                    done, pending = wait(pending, timeout=DASK_POLL, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done = ()
+                for future in done:
+                    i = index[future.key]
+                    try:
+                        results[i] = future.result()
+                    except KilledWorker:
+                        lost.append(i)
+                        continue
+                    if on_done:
+                        on_done(i, results[i])
+                if time.monotonic() - looked >= DASK_POLL:
+                    _fail_if_hung(status.get(), "Dask worker")
+                    looked = time.monotonic()
+            for i in sorted(lost):
+                results[i] = self._diagnose(calls[i], status)
                 if on_done:
                     on_done(i, results[i])
         except BaseException:
             self.client.cancel(futures)
             raise
+        finally:
+            with contextlib.suppress(Exception):  # a lost connection has dropped it already
+                status.delete()
         return [results[i] for i in range(len(calls))]
+
+    def _diagnose(self, call, status):
+        """A task whose workers kept dying, once more alone, reporting each run as it starts."""
+        from distributed.scheduler import KilledWorker
+
+        status.set({"state": "idle"})
+        future = self._submit(call[0], call[1], channel=status.name, every_run=True)
+        try:
+            return future.result()
+        except KilledWorker:
+            record = status.get()
+            _fail_if_hung(record, "Dask worker")
+            what = record.get("what") if record.get("state") == "running" else None
+            raise SimulationFailed(
+                f"the FMU crashed its Dask worker at {what or 'a run it did not report'} (Dask "
+                "ran the task on other workers, then cosim once more alone, and every worker "
+                "that ran it died)"
+            ) from None
 
     def shutdown(self, wait=True, *, cancel_futures=False):
         self.client.close()
 
 
-def _on_dask_worker(fn, args, kwargs):
+def _on_dask_worker(fn, args, kwargs, channel=None, every_run=False):
     """A task as a Dask worker runs it: numerical libraries on one thread first, as in the
-    local pool's workers (cosim.threads), whatever the worker was started with."""
+    local pool's workers (cosim.threads), whatever the worker was started with; the worker's
+    records sent to the Variable ``channel`` (see DaskExecutor)."""
+    from cosim.evaluation import report_remotely
     from cosim.threads import pin_to_one_thread
 
     pin_to_one_thread()
-    return fn(*args, **kwargs)
+    sink = None
+    if channel is not None:
+        from distributed import Variable, get_client
+
+        # made here, in the task's thread: the watchdog's thread has no worker client of its own
+        variable = Variable(channel, client=get_client())
+
+        def sink(record):
+            variable.set(record, timeout=DASK_REPORT_TIMEOUT)
+
+    report_remotely(sink, every_run)
+    try:
+        return fn(*args, **kwargs)
+    finally:
+        report_remotely(None)
 
 
 def make_executor(workers: int, scheduler: str | None = None) -> tuple[Executor, int]:

@@ -1,11 +1,12 @@
 """The plant: an FMU behind plain methods. This is the one module of cosim that touches fmpy's FMI
 objects; everything above it speaks of parameters, references, states and outputs.
 
-A ``Plant`` opens an FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange), extracts it once into a
-private temporary folder, and runs it with a shaped reference (Eq. 16): the input holds the
-staircase of the shaper between its switching times, which are the only communication points.
-One FMU instance is reused from run to run through the FMI reset, and replaced by a fresh one
-where an FMU's reset fails. Model Exchange FMUs are integrated with fmpy's CVode.
+A ``Plant`` opens an FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange), unpacked once per
+machine into a folder shared by every process (cosim.archive), and runs it with a shaped
+reference (Eq. 16): the input holds the staircase of the shaper between its switching times,
+which are the only communication points. One FMU instance is reused from run to run through the
+FMI reset, and replaced by a fresh one where an FMU's reset fails. Model Exchange FMUs are
+integrated with fmpy's CVode.
 """
 
 from __future__ import annotations
@@ -13,18 +14,15 @@ from __future__ import annotations
 import difflib
 import functools
 import math
-import shutil
-import stat
-import tempfile
 import warnings
 import weakref
-import zipfile
 from ctypes import byref, c_double
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 import numpy as np
 
+from cosim.archive import Limits, locked, unpack
 from cosim.errors import BadInput, SimulationFailed
 from cosim.shaper import Shaper
 
@@ -100,20 +98,15 @@ class Plant:
     """
 
     def __init__(self, path, interface: str | None = None, tolerance: float | None = None,
-                 name: str | None = None):
-        """``name``: what messages call the FMU (default: its file name)."""
+                 name: str | None = None, limits: Limits | None = None):
+        """``name``: what messages call the FMU (default: its file name); ``limits``: how far
+        the archive may unpack (default: cosim.archive's, from the environment)."""
         self.path = Path(path)
         self.name = name or self.path.name
-        self._directory = _extract(self.path)
-        # the folder goes when the plant is garbage collected or the interpreter exits
-        self._cleanup = weakref.finalize(self, shutil.rmtree, self._directory, True)
-        try:
-            self._read_description()
-            self.interface = self._choose_interface(interface)
-            self._ensure_binary()
-        except BaseException:
-            self._cleanup()
-            raise
+        self._directory = unpack(self.path, limits)  # shared: never written to but by locked()
+        self._read_description()
+        self.interface = self._choose_interface(interface)
+        self._ensure_binary()
         experiment_tolerance = self.default_experiment.get("tolerance")
         self.tolerance = tolerance or experiment_tolerance or DEFAULT_TOLERANCE
         self._parameters: dict[str, float] = {}
@@ -220,7 +213,9 @@ class Plant:
         from cosim.fmubuild import build_binary
 
         try:
-            build_binary(self._directory)
+            with locked(self._directory):  # one process builds into the shared folder
+                if any(not p.is_file() for p in self._library_paths().values()):
+                    build_binary(self._directory)
         except BadInput as error:
             raise BadInput(
                 f"{self.path}: the FMU has no binary for {platform}; building it from its sources "
@@ -534,7 +529,6 @@ class Plant:
 
     def close(self) -> None:
         self._drop_instance()
-        self._cleanup()
 
     def __enter__(self) -> Plant:
         return self
@@ -958,8 +952,6 @@ def _restart_point(base: Shaper, variant: Shaper, stop_time: float, initial: flo
     return restart
 
 
-# -- extraction -------------------------------------------------------------------------------
-
 
 def _number(value) -> float | None:
     if value is None:
@@ -968,44 +960,3 @@ def _number(value) -> float | None:
         return float(value)
     except (TypeError, ValueError):
         return None
-
-
-def _extract(path: Path) -> Path:
-    """Extract an FMU into a new private temporary folder, refusing any entry that is absolute,
-    climbs out with '..', or is a link: an FMU is an untrusted archive."""
-    if not path.exists():
-        raise BadInput(f"{path}: no such file")
-    if not path.is_file():
-        raise BadInput(f"{path}: not a file")
-    if not zipfile.is_zipfile(path):
-        raise BadInput(f"{path}: not an FMU (not a ZIP archive)")
-    try:
-        archive = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as error:
-        raise BadInput(f"{path}: cannot open the archive ({error})") from None
-    with archive:
-        entries = archive.infolist()
-        for entry in entries:
-            name = entry.filename
-            pure = PurePosixPath(name)
-            if (
-                name.startswith(("/", "\\"))
-                or "\\" in name
-                or ":" in pure.parts[0]
-                or ".." in pure.parts
-            ):
-                raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} would land "
-                               "outside the extraction folder")
-            if stat.S_ISLNK(entry.external_attr >> 16):
-                raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} is a link")
-        if "modelDescription.xml" not in archive.namelist():
-            raise BadInput(f"{path}: not an FMU (no modelDescription.xml in the archive)")
-        directory = Path(tempfile.mkdtemp(prefix="cosim-fmu-"))
-        try:
-            archive.extractall(directory)
-        except BaseException as error:
-            shutil.rmtree(directory, ignore_errors=True)
-            if isinstance(error, Exception):
-                raise BadInput(f"{path}: cannot extract the FMU ({error})") from None
-            raise
-    return directory

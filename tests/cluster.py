@@ -15,12 +15,16 @@ from pathlib import Path
 
 DASK = Path(sys.executable).with_name("dask")
 STARTUP = 120.0  # seconds a loaded machine may take to bring the cluster up
+# a task is given up after its second worker dies (Dask's default: the fourth), so that the
+# tests of crashing FMUs restart fewer workers
+SCHEDULER_ENVIRONMENT = {"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1"}
 
 
-def _start(arguments: list[str], log: Path) -> subprocess.Popen:
+def _start(arguments: list[str], log: Path, env: dict | None = None) -> subprocess.Popen:
     # a session of its own, so that stopping it stops the nanny's worker processes too
     return subprocess.Popen([str(DASK), *arguments], stdout=subprocess.DEVNULL,
-                            stderr=open(log, "wb"), start_new_session=True)
+                            stderr=open(log, "wb"), start_new_session=True,
+                            env={**os.environ, **(env or {})})
 
 
 def _stop(process: subprocess.Popen) -> None:
@@ -45,7 +49,7 @@ def dask_cluster(folder: Path, workers: int = 2):
     try:
         started.append(_start(["scheduler", "--host", "127.0.0.1", "--port", "0",
                                "--no-dashboard", "--scheduler-file", str(info)],
-                              folder / "scheduler.log"))
+                              folder / "scheduler.log", SCHEDULER_ENVIRONMENT))
         deadline = time.monotonic() + STARTUP
         while not info.is_file():
             if started[0].poll() is not None or time.monotonic() > deadline:

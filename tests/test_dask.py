@@ -2,12 +2,14 @@
 worker`` processes on loopback) give exactly what local worker processes give."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 from cluster import dask_cluster
+from faulty import faulty_fmu
 from small_spec import small_spec
 
 distributed = pytest.importorskip("distributed")
@@ -58,3 +60,22 @@ def test_an_unreachable_scheduler_is_bad_input(tmp_path):
     assert result.returncode == 2
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name, message", [
+    ("FaultyCrash", r"the FMU crashed its Dask worker at k = 1.4 \(Dask ran the task on other "
+                    r"workers, then cosim once more alone, and every worker that ran it died\)"),
+    ("FaultyHang", r"the FMU did not return within the time limit of 2 s at k = 1.4.*; its Dask "
+                   r"worker was stopped \(raise \[execution\] time_limit"),
+])
+def test_a_crash_or_hang_on_dask_is_diagnosed_naming_the_sample(tmp_path, cluster, name, message):
+    """As on the local pool (tests/test_reliability.py): the FMUs misbehave for k > 1.2."""
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(small_spec(faulty_fmu(name, tmp_path), low=0.8, high=1.4, methods=("direct",),
+                               starts=2, iterations=10, spacing=0.0, time_limit=2))
+    result = cosim("design", spec, "--out", tmp_path / "out", "--scheduler", cluster)
+    assert result.returncode == 1, result.stderr[-2000:]
+    lines = [line for line in result.stderr.strip().splitlines() if line.startswith("cosim:")]
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert re.search(message, lines[0]), lines[0]
+    assert not (tmp_path / "out" / "results.json").exists()

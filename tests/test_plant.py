@@ -245,12 +245,12 @@ def test_link_entries_are_refused(tmp_path):
         Plant(path)
 
 
-def test_extraction_folder_is_removed_on_close():
-    plant = Plant(OSCILLATOR)
-    folder = plant._directory
-    assert (folder / "modelDescription.xml").is_file()
-    plant.close()
-    assert not folder.exists()
+def test_the_extraction_folder_is_the_machines_shared_copy():
+    """Unpacked once per machine per FMU hash (cosim.archive): it outlives the plant."""
+    with Plant(OSCILLATOR) as plant:
+        folder = plant._directory
+        assert (folder / "modelDescription.xml").is_file()
+    assert folder.parent.name.startswith("cosim-fmus-") and folder.is_dir()
 
 
 def test_parameters_the_fmu_refuses_are_bad_input():
