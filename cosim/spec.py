@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import BadInput
+from cosim.export import MAX_HISTORY
 from cosim.expression import Expression, parse_expression
 from cosim.shaper import read_shaper
 
@@ -57,6 +58,8 @@ class Spec:
     initial: float
     final: float
     final_time: float
+    settle_window: float | None  # seconds past T; None: three periods of the slowest mode
+    settle_band: float  # fraction of the move
     impulses: int
     amplitude_bounds: tuple[float, float]
     min_spacing: float
@@ -72,6 +75,7 @@ class Spec:
     skip_failed_samples: bool
     superposition: str
     extra: dict = field(default_factory=dict, repr=False, compare=False)
+    cycle_time: float | None = None  # the machine controller's cycle [s], where it runs shapers
 
     @property
     def name(self) -> str:
@@ -116,6 +120,9 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "initial": (_NUMBER, False, 0.0),
         "final": (_NUMBER, False, 1.0),
         "final_time": (_NUMBER, True, None),
+        "settle_window": (_NUMBER, False, None),
+        "settle_band": (_NUMBER, False, 0.02),
+        "cycle_time": (_NUMBER, False, None),
     },
     "filter": {
         "impulses": (int, True, None),
@@ -304,6 +311,24 @@ def load_spec(path: str | Path) -> Spec:
     final_time = float(manoeuvre["final_time"])
     if not final_time > 0:
         reader.fail("manoeuvre", "final_time", f"must be positive, not {final_time:g}")
+    settle_window = manoeuvre["settle_window"]
+    if settle_window is not None:
+        settle_window = float(settle_window)
+        if not (settle_window > 0 and math.isfinite(settle_window)):
+            reader.fail("manoeuvre", "settle_window", f"must be a positive number of seconds, "
+                        f"not {settle_window:g}")
+    settle_band = float(manoeuvre["settle_band"])
+    if not 0 < settle_band < 1:
+        reader.fail("manoeuvre", "settle_band", f"must lie between 0 and 1 (a fraction of the "
+                    f"move), not {settle_band:g}")
+    cycle_time = manoeuvre["cycle_time"]
+    if cycle_time is not None and not 0 < cycle_time <= final_time:
+        reader.fail("manoeuvre", "cycle_time", f"must be a positive number of seconds no longer "
+                    f"than the final time {final_time:g} s, not {cycle_time:g}")
+    if cycle_time is not None and final_time / cycle_time >= MAX_HISTORY:
+        reader.fail("manoeuvre", "cycle_time", f"{cycle_time:g} s makes the final time "
+                    f"{final_time / cycle_time:.0f} cycles, more than the {MAX_HISTORY - 1} an "
+                    "exported filter keeps")
     if manoeuvre["initial"] == manoeuvre["final"]:
         reader.fail("manoeuvre", "final", "equals the initial reference: there is no move to shape")
 
@@ -377,6 +402,8 @@ def load_spec(path: str | Path) -> Spec:
         initial=float(manoeuvre["initial"]),
         final=float(manoeuvre["final"]),
         final_time=final_time,
+        settle_window=settle_window,
+        settle_band=settle_band,
         impulses=impulses,
         amplitude_bounds=(a_low, a_high),
         min_spacing=spacing,
@@ -392,6 +419,7 @@ def load_spec(path: str | Path) -> Spec:
         skip_failed_samples=execution["skip_failed_samples"],
         superposition=execution["superposition"],
         extra={"text": text},
+        cycle_time=None if cycle_time is None else float(cycle_time),
     )
 
 

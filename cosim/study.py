@@ -35,6 +35,7 @@ from cosim.executors import make_executor
 from cosim.files import write_atomically
 from cosim.plant import Plant
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
+from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import Spec, check_against
 from cosim.threads import one_thread
@@ -62,6 +63,8 @@ class Evaluation:
     stop_time: float
     performance: np.ndarray
     costs: dict[str, np.ndarray] = field(default_factory=dict)
+    residual: np.ndarray | None = None  # peak |y - y_f| over each sample's settle window
+    settling_time: np.ndarray | None = None  # seconds after T into the settle band (inf: not)
 
     def summary(self, values: np.ndarray | None = None) -> dict[str, float]:
         values = self.performance if values is None else values
@@ -76,6 +79,7 @@ class SampleSet:
     name: str  # "design" or "validation"
     samples: Samples
     models: list[SampleModel] | None  # None where the methods need no modes
+    windows: list[Window] | None = None  # each sample's settle window after T
 
 
 @dataclass
@@ -91,6 +95,9 @@ class Study:
     elapsed: float = 0.0
     runs: int = 0
     notes: list[str] = field(default_factory=list)
+    # at the spec's [manoeuvre] cycle_time: method -> (the design rounded to whole cycles, its
+    # evaluation on the validation samples)
+    at_cycle: dict[str, tuple] = field(default_factory=dict)
 
     def shapers(self) -> dict[str, Evaluation]:
         return self.evaluations["design"]
@@ -128,6 +135,7 @@ class Session:
             self.close()
             raise
         self._models: dict[tuple, SampleModel] = {}
+        self._windows: dict[tuple, Window] = {}
 
     def models(self, samples: Samples) -> list[SampleModel] | None:
         """Each sample's modes, linearized once per parameter point (in the workers) and
@@ -142,8 +150,29 @@ class Session:
         self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
 
+    def windows(self, samples: Samples) -> list[Window]:
+        """Each sample's settle window after T (cosim.settle), from its linearization about the
+        final equilibrium where the FMU has Model Exchange (made once per parameter point, in
+        the workers), else from the spec's settle_window alone."""
+        spec = self.spec
+        band = spec.settle_band * abs(spec.final - spec.initial)
+        keys = [tuple(sorted(p.items())) for p in samples]
+        missing = list(dict.fromkeys(key for key in keys if key not in self._windows))
+        if "ModelExchange" in self.plant.kinds:
+            models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
+                                                                   spec.output))
+                                              for key in missing])
+        else:
+            models = [None] * len(missing)
+        for key, model in zip(missing, models):
+            try:
+                self._windows[key] = window_for(model, spec.output, band, spec.settle_window)
+            except BadInput as error:
+                raise BadInput(f"{spec.path}: {error}") from None
+        return [self._windows[key] for key in keys]
+
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
-        return SampleSet(name, samples, self.models(samples))
+        return SampleSet(name, samples, self.models(samples), self.windows(samples))
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
         return CostModel(self.evaluator.names, self.spec.performance,
@@ -157,14 +186,17 @@ class Session:
                  methods: tuple[str, ...]) -> dict[str, Evaluation]:
         shapers = [s for _, _, s in labelled]
         stops = [self.stop_time(s) for s in shapers]
-        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops)
+        values = self.evaluator.final_values(shapers, list(sample_set.samples), stops,
+                                             sample_set.windows)
         model = self.cost_model(sample_set.models)
         performance = values[..., self.evaluator.index(self.spec.performance)]
+        residual = values[..., self.evaluator.index(RESIDUAL)]
+        settling = values[..., self.evaluator.index(SETTLING_TIME)]
         costs = {m: model.costs(values, m) for m in methods
                  if m == "direct" or sample_set.models is not None}
         return {
             label: Evaluation(label, role, shaper, stop, performance[c],
-                              {m: v[c] for m, v in costs.items()})
+                              {m: v[c] for m, v in costs.items()}, residual[c], settling[c])
             for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
         }
 
@@ -397,13 +429,29 @@ def run_study(spec: Spec, workers: int | None = None,
         evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
                        for s in (design, validation)}
         responses = session.responses(labelled, spec.nominal)
+        at_cycle = at_cycle_time(session, designs, validation)
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes)
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
+
+
+def at_cycle_time(session: Session, designs: dict[str, DesignResult],
+                  validation: SampleSet) -> dict[str, tuple]:
+    """Each design rounded to the spec's controller cycle (cosim.export.round_to_cycles) and
+    evaluated on the validation samples: what the machine gets when it runs the filter."""
+    cycle_time = session.spec.cycle_time
+    if cycle_time is None:
+        return {}
+    from cosim.export import round_to_cycles
+
+    rounded = {m: round_to_cycles(d.shaper, cycle_time) for m, d in designs.items()}
+    labelled = [(m, "rounded", r.shaper) for m, r in rounded.items()]
+    evaluations = session.evaluate(labelled, validation, ())
+    return {m: (rounded[m], evaluations[m]) for m in rounded}
 
 
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
