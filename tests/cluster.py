@@ -22,9 +22,10 @@ SCHEDULER_ENVIRONMENT = {"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1"}
 
 def _start(arguments: list[str], log: Path, env: dict | None = None) -> subprocess.Popen:
     # a session of its own, so that stopping it stops the nanny's worker processes too
-    return subprocess.Popen([str(DASK), *arguments], stdout=subprocess.DEVNULL,
-                            stderr=open(log, "wb"), start_new_session=True,
-                            env={**os.environ, **(env or {})})
+    with open(log, "wb") as stderr:  # the child keeps its own copy of the descriptor
+        return subprocess.Popen([str(DASK), *arguments], stdout=subprocess.DEVNULL,
+                                stderr=stderr, start_new_session=True,
+                                env={**os.environ, **(env or {})})
 
 
 def _stop(process: subprocess.Popen) -> None:

@@ -31,7 +31,12 @@ time_limit = {time_limit}
 
 
 def small_spec(fmu, seed=5, low=0.7, high=1.3, methods=("modal", "direct"), starts=3,
-               iterations=15, spacing=0.5, time_limit=60) -> str:
-    return TEMPLATE.format(fmu=fmu, seed=seed, low=low, high=high, spacing=spacing,
+               iterations=15, spacing=0.5, time_limit=60, settle_window=None) -> str:
+    """``settle_window``: seconds, for FMUs cosim cannot linearize (Co-Simulation only)."""
+    text = TEMPLATE.format(fmu=fmu, seed=seed, low=low, high=high, spacing=spacing,
                            methods=", ".join(f'"{m}"' for m in methods), starts=starts,
                            iterations=iterations, time_limit=time_limit)
+    if settle_window is not None:
+        text = text.replace("final_time = 12.0\n",
+                            f"final_time = 12.0\nsettle_window = {settle_window}\n")
+    return text

@@ -72,7 +72,8 @@ def test_a_crash_or_hang_on_dask_is_diagnosed_naming_the_sample(tmp_path, cluste
     """As on the local pool (tests/test_reliability.py): the FMUs misbehave for k > 1.2."""
     spec = tmp_path / f"{name}.toml"
     spec.write_text(small_spec(faulty_fmu(name, tmp_path), low=0.8, high=1.4, methods=("direct",),
-                               starts=2, iterations=10, spacing=0.0, time_limit=2))
+                               starts=2, iterations=10, spacing=0.0, time_limit=2,
+                               settle_window=6.0))
     result = cosim("design", spec, "--out", tmp_path / "out", "--scheduler", cluster)
     assert result.returncode == 1, result.stderr[-2000:]
     lines = [line for line in result.stderr.strip().splitlines() if line.startswith("cosim:")]

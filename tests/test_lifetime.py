@@ -58,10 +58,10 @@ def test_sigkill_of_a_design_leaves_no_process_and_the_next_run_cleans_up(tmp_pa
     # the time limit of 10 minutes), the other waits for work
     hang = tmp_path / "hang.toml"
     hang.write_text(small_spec(faulty_fmu("FaultyHang", tmp_path), low=0.8, high=1.4,
-                               methods=("direct",), time_limit=600))
+                               methods=("direct",), time_limit=600, settle_window=6.0))
     design = subprocess.Popen([sys.executable, "-m", "cosim.cli", "design", str(hang), "--out",
                                str(tmp_path / "out")], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE)
+                              stderr=subprocess.DEVNULL)
     try:
         def started():
             kinds = children(design.pid).values()
@@ -107,11 +107,11 @@ def test_a_worker_whose_parent_dies_ends_at_once(tmp_path):
         "print(child.stdout.readline().strip(), flush=True)\n"
         "time.sleep(600)\n"
     )
-    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    worker = int(parent.stdout.readline())
-    assert running(worker)
-    parent.kill()
-    parent.wait()
+    with subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                          text=True) as parent:
+        worker = int(parent.stdout.readline())
+        assert running(worker)
+        parent.kill()
     wait_until(lambda: not running(worker), "the worker outlived its parent")
 
 

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def faulty_spec(fmu, limit=60):
     """The faulty FMUs misbehave for k > 1.2: here at the design sample k = 1.4."""
     return small_spec(fmu, low=0.8, high=1.4, methods=("direct",), starts=2, iterations=10,
-                      spacing=0.0, time_limit=limit)
+                      spacing=0.0, time_limit=limit, settle_window=6.0)
 
 
 
