@@ -1,8 +1,8 @@
 """The FMU archive: checked from its ZIP directory before anything is written, then extracted
 once per machine per content hash into a cache folder that every process shares.
 
-An FMU is an untrusted archive. Entries that are absolute, climb out with '..', are not plain
-relative paths, or are links are refused; so is an archive that would unpack to more than a
+An FMU is an untrusted archive. Entries that are absolute, climb out with '..', or are links
+are refused; so is an archive that would unpack to more than a
 size or entry-count limit (a few hundred kilobytes can hold gigabytes of zeros), with the
 environment variable that raises the limit in the message. The extraction goes to a private
 staging folder inside the cache and is renamed into place whole, under a lock per hash, so
@@ -127,14 +127,11 @@ def _open(path: Path) -> zipfile.ZipFile:
 def _check_names(path: Path, archive: zipfile.ZipFile, entries: list[zipfile.ZipInfo]) -> None:
     for entry in entries:
         name = entry.filename
-        parts = name.rstrip("/").split("/")
-        if (name.startswith(("/", "\\")) or "\\" in name or ":" in parts[0]
-                or ".." in PurePosixPath(name).parts):
+        parts = PurePosixPath(name).parts  # "./" has none: it names the folder itself
+        if (name.startswith(("/", "\\")) or "\\" in name or ":" in "".join(parts[:1])
+                or ".." in parts):
             raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} would land "
                            "outside the extraction folder")
-        if any(part in ("", ".") for part in parts):
-            raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} is not a plain "
-                           "relative path")
         if stat.S_ISLNK(entry.external_attr >> 16):
             raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} is a link")
     if "modelDescription.xml" not in archive.namelist():

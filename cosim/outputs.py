@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.files import write_atomically
+from cosim.files import read_json, write_atomically
 from cosim.shaper import write_shaper
 
 __all__ = ["RESULTS_FILE", "results_document", "write_design"]
@@ -67,6 +67,8 @@ def results_document(study) -> dict:
                 "costs": {m: e.summary(c) for m, c in e.costs.items()},
                 "samples": sample_rows(e, study.sets[set_name], True),
             }
+        if label in study.actuator:
+            entry["actuator"] = actuator_entry(study.actuator[label])
         shapers.append(entry)
     designs = {
         method: {
@@ -104,7 +106,28 @@ def results_document(study) -> dict:
                      "largest_shift": rounded.largest_shift,
                      "validation": {"performance": evaluation.summary()}}
             for method, (rounded, evaluation) in study.at_cycle.items()},
+        **({"controller": controller_entry(study)} if spec.controller is not None else {}),
     })
+
+
+def actuator_entry(d) -> dict:
+    """A shaper's actuator demand (cosim.demand.ActuatorDemand) in results.json."""
+    return {"worst_sample": d.parameters, "peak": d.peak, "saturated_seconds": d.saturated_time,
+            "position_error_at_T": d.position_error, "reaches_reference": d.reached}
+
+
+def controller_entry(study) -> dict:
+    """The loop cosim closed: the controller, how it was coupled, the coupling error."""
+    c = study.spec.controller
+    entry = {"kind": c.kind, "actuator": c.actuator, "position": c.position,
+             "velocity": c.velocity, "kp": c.kp, "kd": c.kd, "ki": c.ki, "limit": c.limit,
+             "coupling": "communication points" if study.coupling else "exact (Model Exchange)"}
+    if study.coupling is not None:
+        k = study.coupling
+        entry.update({"step": k.step, "coupling_error": k.error,
+                      "coupling_error_half_step": k.half_step_error, "coupling_order": k.order,
+                      "coupling_error_against": k.against, "restarts_from_saved_states": k.restores})
+    return entry
 
 
 def write_design(study, out_dir) -> Path:
@@ -116,6 +139,8 @@ def write_design(study, out_dir) -> Path:
     out = Path(out_dir)
     spec = study.spec
     out.mkdir(parents=True, exist_ok=True)
+    stale = [out / f"shaper-{m}.toml" for m in _listed_methods(out / RESULTS_FILE)
+             if m not in study.designs]
     document = results_document(study)
     for method, result in study.designs.items():
         validation = study.evaluations["validation"][method]
@@ -129,4 +154,21 @@ def write_design(study, out_dir) -> Path:
                                   "residual_max": float(validation.residual.max()),
                                   "residual_mean": float(validation.residual.mean())})
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
+    for path in stale:  # the shaper files of methods the results no longer list go with them
+        path.unlink(missing_ok=True)
     return write_report(study, out)
+
+
+def _listed_methods(results: Path) -> list[str]:
+    """The design methods a results file in the folder lists (none if it is not cosim's)."""
+    from cosim.errors import BadInput
+    from cosim.spec import METHODS
+
+    if not results.is_file():
+        return []
+    try:
+        document = read_json(results, "results")
+    except BadInput:
+        return []
+    designs = document.get("designs") if isinstance(document, dict) else None
+    return [m for m in designs if m in METHODS] if isinstance(designs, dict) else []

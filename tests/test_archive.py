@@ -167,15 +167,15 @@ def test_stale_staging_folders_of_dead_processes_are_removed(private_tmp, tmp_pa
     assert not stale.exists() and live.exists()
 
 
-def test_entries_that_are_not_plain_paths_are_refused(tmp_path, private_tmp):
-    for name in ("./", "resources/./x", "resources//x"):
-        path = tmp_path / "Dot.fmu"
-        shutil.copy(OSCILLATOR, path)
-        with zipfile.ZipFile(path, "a") as archive:
-            archive.writestr(name, "")
-        with pytest.raises(BadInput, match="is not a plain relative path"):
-            unpack(path)
-    assert not any(private_tmp.glob("cosim-fmus-*/[0-9a-f]*[0-9a-f]"))
+def test_entries_naming_the_folder_itself_unpack_and_stay_complete(tmp_path, private_tmp):
+    path = tmp_path / "Dot.fmu"
+    shutil.copy(OSCILLATOR, path)
+    with zipfile.ZipFile(path, "a") as archive:
+        archive.writestr("./", "")
+        archive.writestr("resources/./note.txt", "x")
+    folder = unpack(path)
+    assert (folder / "resources" / "note.txt").read_text() == "x"
+    assert unpack(path) == folder and len(extractions(private_tmp)) == 1
 
 
 def test_a_cache_folder_others_can_write_to_is_refused(private_tmp):
