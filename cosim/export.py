@@ -112,7 +112,8 @@ def _source_lines(rounded: Rounded, source: str) -> list[str]:
 
 
 def c_header(rounded: Rounded, source: str = "cosim") -> str:
-    """A self-contained C99 header: the impulse table and a ring-buffer filter with
+    """A self-contained C99 header: the impulse table and a ring-buffer filter (static inline
+    functions, so a file that includes it without calling them compiles without warnings) with
     ``<name>_reset(&f, u0)`` (at rest, before the first cycle) and ``y = <name>_step(&f, u)``
     (once per cycle). No allocation: the buffer is part of the filter's struct."""
     name = f"cosim_{_identifier(rounded.shaper.method)}"
@@ -143,7 +144,7 @@ typedef struct {{
 }} {name}_filter;
 
 /* Start at rest at the reference u0: as if u had been u0 forever. */
-static void {name}_reset({name}_filter *f, double u0)
+static inline void {name}_reset({name}_filter *f, double u0)
 {{
     unsigned long k;
     for (k = 0; k < {name.upper()}_HISTORY; ++k)
@@ -153,7 +154,7 @@ static void {name}_reset({name}_filter *f, double u0)
 }}
 
 /* One controller cycle: the unshaped reference u in, the shaped reference out. */
-static double {name}_step({name}_filter *f, double u)
+static inline double {name}_step({name}_filter *f, double u)
 {{
     double y = f->rest;
     int i;

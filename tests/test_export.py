@@ -53,9 +53,14 @@ def compile_filter(folder: Path, rounded) -> Path:
     (folder / "shaper.h").write_text(header)
     (folder / "driver.c").write_text(DRIVER.replace("NAME", name))
     program = folder / "driver"
-    result = subprocess.run([compiler, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
-                             "-O2", "-o", str(program), str(folder / "driver.c")],
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+    result = subprocess.run([compiler, *flags, "-o", str(program), str(folder / "driver.c")],
                             capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    # included by a file that calls nothing of it (a controller's other units): no warnings
+    (folder / "other.c").write_text('#include "shaper.h"\nint other(void) { return 1; }\n')
+    result = subprocess.run([compiler, *flags, "-c", "-o", str(folder / "other.o"),
+                             str(folder / "other.c")], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     return program
 
