@@ -42,6 +42,7 @@ from cosim.sampling import Samples, design_samples, nominal_samples, validation_
 from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import Spec, check_against
+from cosim.threads import one_thread
 
 # An index is "satisfied by not moving" when waiting until T gives less than this fraction of
 # what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
@@ -126,6 +127,9 @@ class Session:
         self.spec = spec
         interface = loop_interface(spec.fmu, spec.interface) if spec.controller else spec.interface
         self.plant = Plant(spec.fmu, interface=interface, tolerance=spec.tolerance)
+        # what this process computes (costs, exchange rounds) on one BLAS thread, as the
+        # workers do (cosim.threads); restored on close
+        self._threads = one_thread()
         self.executor = None
         self._owns_executor = executor is None
         self.notes: list[str] = []
@@ -315,6 +319,7 @@ class Session:
             self.executor.shutdown(wait=True, cancel_futures=True)
         self.executor = None
         self.plant.close()
+        self._threads.restore_original_limits()
 
     def __enter__(self) -> Session:
         return self
