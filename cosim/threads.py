@@ -4,11 +4,11 @@ threads BLAS and LAPACK happen to use.
 OpenBLAS splits some kernels over its threads whatever the size of the problem: its packed
 triangular matrix-vector product (dtpmv), which scipy's SLSQP applies to the factors of its
 BFGS matrix at every iteration, sums in another order under two threads than under one. The
-iterates then differ in the last bits, SLSQP takes other steps, and the shapers differ from
-about 1e-9 (seen on tests/small_spec.py) to 7.5e-7 (an oscillator design on a Dask cluster,
-whose workers run one BLAS thread). Every process that computes (the local pool's workers,
-Dask's workers, the directing process) therefore runs its numerical libraries on one thread;
-the work is parallel over processes instead.
+iterates then differ in the last bits, SLSQP takes other steps, and the shapers differ: by up
+to 2e-10 s in a switching time on tests/small_spec.py, by 7.5e-7 in amplitude on an oscillator
+design on a Dask cluster (whose workers run one BLAS thread). Every process that computes (the
+local pool's workers, Dask's workers, the directing process) therefore runs its numerical
+libraries on one thread; the work is parallel over processes instead.
 """
 
 from __future__ import annotations
