@@ -9,10 +9,14 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from faulty import faulty_fmu
 from small_spec import small_spec
 
 from cosim.lifetime import owned_folder, remove_orphaned
+
+# the processes are looked up in /proc
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc")
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
