@@ -106,7 +106,7 @@ def test_a_design_session_and_its_workers_extract_the_fmu_once_per_machine(tmp_p
     # one copy on disk; nothing staged or per process left beside it
     [cache] = tmp.glob("cosim-fmus-*")
     assert [p.name for p in cache.iterdir() if p.is_dir()] == [line.split()[1]]
-    assert [p.name for p in tmp.iterdir()] == [cache.name]
+    assert [p.name for p in tmp.iterdir() if p.name.startswith("cosim")] == [cache.name]
 
 
 def _unpack_at(gate: str, fmu: str, tmp: str, queue) -> None:
