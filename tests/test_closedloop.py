@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import cosim.closedloop as closedloop
-from cosim.closedloop import ClosedLoop
+from cosim.closedloop import STEP_FRACTION, ClosedLoop
 from cosim.controller import Controller
 from cosim.linearize import linear_model
 from cosim.modal import modal_analysis
@@ -90,29 +90,32 @@ def test_the_python_loop_is_the_compiled_loop():
         assert python.actuator_peak == pytest.approx(compiled.actuator_peak, rel=0.05)
 
 
-def test_co_simulation_coupling_error_is_first_order_in_the_step():
+#: the coupling error at T at the default step (1/50 of the fastest period), as measured
+COUPLING = {"oscillator": (0.0521, 0.200), "crane": (0.00802, 1.20e-3)}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_co_simulation_coupling_error_is_first_order_in_the_step(case):
     """A force held over each step lags the exact loop by about half a step: halving the step
-    halves the error at T (order one)."""
-    loop, twin, shaper, T = loop_and_reference("oscillator")
-    exact = loop.run(shaper, T)
-    loop.close()
+    halves the error at T (order one). Measured: the oscillator's ratios 2.30, 2.14, 2.07 (a
+    second-order part fading), the crane's 2.002, 2.001, 2.001."""
+    loop, twin, shaper, T = loop_and_reference(case)
+    with loop, twin:
+        exact = loop.run(shaper, T)
+    cs, twin, _, _ = loop_and_reference(case, "CoSimulation")
     twin.close()
-    errors = []
-    default = None
-    for fraction in (1, 2, 4, 8):
-        spec = load_spec(SPECS / "oscillator-plant.toml")
-        cs, _, _, _ = loop_and_reference("oscillator", "CoSimulation")
-        if default is None:
-            default = cs.step()
-            # 1/50 of the fastest closed-loop mode's period (omega_max ~ 2.41 rad/s at k = 0.7)
-            assert default == pytest.approx(2 * np.pi / 50 / cs.fastest_frequency())
-        cs.controller = dataclasses.replace(spec.controller, step=default / fraction)
-        with cs:
+    with cs:
+        default = cs.step()
+        assert default == pytest.approx(STEP_FRACTION * 2 * np.pi / cs.fastest_frequency())
+        errors = []
+        for fraction in (1, 2, 4, 8):
+            cs.controller = dataclasses.replace(cs.controller, step=default / fraction)
             errors.append(worst(cs.run(shaper, T).states, exact.states, cs.plant.states))
-    assert 0.04 < default < 0.06
+    step, error = COUPLING[case]
+    assert default == pytest.approx(step, rel=0.01)
+    assert errors[0] == pytest.approx(error, rel=0.02)
     ratios = [a / b for a, b in zip(errors, errors[1:])]
-    # the second-order part fades as the step shrinks: 2.30, 2.14, 2.07 measured
-    assert all(1.9 < q < 2.4 for q in ratios) and ratios[-1] < 2.1, (errors, ratios)
+    assert all(1.95 < q < 2.35 for q in ratios) and ratios[-1] < 2.1, (errors, ratios)
 
 
 def test_co_simulation_restarts_from_saved_states_give_separate_runs():
