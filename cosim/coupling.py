@@ -111,10 +111,10 @@ class _Run:
         linear increments from the closed loop's state there."""
         if window is None:
             return result
-        index = self.output_names.index(window.output)
+        index = [*self.output_names, *self.state_names].index(window.output)  # output or state
         n, r = len(self.output_names), result.reference
         target = 0.0 if window.target is None else window.target
-        y = result.outputs[window.output]
+        y = result[window.output]
         x = np.array([result.states[name] for name in self.state_names])
         blocks = []
         for point in window.communication_points:

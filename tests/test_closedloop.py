@@ -381,3 +381,22 @@ def test_an_fmi3_plant_is_closed_by_the_python_loop(foreign_fmus, interface):
             b = three.run(Shaper.step(), 12.0)
     assert max(abs(a.states[n] - b.states[m]) for n, m in names.items()) <= 1e-7
     assert b.outputs["stored_energy"] == pytest.approx(a.outputs["E"], abs=1e-7)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_settle_window_after_T_is_the_compiled_in_loops(case):
+    """The run continues past T with r held (the residual vibration, cosim.settle): the closed
+    loop's residual and settling time are the compiled-in loop's, through the window each one's
+    own linearization gives."""
+    from cosim.settle import settle_model, window_for
+
+    loop, twin, shaper, T = loop_and_reference(case)
+    parameters = CASES[case][3]
+    with loop, twin:
+        windows = [window_for(settle_model(p, parameters, "y", 1.0), "y", 0.02)
+                   for p in (loop, twin)]
+        assert windows[0].duration == pytest.approx(windows[1].duration, rel=1e-9)
+        closed = loop.run(shaper, T, window=windows[0]).residual
+        compiled = twin.run(shaper, T, window=windows[1]).residual
+    assert closed.peak == pytest.approx(compiled.peak, rel=1e-6, abs=1e-9)
+    assert closed.settling_time == pytest.approx(compiled.settling_time, abs=1e-6)
