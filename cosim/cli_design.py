@@ -11,7 +11,7 @@ from cosim import workload
 from cosim.errors import BadInput
 from cosim.files import check_writable_folder, read_json, shown
 from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
-from cosim.progress import StartsBar
+from cosim.progress import Phases
 
 CHECKPOINT_FILE = "checkpoint.json"
 
@@ -85,7 +85,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, explicit=out_dir is not None,
                    resume=resume)
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
-    bar = StartsBar(f"designing {spec.name}")
+    bar = Phases(spec.name)
     try:
         study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
                           checkpoint=checkpoint,
@@ -101,20 +101,53 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
             click.echo("cosim: interrupted before any start had finished; nothing was saved, "
                        "so run the design again to start it", err=True)
         raise SystemExit(130) from None
+    except BaseException:
+        bar.close()
+        raise
+    try:
+        report = write_design(study, out, bar)
     finally:
         bar.close()
-    report = write_design(study, out)
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
     header = (f"  {'shaper':<24} {'max residual':>12} {'mean residual':>13} "
               f"{'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}")
+    if study.actuator:  # the loop cosim closed: what each shaper asks of the drive
+        header += f" {'peak |' + spec.controller.actuator + '|':>14}"
+        if spec.controller.limit is not None:
+            header += f" {'saturated s':>12}"
     click.echo(header + "   (validation samples; residual: peak |y - y_f| after T)")
     for label, evaluation in study.evaluations["validation"].items():
         s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
-        click.echo(f"  {label:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
-                   f"{s['mean']:>12.5g}")
+        name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
+        line = (f"  {name:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+                f"{s['mean']:>12.5g}")
+        if label in study.actuator:
+            d = study.actuator[label]
+            line += f" {d.peak:>14.5g}"
+            if spec.controller.limit is not None:
+                line += f" {d.saturated_time:>12.4g}" + ("  short of r at T" if d.short_of_reference else "")
+        click.echo(line)
+    _late_note([e.shaper for e in study.evaluations["validation"].values()], spec)
+    if study.coupling is not None:
+        k = study.coupling
+        click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
+                   f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
+
+
+LATE_MARK = " \u2020"  # a dagger, as the report marks them
+
+
+def _late(shaper, spec) -> bool:
+    return shaper.final_time > spec.final_time * (1 + 1e-12)
+
+
+def _late_note(shapers, spec) -> None:
+    if any(_late(s, spec) for s in shapers):
+        click.echo(f"  {LATE_MARK.strip()} ends after T = {spec.final_time:g} s (classic shapers "
+                   "take as long as their modes need): read at its own last impulse, not ranked")
 
 
 @click.command("evaluate")
@@ -185,7 +218,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
     click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")
     for path, evaluation in zip(shaper_files, evaluations):
         s = evaluation.summary()
-        click.echo(f"  {Path(path).name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
+        name = Path(path).name + (LATE_MARK if _late(evaluation.shaper, spec) else "")
+        click.echo(f"  {name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
         r = evaluation.summary(evaluation.residual)
         click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
@@ -194,3 +228,4 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             c = evaluation.summary(values)
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "
                        f"{c['median']:>10.5g} {c['q1']:>10.5g} {c['q3']:>10.5g}")
+    _late_note([e.shaper for e in evaluations], spec)

@@ -5,9 +5,10 @@
   energy output (no M), the same quantity from each mode's residual amplitude in the output
   (cosim.output_modes);
 - ``observability``: Eq. 31, weighted by gamma_i^2 of Eq. 30;
-- ``direct``: the spec's performance index itself (a variable or an expression read at the final
-  time, the paper's F), plus the residual energy of Eq. 17 when the spec pairs them because the
-  index alone can be satisfied by not moving at all.
+- ``direct``: the residual vibration after T itself, the peak of |y - y_f| over the sample's
+  settle window (cosim.settle). Not the performance index at T: a shaper can make that small at
+  the one instant while the modes go on ringing, and an index that is 0 for a machine at rest
+  is satisfied by not moving at all; the residual after T is neither.
 
 The modal quantities of every sample come from that sample's own linearization about the
 equilibrium of the final reference (cosim.linearize, cosim.modal), computed once per sample.
@@ -24,7 +25,7 @@ from cosim.expression import REFERENCE, Expression, parse_expression
 from cosim.linearize import linear_model
 from cosim.modal import Modes, modal_analysis
 from cosim.output_modes import OutputModes, check_row, from_linearization
-from cosim.settle import MODAL_COST
+from cosim.settle import MODAL_COST, RESIDUAL
 from cosim.spec import MASS_METHODS  # they need M; the modal method has a route without it
 
 MODAL_METHODS = ("energy", "modal", "observability")
@@ -51,6 +52,7 @@ class SampleModel:
     states: tuple[str, ...] = ()  # the linearization's states, the order of `equilibrium`
     equilibrium: np.ndarray | None = None  # the state at rest at the final reference
     linearized: OutputModes | None = None  # beside identified modes, where Model Exchange allows
+    output_final: float | None = None  # identified: the output's value at the final equilibrium
 
     @property
     def route(self) -> str:
@@ -128,16 +130,16 @@ def sample_model(plant, parameters: dict[str, float], output: str, final: float,
 class CostModel:
     """Turns final values (as cosim.evaluation.Evaluator returns them) into design costs.
 
-    ``performance`` is the spec's index: a variable or an expression over the values' names and
-    ``r``, the reference at the final time (``reference``)."""
+    ``performance``, the spec's index (a variable or an expression over the values' names and
+    ``r``, the reference at the final time ``reference``), is what `performance_values` reads."""
 
-    def __init__(self, names: list[str], performance: str, direct_with_energy: bool = False,
-                 samples: list[SampleModel] | None = None, reference: float = 1.0):
+    def __init__(self, names: list[str], samples: list[SampleModel] | None = None,
+                 performance: str | None = None, reference: float = 1.0):
         self.names = names
         self.index = {name: i for i, name in enumerate(names)}
-        self.performance = parse_expression(performance)
+        self.residual = names.index(RESIDUAL)
+        self.performance = None if performance is None else parse_expression(performance)
         self.reference = float(reference)
-        self.direct_with_energy = direct_with_energy
         self.samples = samples or []
         if self.samples:
             first = self.samples[0]
@@ -156,10 +158,7 @@ class CostModel:
     def costs(self, values: np.ndarray, method: str) -> np.ndarray:
         """``values[..., j, q]`` -> cost of ``method`` at each sample j (trailing axes kept)."""
         if method == "direct":
-            index = self.performance_values(values)
-            if self.direct_with_energy:
-                index = index + self.costs(values, "energy")
-            return index
+            return values[..., self.residual]
         if method not in MODAL_METHODS:
             raise BadInput(f"unknown method {method!r}")
         if not self.samples:
@@ -211,7 +210,7 @@ def identified_model(plant, parameters: dict[str, float], output: str, initial: 
     if "ModelExchange" in plant.kinds:
         linearized = sample_model(plant, parameters, output, final).output_modes
     return SampleModel(dict(parameters), None, [], np.zeros(0), poles, modes,
-                       linearized=linearized)
+                       linearized=linearized, output_final=found.y_f)
 
 
 def identified_model_task(setup, parameters: dict[str, float], output: str,

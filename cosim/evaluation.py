@@ -16,7 +16,6 @@ import json
 import mmap
 import os
 import signal
-import tempfile
 import threading
 import time
 from concurrent.futures import Executor
@@ -25,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.archive import Limits, cache_folder
+from cosim.controller import Controller
 from cosim.expression import REFERENCE, parse_expression
 from cosim.settle import MODAL_COST, RESIDUAL, SETTLING_TIME, Window, measure
 from cosim.shaper import Shaper
@@ -47,18 +48,21 @@ class RunSetup:
     final: float = 1.0
     time_limit: float = DEFAULT_TIME_LIMIT  # seconds one run may take
     input: str | None = None  # the input the shaper drives (None: the FMU's one real input)
-    energy: str | None = None  # the energy output whose Hessian gives M and K, if any
+    controller: Controller | None = None  # closes the loop around a bare plant (cosim.closedloop)
+    energy: str | None = None  # the plant's energy output (M and K; the closed loop's extends it)
+    limits: Limits | None = None  # how far the FMU may unpack (the directing process's)
 
     @classmethod
     def from_file(cls, path, **options) -> RunSetup:
         data = Path(path).read_bytes()
+        options.setdefault("limits", Limits.from_environment())
         return cls(Path(path).name, hashlib.sha256(data).hexdigest(), data, **options)
 
     @property
     def key(self) -> tuple:
         return (self.fmu_hash, self.interface, self.tolerance,
                 tuple(sorted(self.parameters.items())), self.initial, self.final, self.input,
-                self.energy)
+                self.controller, self.energy)
 
 
 @dataclass(frozen=True)
@@ -81,7 +85,11 @@ class Runner:
 
         self.setup = setup
         self.plant = Plant(fmu_path, interface=setup.interface, tolerance=setup.tolerance,
-                           name=setup.fmu_name, input=setup.input)
+                           name=setup.fmu_name, limits=setup.limits, input=setup.input)
+        if setup.controller is not None:
+            from cosim.closedloop import ClosedLoop
+
+            self.plant = ClosedLoop(self.plant, setup.controller, setup.energy, owns=True)
         self.plant.set_parameters(setup.parameters)
         self.states = list(self.plant.states)
         self.outputs = [v.name for v in self.plant.outputs]
@@ -102,14 +110,16 @@ class Runner:
 
             modes = window.modes
             amplitudes, y_f, _ = fit_amplitudes(modes, residual.times, residual.values)
-            residual = measure(residual.times, residual.values - y_f, window.band)
+            if window.target is None:  # the run recorded y itself
+                residual = measure(residual.times, residual.values - y_f, window.band)
             row[n + m + 2] = modal_cost(amplitudes, modes.frequencies, modes.oscillatory)
         if residual:
             row[n + m:n + m + 2] = residual.peak, residual.settling_time
 
-    def run(self, jobs: list[Job]) -> np.ndarray:
+    def run(self, jobs: list[Job], traces: list | None = None) -> np.ndarray:
         """``values[job, quantity]``: the states and outputs at the end of each job's run, and
-        its residual and settling time (nan without a window)."""
+        its residual and settling time (nan without a window). ``traces``: a list to append
+        each job's y - y_f at its window's design points to (cosim.settle.Window.design)."""
         plant, setup = self.plant, self.setup
         values = np.empty((len(jobs), len(self.names)))
         parameters = None
@@ -124,19 +134,24 @@ class Runner:
                 result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
                                    initial=setup.initial, final=setup.final, window=job.window)
                 self._put(values[row], result, job.window)
+                if traces is not None:
+                    traces.append(job.window.design(result.residual.values))
         finally:
             _STATUS.idle()
         self.runs += len(jobs)
         return values
 
     def family_values(self, base: Shaper, variants: list[Shaper], samples: list[dict[str, float]],
-                      stop_time: float, windows: list[Window] | None = None) -> np.ndarray:
+                      stop_time: float, windows: list[Window] | None = None,
+                      traces: bool = False):
         """``values[c, j, q]`` for shaper c of [base, *variants] at sample j, the variants
         restarted from the base run's saved states (cosim.plant.Plant.run_family), each run
-        continued over the sample's window of ``windows``."""
+        continued over the sample's window of ``windows``. ``traces``: also return, per
+        sample j, ``[c, m]``: y - y_f at the window's design points (a pair then)."""
         plant, setup = self.plant, self.setup
         values = np.empty((1 + len(variants), len(samples), len(self.names)))
         windows = windows or [None] * len(samples)
+        by_sample = []
         for j, (sample, window) in enumerate(zip(samples, windows)):
             plant.set_parameters(sample)
             _STATUS.running(_describe(sample), setup.time_limit * (1 + len(variants)))
@@ -145,14 +160,24 @@ class Runner:
             _STATUS.idle()
             for c, result in enumerate(results):
                 self._put(values[c, j], result, window)
+            if traces:
+                by_sample.append(np.array([window.design(r.residual.values) for r in results]))
         self.runs += values.shape[0] * len(samples)
-        return values
+        return (values, by_sample) if traces else values
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float], windows: list[Window] | None = None) -> np.ndarray:
-        """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``."""
+                     stop_times: list[float], windows: list[Window] | None = None,
+                     traces: bool = False):
+        """``values[c, j, q]`` for shaper c at sample j, as ``Evaluator.final_values``;
+        ``traces`` as for ``family_values``."""
         jobs = _jobs(shapers, samples, stop_times, windows)
-        return _by_shaper(self.run(jobs), len(shapers), len(samples))
+        collected = [] if traces else None
+        values = _by_shaper(self.run(jobs, collected), len(shapers), len(samples))
+        if not traces:
+            return values
+        count = len(shapers)
+        return values, [np.array(collected[j * count:(j + 1) * count])
+                        for j in range(len(samples))]
 
     def window_trajectory(self, shaper: Shaper, parameters: dict[str, float], stop_time: float,
                           window: Window) -> tuple[np.ndarray, np.ndarray]:
@@ -208,11 +233,19 @@ class _Status:
         self.since = 0.0
         self.limit = DEFAULT_TIME_LIMIT
         self._watchdog = None
+        self.sink = None  # where a Dask worker sends its records (report_remotely)
+        self.sink_every_run = False
 
     def _write(self, record: dict) -> None:
         if self.map is not None:
             data = json.dumps(record).encode()[: _STATUS_SIZE - 1]
             self.map[:] = data + b" " * (_STATUS_SIZE - len(data))
+        state = record["state"]
+        if self.sink is not None and (state == "hung" or state == "running" and self.sink_every_run):
+            try:
+                self.sink(record)
+            except Exception:  # the report is a diagnosis, never a reason to fail a run
+                pass
 
     def running(self, what: str, limit: float) -> None:
         self.what, self.since, self.limit = what, time.monotonic(), limit
@@ -243,16 +276,27 @@ class _Status:
 _STATUS = _Status(None)
 
 
-def initialize_worker(status_folder: str) -> None:
-    """A local pool's worker initializer: report into ``status_folder`` and keep temporary
-    files there; leave SIGINT to the directing process, which ends the workers itself."""
+def initialize_worker(status_folder: str, parent: int, signal_on_death: bool = True) -> None:
+    """A local pool's worker initializer: report into ``status_folder``; die with the process
+    ``parent`` (cosim.lifetime); numerical libraries on one thread (cosim.threads); leave
+    SIGINT to the directing process, which ends the workers itself."""
     global _STATUS
+    from cosim.lifetime import tie_to_parent
+    from cosim.threads import pin_to_one_thread
+
+    tie_to_parent(parent, signal_on_death)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # the worker's FMU copies and extraction folders live in the pool's own folder, which the
-    # pool removes even when it had to kill this process mid-run
-    tempfile.tempdir = status_folder
+    pin_to_one_thread()  # the same numbers whatever the machine's BLAS threading
     _STATUS = _Status(status_folder)
     _STATUS.idle()
+
+
+def report_remotely(sink, every_run: bool = False) -> None:
+    """Also send this worker's records to ``sink(record)``, for a worker whose status file the
+    directing process cannot read (on a Dask cluster): the watchdog's record of a hung run, and
+    with ``every_run`` what each run is about to run (to name the run that kills the process;
+    each report waits for its delivery). ``sink`` None: stop."""
+    _STATUS.sink, _STATUS.sink_every_run = sink, every_run
 
 
 @contextlib.contextmanager
@@ -274,20 +318,14 @@ def _describe(parameters: dict[str, float]) -> str:
     return ", ".join(f"{k} = {v:g}" for k, v in parameters.items()) or "the default parameters"
 
 
-def _fmu_cache() -> Path:
-    folder = Path(tempfile.gettempdir()) / f"cosim-fmus-{os.getuid() if hasattr(os, 'getuid') else 0}"
-    folder.mkdir(mode=0o700, exist_ok=True)
-    return folder
-
-
 def worker_runner(setup: RunSetup) -> Runner:
     """This process's runner for ``setup``, made on first use from the FMU's bytes (written
-    once per hash into a private cache folder)."""
+    once per hash into the machine's FMU cache, where cosim.archive unpacks it once)."""
     # one runner per thread: a Dask worker may run several tasks at once, an FMU instance not
     key = (setup.key, threading.get_ident())
     runner = _RUNNERS.get(key)
     if runner is None:
-        path = _fmu_cache() / f"{setup.fmu_hash}.fmu"
+        path = cache_folder() / f"{setup.fmu_hash}.fmu"
         if not path.is_file():
             temporary = path.with_suffix(f".{os.getpid()}.tmp")
             temporary.write_bytes(setup.fmu_data)
@@ -409,8 +447,10 @@ class SuperposedRunner:
             self._functions[key] = plant.model_functions(energy_output=None)
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float], windows: list[Window] | None = None) -> np.ndarray:
+                     stop_times: list[float], windows: list[Window] | None = None,
+                     traces: bool = False):
         setup = self.setup
+        by_sample = [[] for _ in samples]
         values = np.empty((len(shapers), len(samples), len(self.names)))
         n, m = len(self.states), len(self.outputs)
         windows = windows or [None] * len(samples)
@@ -435,13 +475,15 @@ class SuperposedRunner:
                     e = y - window.target + self._whole[key, window] @ (x - window.equilibrium)
                     residual = measure(window.step * np.arange(len(e)), e, window.band)
                     values[c, j, n + m:n + m + 2] = residual.peak, residual.settling_time
+                    if traces:
+                        by_sample[j].append(window.design(e))
         self.superposed += len(shapers) * len(samples)
-        return values
+        return (values, [np.array(t) for t in by_sample]) if traces else values
 
     def family_values(self, base: Shaper, variants: list[Shaper], samples, stop_time: float,
-                      windows: list[Window] | None = None):
+                      windows: list[Window] | None = None, traces: bool = False):
         shapers = [base, *variants]
-        return self.final_values(shapers, samples, [stop_time] * len(shapers), windows)
+        return self.final_values(shapers, samples, [stop_time] * len(shapers), windows, traces)
 
 
 _SUPERPOSED: dict[tuple, SuperposedRunner] = {}

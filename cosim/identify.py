@@ -59,6 +59,7 @@ class Identified:
     unexplained: float  # |h - h_model| / |h| over the Markov parameters
     dt: float
     singular_values: np.ndarray
+    y_f: float  # the output at the equilibrium of the final reference, fitted
 
 
 def _perturbed_response(plant, output: str, initial: float, final: float, delta: float,
@@ -123,7 +124,11 @@ def identify(plant, parameters: dict[str, float], output: str, initial: float, f
     if np.any(lam.real > 1e-6 * np.abs(lam) + 1e-9):
         raise IdentificationFailed(f"identification{where} gives an unstable model (eigenvalue "
                                    f"{lam[np.argmax(lam.real)]:.4g}); it did not converge")
-    return Identified(_as_modes(lam, output), order, unexplained, dt, np.asarray(singular))
+    modes = _as_modes(lam, output)
+    # half the sum of the two responses is the move's remnant about the final equilibrium (to
+    # second order in delta): the identified modes and a constant fitted to it give y_f
+    _, y_f, _ = fit_amplitudes(modes, times, 0.5 * (up + down))
+    return Identified(modes, order, unexplained, dt, np.asarray(singular), float(y_f))
 
 
 def model_order(singular: np.ndarray) -> int:
@@ -218,10 +223,11 @@ FIT_POINTS = 12
 
 
 def window_for_modes(modes: OutputModes, output: str, band: float,
-                     duration: float | None = None):
+                     duration: float | None = None, y_f: float | None = None):
     """The settle window of a sample with identified ``modes``: ``duration`` seconds (default
     WINDOW_PERIODS periods of the slowest mode), FIT_POINTS per period of the fastest, every point
-    co-simulated, y itself recorded (y_f is fitted), the modes attached for the fit."""
+    co-simulated, y - ``y_f`` recorded (y itself without it, y_f then fitted per run), the modes
+    attached for the fit."""
     from cosim.settle import Window
 
     slowest = 2 * np.pi / lowest_frequency(modes.frequencies, modes.oscillatory)
@@ -229,4 +235,4 @@ def window_for_modes(modes: OutputModes, output: str, band: float,
                                        initial=2 * np.pi / slowest))
     duration = float(duration) if duration is not None else WINDOW_PERIODS * slowest
     points = max(8, int(np.ceil(FIT_POINTS * duration / fastest)))
-    return Window(output, duration, duration / points, points, None, band, modes=modes)
+    return Window(output, duration, duration / points, points, y_f, band, modes=modes)

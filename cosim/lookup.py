@@ -16,7 +16,7 @@ The table file (TOML)::
     final_times = [10.0, 11.0, 12.0]      # the T axis [s], strictly ascending
     distances = [0.5, 1.0]                # the d axis (final - initial), strictly ascending
     initial = 0.0                         # the initial reference of every manoeuvre
-    impulses = 6                          # the filter every entry has (cosim.design.Filter)
+    impulses = 6                          # the filter every entry has (cosim.minimax.Filter)
     amplitude_bounds = [0.0, 1.0]
     min_spacing = 0.0
 
@@ -29,13 +29,15 @@ The table file (TOML)::
     worst_cost = 1.2e-5                   # max_j w_j cost_j over the design samples (and any
                                           # samples the exchange round added)
     converged = true                      # the best start's optimizer status
+    residual = 0.004                      # worst peak |y - y_f| after T over the validation
+                                          # samples (optional on reading)
 
 Interpolation rule (``lookup``). A manoeuvre on grid values of both axes (to a relative 1e-9)
 gets that entry, exactly ("exact"). Otherwise its enclosing cell's corner entries (2 along one
 axis, or 4) are interpolated, linearly along each axis (bilinear in (T, d)), in *normalised*
 times tau_i = t_i / T_k and in amplitudes; the result's times are tau * T, so the last impulse
 sits at the requested T, and the amplitudes are divided by their sum (a convex combination of
-sums equal to 1 already is 1, up to rounding); cosim.design.Filter.repair then restores the
+sums equal to 1 already is 1, up to rounding); cosim.minimax.Filter.repair then restores the
 minimum spacing. That is done only when the corners share one impulse structure: between any
 two corners every amplitude differs by at most ``AMPLITUDE_TOLERANCE`` (0.05) and every
 impulse's tau_i by at most ``TAU_TOLERANCE`` (0.05, i.e. 5 % of T) -- except impulses below
@@ -107,7 +109,7 @@ TAU_TOLERANCE = 0.05
 AMPLITUDE_TOLERANCE = 0.05
 # An impulse this small in every corner does nothing; its time is not compared.
 NEGLIGIBLE_AMPLITUDE = 1e-3
-# Impulses kept at least this fraction of T apart in the designs. cosim.design.solve_start
+# Impulses kept at least this fraction of T apart in the designs. cosim.minimax.solve_start
 # repairs its end point with Filter.repair, which with a minimum spacing of 0 can leave two
 # merged impulses at one time, which Shaper refuses ("times must be strictly ascending"); seen
 # on the oscillator at T = 8 s. A spacing of 1e-9 T changes no design measurably.
@@ -129,6 +131,7 @@ class TableEntry:
     shaper: Shaper
     worst_cost: float
     converged: bool = True
+    residual: float | None = None  # worst peak |y - y_f| after T over the validation samples
 
 
 @dataclass(frozen=True)
@@ -191,10 +194,16 @@ def design_table(spec: Spec, final_times: Sequence[float],
     run_study calls it: ``progress(None)`` once the spec has passed its checks,
     ``progress(None, more=n)`` when n starts are sent out, ``progress(label)`` as each ends."""
     from cosim.costs import MODAL_METHODS
-    from cosim.design import Filter, Problem, best_of, start_task
     from cosim.executors import make_executor
+    from cosim.minimax import Filter, Problem, best_of, start_task
     from cosim.sampling import design_samples, nominal_samples, validation_samples
-    from cosim.study import REFINE_SAMPLES, REFINE_TOLERANCE, Session, check_direct, design_starts
+    from cosim.study import (
+        REFINE_SAMPLES,
+        REFINE_TOLERANCE,
+        Session,
+        design_starts,
+        design_windows,
+    )
 
     final_times = check_axis("final times", final_times, positive=True)
     distances = check_axis("distances", [spec.final - spec.initial] if distances is None
@@ -235,11 +244,11 @@ def design_table(spec: Spec, final_times: Sequence[float],
         for d in distances:
             moved = dataclasses.replace(base, final=spec.initial + d)
             sessions[d] = Session(moved, need_modes=need_modes, executor=(executor, capacity))
-            check_direct(sessions[d])
         if progress:
             progress(None)
         samples = design_samples(spec)
         design_models = {d: s.models(samples) for d, s in sessions.items()}
+        design_window = {d: s.windows(samples) for d, s in sessions.items()}
         nominal = {d: (s.models(nominal_samples(spec))[0] if need_modes else None)
                    for d, s in sessions.items()}
         problems, starts = {}, {}
@@ -250,24 +259,25 @@ def design_table(spec: Spec, final_times: Sequence[float],
                 for method in methods:
                     key = (T, d, method)
                     problems[key] = Problem(method, filt, tuple(samples), samples.weights,
-                                            _tuple(design_models[d]), spec.performance,
-                                            spec.direct_with_energy, T, spec.max_iterations,
-                                            spec.optimizer_tolerance,
-                                            windows=sessions[d].fitted_windows(method, samples))
+                                            _tuple(design_models[d]), stop_time=T,
+                                            max_iterations=spec.max_iterations,
+                                            tolerance=spec.optimizer_tolerance,
+                                            windows=design_windows(method, design_window[d],
+                                                                   sessions[d].route))
                     starts[key] = design_starts(spec, filt, nominal[d], rng)
         designs = _solve(sessions, problems, starts, progress, start_task, best_of)
         if rounds:
             validation = validation_samples(spec)
             validation_models = {d: s.models(validation) for d, s in sessions.items()}
+            validation_windows = {d: s.windows(validation) for d, s in sessions.items()}
             for _ in range(rounds):
                 again, again_starts, added = {}, {}, {}
                 for d, session in sessions.items():
                     keys = [k for k in designs if k[1] == d]
                     shapers = [designs[k].shaper for k in keys]
-                    fitted = session.fitted_windows("modal", validation)
                     values = session.evaluator.final_values(shapers, list(validation),
                                                             [k[0] for k in keys],
-                                                            None if fitted is None else list(fitted))
+                                                            validation_windows[d])
                     model = session.cost_model(validation_models[d])
                     for c, key in enumerate(keys):
                         costs = model.costs(values[c:c + 1], key[2])[0]
@@ -281,7 +291,7 @@ def design_table(spec: Spec, final_times: Sequence[float],
                         models = None if problem.models is None else problem.models + tuple(
                             validation_models[d][j] for j in over)
                         windows = None if problem.windows is None else problem.windows + tuple(
-                            fitted[j] for j in over)
+                            validation_windows[d][j] for j in over)
                         again[key] = dataclasses.replace(
                             problem,
                             samples=problem.samples + tuple(validation.parameters(j)
@@ -296,17 +306,34 @@ def design_table(spec: Spec, final_times: Sequence[float],
                 for key, result in _solve(sessions, again, again_starts, progress, start_task,
                                           best_of).items():
                     designs[key] = result.after(designs[key], added[key])
+        residual = _residuals(sessions, designs, validation_samples(spec))
     finally:
         for session in sessions.values():
             session.close()
         executor.shutdown(wait=True, cancel_futures=True)
     entries = tuple(
         TableEntry(T, d, method, designs[(T, d, method)].shaper, designs[(T, d, method)].worst,
-                   designs[(T, d, method)].success)
+                   designs[(T, d, method)].success, residual[(T, d, method)])
         for method in methods for d in distances for T in final_times)
     return LookupTable(str(Path(spec.path).resolve()), str(spec.fmu), methods, final_times,
                        distances, spec.initial, n, tuple(spec.amplitude_bounds),
                        spec.min_spacing, entries)
+
+
+def _residuals(sessions, designs, validation) -> dict[tuple, float]:
+    """Each entry's worst residual after its own T over the validation samples, co-simulated
+    over each sample's settle window (cosim.settle)."""
+    from cosim.settle import RESIDUAL
+
+    found = {}
+    for d, session in sessions.items():
+        keys = [k for k in designs if k[1] == d]
+        values = session.evaluator.final_values([designs[k].shaper for k in keys],
+                                                list(validation), [k[0] for k in keys],
+                                                session.windows(validation))
+        peaks = np.max(values[..., session.evaluator.index(RESIDUAL)], axis=1)
+        found.update((k, float(p)) for k, p in zip(keys, peaks))
+    return found
 
 
 def _solve(sessions, problems, starts, progress, start_task, best_of):
@@ -398,8 +425,9 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
     ds, wd = _bracket(distance, table.distances, "distance", "")
     if len(ts) == 1 and len(ds) == 1:
         e = table.entry(ts[0], ds[0], method)
+        residual = "" if e.residual is None else f", worst residual after T {e.residual:.6g}"
         return e.shaper, (f"exact: the entry designed for T = {e.final_time:g} s, "
-                          f"d = {e.distance:g} (worst cost {e.worst_cost:.6g})")
+                          f"d = {e.distance:g} (worst cost {e.worst_cost:.6g}{residual})")
     corners = [(table.entry(t, d, method), a * b)
                for t, a in zip(ts, _linear_weights(ts, wt))
                for d, b in zip(ds, _linear_weights(ds, wd))]
@@ -414,7 +442,7 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
         tau = weights @ taus
         a = weights @ amps
         a = a / a.sum()
-        from cosim.design import Filter
+        from cosim.minimax import Filter
 
         filt = Filter(table.impulses, final_time, table.amplitude_bounds,
                       max(table.min_spacing, SPACING_FLOOR * final_time))
@@ -464,7 +492,8 @@ def table_document(table: LookupTable) -> dict:
         "entry": [
             {"final_time": e.final_time, "distance": e.distance, "method": e.method,
              "amplitudes": list(e.shaper.amplitudes), "times": list(e.shaper.times),
-             "worst_cost": e.worst_cost, "converged": e.converged}
+             "worst_cost": e.worst_cost, "converged": e.converged,
+             **({} if e.residual is None else {"residual": e.residual})}
             for e in table.entries
         ],
     }
@@ -568,7 +597,11 @@ def read_table(path) -> LookupTable:
         converged = item.get("converged", True)
         if not isinstance(converged, bool):
             fail(f"{where}: converged must be true or false")
-        entries.append(TableEntry(T, d, method, shaper, worst, converged))
+        residual = item.get("residual")
+        if residual is not None and (not _number(residual) or not residual >= 0):
+            fail(f"{where}: residual must be a number of at least 0")
+        entries.append(TableEntry(T, d, method, shaper, worst, converged,
+                                  None if residual is None else float(residual)))
     missing = [(T, d, m) for m in methods for d in axes["distances"] for T in axes["final_times"]
                if (T, d, m) not in seen]
     if missing:

@@ -67,6 +67,8 @@ def results_document(study) -> dict:
                 "costs": {m: e.summary(c) for m, c in e.costs.items()},
                 "samples": sample_rows(e, study.sets[set_name], True),
             }
+        if label in study.actuator:
+            entry["actuator"] = actuator_entry(study.actuator[label])
         shapers.append(entry)
     designs = {
         method: {
@@ -102,16 +104,42 @@ def results_document(study) -> dict:
             method: {"amplitudes": list(rounded.shaper.amplitudes),
                      "times": list(rounded.shaper.times), "cycles": list(rounded.delays),
                      "largest_shift": rounded.largest_shift,
-                     "validation": {"performance": evaluation.summary()}}
+                     "validation": {"performance": evaluation.summary(),
+                                    "residual": (None if evaluation.residual is None
+                                                 else evaluation.summary(evaluation.residual))}}
             for method, (rounded, evaluation) in study.at_cycle.items()},
+        **({"controller": controller_entry(study)} if spec.controller is not None else {}),
     })
 
 
-def write_design(study, out_dir) -> Path:
+def actuator_entry(d) -> dict:
+    """A shaper's actuator demand (cosim.demand.ActuatorDemand) in results.json."""
+    return {"worst_sample": d.parameters, "peak": d.peak, "saturated_seconds": d.saturated_time,
+            "position_error_at_T": d.position_error, "reaches_reference": d.reached}
+
+
+def controller_entry(study) -> dict:
+    """The loop cosim closed: the controller, how it was coupled, the coupling error."""
+    c = study.spec.controller
+    entry = {"kind": c.kind, "actuator": c.actuator, "position": c.position,
+             "velocity": c.velocity, "kp": c.kp, "kd": c.kd, "ki": c.ki, "limit": c.limit,
+             "coupling": "communication points" if study.coupling else "exact (Model Exchange)"}
+    if study.coupling is not None:
+        k = study.coupling
+        entry.update({"step": k.step, "coupling_error": k.error,
+                      "coupling_error_half_step": k.half_step_error, "coupling_order": k.order,
+                      "coupling_error_against": k.against, "restarts_from_saved_states": k.restores})
+    return entry
+
+
+def write_design(study, out_dir, progress=None) -> Path:
     """Write ``out_dir/shaper-<method>.toml`` for each designed method, ``out_dir/results.json``
     and ``out_dir/report.html`` (made as needed), each file whole or not at all; returns the
-    report's path."""
-    from cosim.report import write_report
+    report's path. ``progress`` (a cosim.progress.Phases) shows it as the "report" phase."""
+    from cosim.report import figure_count, write_report
+
+    if progress is not None:
+        progress.phase("report", 1 + figure_count(study) + 1, unit="file")
 
     out = Path(out_dir)
     spec = study.spec
@@ -133,7 +161,9 @@ def write_design(study, out_dir) -> Path:
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
     for path in stale:  # the shaper files of methods the results no longer list go with them
         path.unlink(missing_ok=True)
-    return write_report(study, out)
+    if progress is not None:
+        progress.step("shaper files and results")
+    return write_report(study, out, progress)
 
 
 def _listed_methods(results: Path) -> list[str]:

@@ -1,11 +1,12 @@
 """The plant: an FMU behind plain methods. This is the one module of cosim that touches fmpy's FMI
 objects; everything above it speaks of parameters, references, states and outputs.
 
-A ``Plant`` opens an FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange), extracts it once into a
-private temporary folder, and runs it with a shaped reference (Eq. 16): the input holds the
-staircase of the shaper between its switching times, which are the only communication points.
-One FMU instance is reused from run to run through the FMI reset, and replaced by a fresh one
-where an FMU's reset fails. Model Exchange FMUs are integrated with fmpy's CVode.
+A ``Plant`` opens an FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange), unpacked once per
+machine into a folder shared by every process (cosim.archive), and runs it with a shaped
+reference (Eq. 16): the input holds the staircase of the shaper between its switching times,
+which are the only communication points. One FMU instance is reused from run to run through the
+FMI reset, and replaced by a fresh one where an FMU's reset fails. Model Exchange FMUs are
+integrated with fmpy's CVode.
 """
 
 from __future__ import annotations
@@ -13,18 +14,15 @@ from __future__ import annotations
 import difflib
 import functools
 import math
-import shutil
-import stat
-import tempfile
 import warnings
 import weakref
-import zipfile
 from ctypes import byref, c_double
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 import numpy as np
 
+from cosim.archive import Limits, locked, unpack
 from cosim.errors import BadInput, SimulationFailed
 from cosim.expression import REFERENCE, parse_expression
 from cosim.settle import Residual, Window, measure
@@ -63,20 +61,25 @@ class Variable:
         if self.unit:
             parts.append(f"[{self.unit}]")
         if self.min is not None or self.max is not None:
-            parts.append(f"in [{_fmt(self.min)}, {_fmt(self.max)}]")
+            parts.append(_range(self.min, self.max))
         if self.description:
             parts.append(f"  {self.description}")
         return " ".join(parts)
 
 
-def _fmt(value: float | None) -> str:
-    return "-inf" if value is None else f"{value:g}"
+def _range(low: float | None, high: float | None) -> str:
+    """A declared range as people write it: ``in [0, 1]``, ``>= 0`` or ``<= 5``."""
+    if high is None:
+        return f">= {low:g}"
+    if low is None:
+        return f"<= {high:g}"
+    return f"in [{low:g}, {high:g}]"
 
 
 @dataclass
 class RunResult:
     """What one run of the plant ends in, read at ``time`` after the input has been set to its
-    final value (CONTRACT: "The final time")."""
+    final value (README: "The final time")."""
 
     time: float
     reference: float
@@ -94,8 +97,34 @@ class RunResult:
 
 
 class Plant:
-    """An FMU as a plant.
+    """An FMU as a plant: its variables, parameters set by name, runs driven by a shaper.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The FMU file (FMI 2.0 or 3.0, Model Exchange and/or Co-Simulation).
+    interface : {"CoSimulation", "ModelExchange"}, optional
+        Which interface runs (default: Co-Simulation where there is one).
+    tolerance : float, optional
+        The integrator's relative tolerance (default: the FMU's default experiment, else 1e-8).
+    name : str, optional
+        What messages call the FMU (default: its file name).
+
+    Attributes
+    ----------
+    variables : dict of str to Variable
+        Every model variable as the FMU declares it (start, min, max, unit).
+    parameters, inputs, outputs : list of Variable
+    states : list of str
+        The continuous states, in the FMU's order.
+
+    Raises
+    ------
+    BadInput
+        The file is not a usable FMU.
+
+    Examples
+    --------
     >>> with Plant("fmus/ThreeMassOscillator.fmu") as plant:
     ...     plant.set_parameters({"k": 0.6})
     ...     result = plant.run(Shaper.step(), stop_time=12.0)
@@ -103,22 +132,18 @@ class Plant:
     """
 
     def __init__(self, path, interface: str | None = None, tolerance: float | None = None,
-                 name: str | None = None, input: str | None = None):
-        """``name``: what messages call the FMU (default: its file name); ``input``: the input
-        the shaper drives (default: the FMU's one real input)."""
+                 name: str | None = None, limits: Limits | None = None,
+                 input: str | None = None):
+        """``name``: what messages call the FMU (default: its file name); ``limits``: how far
+        the archive may unpack (default: cosim.archive's, from the environment); ``input``: the
+        input the shaper drives (default: the FMU's one real input)."""
         self.path = Path(path)
         self.name = name or self.path.name
         self.input_name = input
-        self._directory = _extract(self.path)
-        # the folder goes when the plant is garbage collected or the interpreter exits
-        self._cleanup = weakref.finalize(self, shutil.rmtree, self._directory, True)
-        try:
-            self._read_description()
-            self.interface = self._choose_interface(interface)
-            self._ensure_binary()
-        except BaseException:
-            self._cleanup()
-            raise
+        self._directory = unpack(self.path, limits)  # shared: never written to but by locked()
+        self._read_description()
+        self.interface = self._choose_interface(interface)
+        self._ensure_binary()
         experiment_tolerance = self.default_experiment.get("tolerance")
         self.tolerance = tolerance or experiment_tolerance or DEFAULT_TOLERANCE
         self._parameters: dict[str, float] = {}
@@ -225,7 +250,9 @@ class Plant:
         from cosim.fmubuild import build_binary
 
         try:
-            build_binary(self._directory)
+            with locked(self._directory):  # one process builds into the shared folder
+                if any(not p.is_file() for p in self._library_paths().values()):
+                    build_binary(self._directory)
         except BadInput as error:
             raise BadInput(
                 f"{self.path}: the FMU has no binary for {platform}; building it from its sources "
@@ -295,10 +322,8 @@ class Plant:
             if variable.min is not None and number < variable.min or (
                 variable.max is not None and number > variable.max
             ):
-                raise BadInput(
-                    f"{name} = {number:g} is outside its declared range "
-                    f"[{_fmt(variable.min)}, {_fmt(variable.max)}]"
-                )
+                raise BadInput(f"{name} = {number:g} is outside its declared range: "
+                               f"{name} {_range(variable.min, variable.max)}")
             checked[name] = number
         self._parameters.update(checked)
 
@@ -579,9 +604,11 @@ class Plant:
 
     # -- Model Exchange view for linearization -----------------------------------------------
 
-    def model_functions(self, energy_output: str | None = None) -> ModelFunctions:
+    def model_functions(self, energy_output: str | None = None,
+                        inputs: list[str] | None = None) -> ModelFunctions:
         """The model's right-hand side and outputs as functions of states and inputs, through its
-        Model Exchange interface, with the parameters set so far (cosim.linearize's protocol)."""
+        Model Exchange interface, with the parameters set so far (cosim.linearize's protocol).
+        ``inputs``: the real inputs u stands for (default: the plant's one real input)."""
         if "ModelExchange" not in self.kinds:
             raise BadInput(
                 f"{self.name} has no Model Exchange interface; linearization needs it to set "
@@ -592,18 +619,38 @@ class Plant:
         instance = self._new_instance("ModelExchange")
         self._log.clear()
         try:
-            instance.start(self.tolerance, None, self._start_values(0.0), continuous=True)
+            values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+            for name in inputs or [self.input.name]:
+                values.setdefault(self.variables[name].value_reference, 0.0)
+            instance.start(self.tolerance, None, values, continuous=True)
         except _FmuFailed as failure:
             message = self._failure_message(failure, "refused to initialize")
             instance.discard()
             raise BadInput(message) from None
-        return ModelFunctions(self, instance, energy_output)
+        return ModelFunctions(self, instance, energy_output, inputs)
+
+    # -- for code that steps the FMU itself (cosim.closedloop) -------------------------------
+
+    def coupled(self, stop_time: float, inputs: dict[str, float]) -> Coupled:
+        """This plant's instance, reset and initialized for a run to ``stop_time`` with the
+        parameters set so far and the real ``inputs`` at the given values, for a caller that
+        steps it itself; a Model Exchange instance is left in continuous-time mode."""
+        instance = self._ready_instance()
+        self._log.clear()
+        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+        values.update({self.variables[n].value_reference: float(v) for n, v in inputs.items()})
+        try:
+            instance.start(self.tolerance, stop_time, values, continuous=True)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            self._drop_instance()
+            raise BadInput(message) from None
+        return Coupled(self, instance)
 
     # -- lifetime ----------------------------------------------------------------------------
 
     def close(self) -> None:
         self._drop_instance()
-        self._cleanup()
 
     def __enter__(self) -> Plant:
         return self
@@ -619,13 +666,14 @@ class Plant:
 class ModelFunctions:
     """States -> derivatives and outputs of a Model Exchange instance (cosim.linearize.ModelFunctions)."""
 
-    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None):
+    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None,
+                 inputs: list[str] | None = None):
         self._plant = plant
         self._instance = instance
         self._finalizer = weakref.finalize(self, instance.discard)
         v = plant.variables
         self.states = list(plant.states)
-        self.inputs = [plant.input.name]
+        self.inputs = list(inputs) if inputs else [plant.input.name]
         self.outputs = [o.name for o in plant.outputs]
         self.energy_output = energy_output
         self._input_vrs = [v[n].value_reference for n in self.inputs]
@@ -682,6 +730,88 @@ class ModelFunctions:
 
     def close(self) -> None:
         self._finalizer()
+
+
+class Coupled:
+    """A started instance (``Plant.coupled``) for code that steps it itself: plain operations,
+    and for FMI 2.0 the component and function addresses a compiled loop calls directly. Every
+    failure is a SimulationFailed carrying the FMU's message; the instance is then dropped."""
+
+    def __init__(self, plant: Plant, instance: _Instance):
+        self._plant = plant
+        self._instance = instance
+        self.interface = instance.interface
+        self.nx = instance.nx if instance.interface == "ModelExchange" else 0
+
+    def _do(self, function, *args):
+        try:
+            return function(*args)
+        except _FmuFailed as failure:
+            raise self.failure(str(failure)) from None
+
+    def failure(self, what: str) -> SimulationFailed:
+        """The SimulationFailed for ``what`` went wrong, with the FMU's log; drops the instance."""
+        message = self._plant._failure_message(_FmuFailed(what))
+        self._plant._drop_instance()
+        return SimulationFailed(message)
+
+    def addresses(self, names: list[str]) -> tuple[int, dict[str, int]] | None:
+        """(component, {function name: address}) of an FMI 2.0 instance, None for FMI 3."""
+        from ctypes import c_void_p, cast
+
+        if not isinstance(self._instance, _Fmi2Instance):
+            return None
+        fmu = self._instance.fmu
+        cache = self._instance.__dict__.setdefault("_addresses", {})  # the same every run
+        key = (id(fmu), tuple(names))
+        if key not in cache:
+            cache[key] = (cast(fmu.component, c_void_p).value or 0,
+                          {n: cast(getattr(fmu.dll, n), c_void_p).value for n in names})
+        return cache[key]
+
+    def get_real(self, vrs) -> list[float]:
+        return self._do(self._instance.get_real, list(vrs))
+
+    def set_real(self, vrs, values) -> None:
+        self._do(self._instance.set_real, list(vrs), [float(v) for v in values])
+
+    def continuous_states(self) -> np.ndarray:
+        values = (c_double * self.nx)()
+        self._do(self._instance._call, self._instance.fmu.getContinuousStates, values, self.nx)
+        return np.array(values[:])
+
+    def set_continuous_states(self, x) -> None:
+        self._do(self._instance.set_continuous_states, np.asarray(x, dtype=float))
+
+    def derivatives(self) -> np.ndarray:
+        return self._do(self._instance.derivatives, self.nx)
+
+    def set_time(self, t: float) -> None:
+        self._do(self._instance._call, self._instance.fmu.setTime, t)
+
+    def completed_step(self) -> bool:
+        """The FMU's completedIntegratorStep: True where it asks for an event."""
+        return self._do(self._instance._completed_step)
+
+    def handle_event(self) -> None:
+        self._do(self._instance._handle_event)
+
+    def do_step(self, t: float, h: float) -> None:
+        self._do(self._instance._do_step, t, h)
+
+    @property
+    def can_restore(self) -> bool:
+        return self._plant._can_restore()
+
+    def get_state(self):
+        return self._do(self._instance.get_state)
+
+    def set_state(self, state) -> None:
+        self._do(self._instance.set_state, state)
+
+    def free_state(self, state) -> None:
+        if self._plant._instance is self._instance:
+            self._do(self._instance.free_state, state)
 
 
 # -- the FMI layer proper ---------------------------------------------------------------------
@@ -1027,8 +1157,6 @@ def _restart_point(base: Shaper, variant: Shaper, stop_time: float, initial: flo
     return restart
 
 
-# -- extraction -------------------------------------------------------------------------------
-
 
 def _number(value) -> float | None:
     if value is None:
@@ -1037,44 +1165,3 @@ def _number(value) -> float | None:
         return float(value)
     except (TypeError, ValueError):
         return None
-
-
-def _extract(path: Path) -> Path:
-    """Extract an FMU into a new private temporary folder, refusing any entry that is absolute,
-    climbs out with '..', or is a link: an FMU is an untrusted archive."""
-    if not path.exists():
-        raise BadInput(f"{path}: no such file")
-    if not path.is_file():
-        raise BadInput(f"{path}: not a file")
-    if not zipfile.is_zipfile(path):
-        raise BadInput(f"{path}: not an FMU (not a ZIP archive)")
-    try:
-        archive = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as error:
-        raise BadInput(f"{path}: cannot open the archive ({error})") from None
-    with archive:
-        entries = archive.infolist()
-        for entry in entries:
-            name = entry.filename
-            pure = PurePosixPath(name)
-            if (
-                name.startswith(("/", "\\"))
-                or "\\" in name
-                or ":" in "".join(pure.parts[:1])  # "./" has no parts: the folder itself
-                or ".." in pure.parts
-            ):
-                raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} would land "
-                               "outside the extraction folder")
-            if stat.S_ISLNK(entry.external_attr >> 16):
-                raise BadInput(f"{path}: refusing the FMU: archive entry {name!r} is a link")
-        if "modelDescription.xml" not in archive.namelist():
-            raise BadInput(f"{path}: not an FMU (no modelDescription.xml in the archive)")
-        directory = Path(tempfile.mkdtemp(prefix="cosim-fmu-"))
-        try:
-            archive.extractall(directory)
-        except BaseException as error:
-            shutil.rmtree(directory, ignore_errors=True)
-            if isinstance(error, Exception):
-                raise BadInput(f"{path}: cannot extract the FMU ({error})") from None
-            raise
-    return directory

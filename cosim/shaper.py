@@ -26,10 +26,37 @@ from cosim.files import read_text, shown, write_atomically
 # Far more than any design or convolution of classic shapers gives; a run switches at each.
 MAX_IMPULSES = 10_000
 
+# An impulse below this fraction of the move moves nothing a plant or a controller could tell.
+NEGLIGIBLE = 1e-9
+
 
 @dataclass(frozen=True)
 class Shaper:
-    """Amplitudes ``A_i`` at times ``T_i`` of Eq. 16, ascending times, same length."""
+    """A time-delay filter, Eq. 16 of Kumar & Singh (2010): G(s) = sum_i A_i exp(-s T_i).
+
+    Parameters
+    ----------
+    amplitudes : sequence of float
+        The impulses' amplitudes ``A_i``; they sum to 1 for a rest-to-rest move.
+    times : sequence of float
+        Their times ``T_i`` in seconds, strictly ascending, from 0 or later; the last is the
+        final time T.
+    method : str
+        What made it ("modal", "zv", ...), written to its file.
+    extra : dict
+        Further tables of its file (provenance, achieved costs), kept as read.
+
+    Raises
+    ------
+    BadInput
+        Lengths differ, a value is not finite, or the times are not ascending.
+
+    Examples
+    --------
+    >>> zv = Shaper([0.5, 0.5], [0.0, 2.0], "zv")
+    >>> zv.reference([0.0, 1.0, 2.0])      # the staircase, right-continuous
+    array([0.5, 0.5, 1. ])
+    """
 
     amplitudes: tuple[float, ...]
     times: tuple[float, ...]
@@ -87,6 +114,19 @@ class Shaper:
         k = bisect.bisect_right(self.times, t)
         return initial + (final - initial) * (self._cumulative[k - 1] if k else 0.0)
 
+    def without_negligible(self) -> Shaper:
+        """This shaper without its impulses smaller than NEGLIGIBLE of the move (what an
+        optimizer leaves at an amplitude bound), their sum added to the largest impulse so that
+        G(0) stays as it was. The first impulse may go too: the move then starts late, at the
+        new first time."""
+        keep = [i for i, a in enumerate(self.amplitudes) if abs(a) >= NEGLIGIBLE]
+        if len(keep) == len(self.amplitudes) or not keep:
+            return self
+        amplitudes = [self.amplitudes[i] for i in keep]
+        largest = max(range(len(keep)), key=lambda i: abs(amplitudes[i]))
+        amplitudes[largest] += math.fsum(self.amplitudes) - math.fsum(amplitudes)
+        return Shaper(amplitudes, [self.times[i] for i in keep], self.method, self.extra)
+
     def __str__(self) -> str:
         rows = "\n".join(f"  A={a:9.5f}  t={t:9.4f} s" for a, t in zip(self.amplitudes, self.times))
         return f"Shaper {self.method!r}, {len(self.times)} impulses, sum A = {self.gain:.6f}\n{rows}"
@@ -108,7 +148,7 @@ def _problem(amplitudes: tuple[float, ...], times: tuple[float, ...]) -> str | N
 
 
 def read_shaper(path: str | os.PathLike) -> Shaper:
-    """Read a shaper file (CONTRACT: a ``[shaper]`` table with ``method``, ``amplitudes``,
+    """Read a shaper file (a ``[shaper]`` table with ``method``, ``amplitudes``,
     ``times``); tables other than ``[shaper]`` are kept in ``extra`` and otherwise ignored."""
     path = Path(path)
     text = read_text(path, "shaper")

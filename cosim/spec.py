@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim import workload
+from cosim.controller import GAINS, Controller, read_controller
 from cosim.errors import BadInput
 from cosim.export import MAX_HISTORY
 from cosim.expression import Expression, parse_expression
@@ -55,6 +56,22 @@ class UncertainParameter:
 
 @dataclass(frozen=True)
 class Spec:
+    """A design spec as ``load_spec`` read and checked it: one field per key of its tables.
+
+    Attributes
+    ----------
+    path, fmu : Path
+        The spec file, and the FMU it names (resolved against the spec's folder).
+    input, output, performance, energy : str
+        The FMU's names (or expressions, for output and performance) the design uses.
+    uncertain : tuple of UncertainParameter
+        The uncertain parameters, each with its range and nominal value (Eq. 15's box).
+    final_time, cycle_time : float
+        The manoeuvre's final time T, and the controller's cycle time (None if not given).
+    methods : tuple of str
+        The design methods asked for, in order.
+    """
+
     path: Path
     fmu: Path
     input: str
@@ -79,7 +96,6 @@ class Spec:
     amplitude_bounds: tuple[float, float]
     min_spacing: float
     methods: tuple[str, ...]
-    direct_with_energy: bool
     baselines: tuple[Path, ...]
     starts: int
     seed: int
@@ -89,6 +105,7 @@ class Spec:
     time_limit: float
     skip_failed_samples: bool
     superposition: str
+    controller: Controller | None = None
     max_samples: int = workload.MAX_SAMPLES
     max_work: int = workload.MAX_WORK
     max_memory: int = workload.MAX_MEMORY
@@ -150,7 +167,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "design": {
         "methods": (list, False, ["energy", "modal", "observability"]),
-        "direct_with_energy": (bool, False, False),
+        "direct_with_energy": (bool, False, None),  # gone; named only to say so
         "baselines": (list, False, []),
         "starts": (int, False, 6),
         "seed": (int, False, 0),
@@ -166,6 +183,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "max_work": (int, False, workload.MAX_WORK),
         "max_memory": (int, False, workload.MAX_MEMORY),
     },
+    "controller": {},  # cosim.controller.read_controller checks it
 }
 _UNCERTAIN_KEYS = {"range": (list, True, None), "nominal": (_NUMBER, False, None),
                    "distribution": (str, False, "uniform"), "mean": (_NUMBER, False, None),
@@ -312,8 +330,11 @@ def load_spec(path: str | Path) -> Spec:
             reader.fail("plant", key, str(error))
 
     fmu = (path.parent / plant["fmu"]).resolve()
-    if not fmu.is_file():
+    if not fmu.exists():
         reader.fail("plant", "fmu", f"FMU file {shown(fmu)} not found")
+    if not fmu.is_file():
+        reader.fail("plant", "fmu", f"{shown(fmu)} is not a regular file (a folder, device or "
+                    "FIFO), so it cannot be an FMU")
     if plant["interface"] not in (None, "CoSimulation", "ModelExchange"):
         reader.fail("plant", "interface", "must be \"CoSimulation\" or \"ModelExchange\"")
     if plant["modes"] not in (None, *MODE_ROUTES):
@@ -364,6 +385,7 @@ def load_spec(path: str | Path) -> Spec:
                                             mean, None if std is None else float(std)))
     if not uncertain:
         reader.fail("uncertainty.parameters", None, "name at least one uncertain parameter")
+    controller = _controller(reader, document, plant, uncertain, manoeuvre)
 
     if uncertainty["sampling"] not in SAMPLINGS:
         reader.fail("uncertainty", "sampling", f"must be one of {', '.join(SAMPLINGS)}")
@@ -439,6 +461,9 @@ def load_spec(path: str | Path) -> Spec:
                         f"(known: {', '.join(METHODS)})")
     if len(set(methods)) != len(methods):
         reader.fail("design", "methods", "names a method twice")
+    if design["direct_with_energy"] is not None:
+        reader.fail("design", "direct_with_energy", "is gone: direct now minimises the residual "
+                    "vibration after T, which no shaper satisfies by not moving; remove the key")
     baselines = []
     for entry in design["baselines"]:
         if not isinstance(entry, str):
@@ -502,7 +527,6 @@ def load_spec(path: str | Path) -> Spec:
         amplitude_bounds=(a_low, a_high),
         min_spacing=spacing,
         methods=tuple(methods),
-        direct_with_energy=design["direct_with_energy"],
         baselines=tuple(baselines),
         starts=design["starts"],
         seed=design["seed"],
@@ -512,12 +536,35 @@ def load_spec(path: str | Path) -> Spec:
         time_limit=float(execution["time_limit"]),
         skip_failed_samples=execution["skip_failed_samples"],
         superposition=execution["superposition"],
+        controller=controller,
         max_samples=execution["max_samples"],
         max_work=execution["max_work"],
         max_memory=execution["max_memory"],
         extra={"text": text},
         cycle_time=None if cycle_time is None else float(cycle_time),
     )
+
+
+def _controller(reader: _Reader, document: dict, plant: dict, uncertain, manoeuvre):
+    """The ``[controller]`` table, or None; with it the shaper drives the controller's
+    reference, so ``[plant] input`` is not given, and uncertain gains must stay positive."""
+    if "controller" not in document:
+        return None
+    if plant["input"] is not None:
+        reader.fail("plant", "input", "with a [controller] the shaper drives the controller's "
+                    "reference r; drop 'input' (the controller's 'actuator' names the plant input)")
+    names = {p.name for p in uncertain}
+    final_time = manoeuvre["final_time"]
+    final_time = float(final_time) if isinstance(final_time, _NUMBER) else math.inf
+    controller = read_controller(document["controller"],
+                                 lambda key, message: reader.fail("controller", key, message),
+                                 names, final_time)
+    for parameter in uncertain:
+        if parameter.name in GAINS and not parameter.low > 0:
+            reader.fail(f"uncertainty.parameters.{parameter.name}", "range",
+                        f"the controller gain {parameter.name} must stay positive, not "
+                        f"[{parameter.low:g}, {parameter.high:g}]")
+    return controller
 
 
 def _check_samples(reader: _Reader, uncertainty: dict, dimensions: int, limit: int) -> None:
@@ -547,10 +594,18 @@ def modes_route(spec: Spec, plant) -> str:
 
 
 def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> None:
-    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant), and
-    that the plant gives what ``methods`` (default: the spec's) need."""
+    """Check the spec's names and ranges against the plant it names (a cosim.plant.Plant, or the
+    cosim.closedloop.ClosedLoop around it where the spec has a controller), and that the plant
+    gives what ``methods`` (default: the spec's) need."""
     methods = spec.methods if methods is None else methods
     reader = _Reader(spec.path, spec.extra.get("text", ""))
+    if spec.controller is not None and not getattr(plant, "closed_loop", False):
+        from cosim.closedloop import ClosedLoop, ControllerError
+
+        try:
+            plant = ClosedLoop(plant, spec.controller, spec.energy)
+        except ControllerError as error:
+            reader.fail("controller", error.key, str(error))
 
     def known(table, key, name, causality):
         try:

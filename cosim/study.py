@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import classic, workload
+from cosim import classic, demand, workload
+from cosim.closedloop import ClosedLoop, loop_interface
 from cosim.costs import (
     MODAL_METHODS,
     CostModel,
@@ -28,7 +29,7 @@ from cosim.costs import (
     identified_or_failure_task,
     sample_model_task,
 )
-from cosim.design import DesignResult, Filter, Problem, StartResult, best_of, start_task
+from cosim.demand import ActuatorDemand, Coupling
 from cosim.errors import BadInput, SimulationFailed
 from cosim.evaluation import (
     LINEARITY_TOLERANCE,
@@ -38,26 +39,27 @@ from cosim.evaluation import (
     linearity_task,
     probe_task,
     trajectory_task,
+    window_trajectory_task,
 )
 from cosim.executors import make_executor
 from cosim.files import read_json, shown, write_atomically
 from cosim.identify import window_for_modes
+from cosim.minimax import DesignResult, Filter, Problem, StartResult, best_of, start_task
 from cosim.plant import Plant
+from cosim.progress import Phases, Quiet
 from cosim.sampling import Samples, design_samples, nominal_samples, validation_samples
 from cosim.settle import RESIDUAL, SETTLING_TIME, Window, settle_model_task, window_for
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import MASS_METHODS, Spec, check_against, modes_route
+from cosim.threads import one_thread
 
-# An index is "satisfied by not moving" when waiting until T gives less than this fraction of
-# what the unshaped step leaves (the crane's payload energy: exactly 0 for a payload at rest).
-NO_MOVE_FRACTION = 1e-6
 # Exchange rounds: at most this many, adding at most this many validation samples each, where
 # the validation cost exceeds the design's worst by more than this fraction.
 REFINE_ROUNDS = 2
 REFINE_SAMPLES = 3
 REFINE_TOLERANCE = 1e-6
-# How far past T the nominal responses run (Figs. 7, 14 show the output around and after T).
-RESPONSE_SPAN = 1.5
+# Points of the nominal responses' trajectories (Figs. 7, 14), over the run and its window.
+RESPONSE_POINTS = 1201
 
 
 @dataclass
@@ -103,9 +105,15 @@ class Study:
     elapsed: float = 0.0
     runs: int = 0
     notes: list[str] = field(default_factory=list)
+    # a loop cosim closes (cosim.demand): label -> the actuator at the worst validation sample
+    actuator: dict[str, ActuatorDemand] = field(default_factory=dict)
+    coupling: Coupling | None = None  # the Co-Simulation coupling error, where the loop has one
     # at the spec's [manoeuvre] cycle_time: method -> (the design rounded to whole cycles, its
     # evaluation on the validation samples)
     at_cycle: dict[str, tuple] = field(default_factory=dict)
+    # label -> {"nominal" | "worst": (parameters, times after the stop time, y - y_f)}: the
+    # settle window at the nominal parameters and at the shaper's worst validation sample
+    after: dict[str, dict[str, tuple]] = field(default_factory=dict)
 
     def shapers(self) -> dict[str, Evaluation]:
         return self.evaluations["design"]
@@ -129,8 +137,12 @@ class Session:
         ``methods``: those whose needs the plant is checked for (default: the spec's where
         modes are needed, else direct alone)."""
         self.spec = spec
-        self.plant = Plant(spec.fmu, interface=spec.interface, tolerance=spec.tolerance,
+        interface = loop_interface(spec.fmu, spec.interface) if spec.controller else spec.interface
+        self.plant = Plant(spec.fmu, interface=interface, tolerance=spec.tolerance,
                            input=spec.input)
+        # what this process computes (costs, exchange rounds) on one BLAS thread, as the
+        # workers do (cosim.threads); restored on close
+        self._threads = one_thread()
         self.executor = None
         self._owns_executor = executor is None
         self.notes: list[str] = []
@@ -139,16 +151,19 @@ class Session:
                 methods = spec.methods if need_modes else ("direct",)
             check_against(spec, self.plant, methods)
             self.route = modes_route(spec, self.plant)
+            if spec.controller is not None:
+                self.plant = ClosedLoop(self.plant, spec.controller, spec.energy, owns=True)
             self.need_modes = need_modes
             self._check_memory(samples, shapers)
             if executor is None and not scheduler:
                 workers = self._useful_workers(workers or spec.workers)
-            self.setup = RunSetup.from_file(spec.fmu, interface=spec.interface,
+            self.setup = RunSetup.from_file(spec.fmu, interface=interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
                                             initial=spec.initial, final=spec.final,
                                             time_limit=spec.time_limit,
-                                            input=spec.input, energy=spec.energy)
+                                            input=spec.input, controller=spec.controller,
+                                            energy=spec.energy)
             self.executor, self.capacity = executor or make_executor(workers or spec.workers,
                                                                      scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
@@ -202,7 +217,7 @@ class Session:
         else:
             calls = [(sample_model_task, (self.setup, dict(key), self.spec.output))
                      for key in missing]
-        models = self.executor.run_tasks(calls)
+        models = self.executor.run_tasks(calls, self._tick("modes"))
         self._models.update(zip(missing, models))
         return [self._models[key] for key in keys]
 
@@ -219,12 +234,12 @@ class Session:
             for key, model in zip(keys, self._modes_of(samples)):
                 if key in missing:
                     self._windows[key] = window_for_modes(model.output_modes, spec.output, band,
-                                                          spec.settle_window)
+                                                          spec.settle_window, model.output_final)
             return [self._windows[key] for key in keys]
         if "ModelExchange" in self.plant.kinds:
             models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
                                                                    spec.output))
-                                              for key in missing])
+                                              for key in missing], self._tick("settle windows"))
         else:
             models = [None] * len(missing)
         for key, model in zip(missing, models):
@@ -257,19 +272,29 @@ class Session:
                 self._models[tuple(sorted(samples.parameters(j).items()))] = outcome
         return failed
 
-    def fitted_windows(self, method: str, samples: Samples) -> tuple[Window, ...] | None:
-        """The windows a design's runs continue over where ``method``'s cost is fitted to the
-        output after T (the modal method on identified modes), else None."""
-        if method == "modal" and self.route == "identified":
-            return tuple(self.windows(samples))
-        return None
+    def linearizations(self, *sets: Samples, windows: tuple[Samples, ...] = ()) -> int:
+        """How many linearization tasks ``models`` of ``sets`` and ``windows`` of ``windows``
+        will send out: one per parameter point not yet done (the phase's total, up front)."""
+        def points(groups):
+            return {tuple(sorted(p.items())) for samples in groups for p in samples}
+
+        count = len(points(sets) - set(self._models)) if self.need_modes else 0
+        if "ModelExchange" in self.plant.kinds:
+            count += len(points(windows) - set(self._windows))
+        return count
+
+    def _tick(self, what: str):
+        """A run_tasks callback advancing ``self.progress`` (a cosim.progress.Phases) by one."""
+        progress = getattr(self, "progress", None)
+        if progress is None:
+            return None
+        return lambda i, result: progress.step(what)
 
     def sample_set(self, name: str, samples: Samples) -> SampleSet:
         return SampleSet(name, samples, self.models(samples), self.windows(samples))
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
-        return CostModel(self.evaluator.names, self.spec.performance,
-                         self.spec.direct_with_energy, models, self.spec.final)
+        return CostModel(self.evaluator.names, models, self.spec.performance, self.spec.final)
 
     def stop_time(self, shaper: Shaper) -> float:
         """Read at the manoeuvre's final time T, or at a shaper's last impulse if that is later."""
@@ -293,13 +318,35 @@ class Session:
             for c, ((label, role, shaper), stop) in enumerate(zip(labelled, stops))
         }
 
-    def responses(self, labelled: list[tuple[str, str, Shaper]],
-                  parameters: dict[str, float]) -> dict[str, np.ndarray]:
-        """Each shaper's trajectory at ``parameters``, run to RESPONSE_SPAN times its end."""
+    def responses(self, labelled: list[tuple[str, str, Shaper]], parameters: dict[str, float],
+                  window: Window) -> dict[str, np.ndarray]:
+        """Each shaper's trajectory at ``parameters``, run on over ``window`` past its end."""
         trajectories = self.executor.run_tasks([
-            (trajectory_task, (self.setup, shaper, parameters, RESPONSE_SPAN * self.stop_time(shaper)))
+            (trajectory_task, (self.setup, shaper, parameters,
+                               self.stop_time(shaper) + window.duration, RESPONSE_POINTS))
             for _, _, shaper in labelled])
         return {label: t for (label, _, _), t in zip(labelled, trajectories)}
+
+    def after_T(self, labelled: list[tuple[str, str, Shaper]], nominal: dict[str, float],
+                window: Window, evaluations: dict[str, Evaluation],
+                sample_set: SampleSet) -> dict[str, dict[str, tuple]]:
+        """Each shaper's y - y_f over the settle window after its stop time, at ``nominal``
+        and at its worst sample of ``sample_set`` by residual: label -> {"nominal": ...,
+        "worst": ...}, each (parameters, times after the stop, y - y_f)."""
+        calls, where = [], []
+        for label, _, shaper in labelled:
+            j = int(np.argmax(evaluations[label].residual))
+            for kind, parameters, w in (("nominal", nominal, window),
+                                        ("worst", sample_set.samples.parameters(j),
+                                         sample_set.windows[j])):
+                calls.append((window_trajectory_task, (self.setup, shaper, parameters,
+                                                       self.stop_time(shaper), w)))
+                where.append((label, kind, parameters))
+        found: dict[str, dict[str, tuple]] = {}
+        for (label, kind, parameters), (times, values) in zip(where,
+                                                              self.executor.run_tasks(calls)):
+            found.setdefault(label, {})[kind] = (parameters, times, values)
+        return found
 
     def design(self, problems: dict[str, Problem], starts: dict[str, list[tuple[str, Shaper]]],
                progress: Callable[..., None] | None = None, checkpoint: Checkpoint | None = None,
@@ -345,6 +392,7 @@ class Session:
             self.executor.shutdown(wait=True, cancel_futures=True)
         self.executor = None
         self.plant.close()
+        self._threads.restore_original_limits()
 
     def __enter__(self) -> Session:
         return self
@@ -513,75 +561,108 @@ def design_starts(spec: Spec, filt: Filter, nominal: SampleModel | None,
     return starts
 
 
-def check_direct(session: Session) -> None:
-    """Refuse to minimise an index a shaper can satisfy by not moving at all."""
-    spec = session.spec
-    if "direct" not in spec.methods or spec.direct_with_energy:
-        return
-    n = spec.impulses
-    wait = Shaper([0.0] * (n - 1) + [1.0], np.linspace(0.0, spec.final_time, n))
-    nominal = [spec.nominal]
-    values = session.evaluator.final_values([wait, Shaper.step()], nominal,
-                                            [spec.final_time, spec.final_time])
-    index = session.cost_model(None).performance_values(values)[:, 0]
-    if abs(index[0]) <= NO_MOVE_FRACTION * abs(index[1]):
-        raise BadInput(
-            f"{spec.path}: [design] methods: the performance index {spec.performance!r} is "
-            f"{index[0]:.3g} for a shaper that waits until T without moving, so minimising it "
-            "alone would not move the machine; set direct_with_energy = true in [design] to "
-            "pair it with the residual energy, or drop 'direct'"
-        )
+def check_direct(spec: Spec, windows: list[Window]) -> None:
+    """Refuse ``direct`` where the residual it minimises cannot be measured: without the final
+    equilibrium's output y_f (a plant without Model Exchange, whose equilibrium cosim cannot
+    solve for, and no identified modes to give it)."""
+    if "direct" in spec.methods and any(w.target is None for w in windows):
+        raise BadInput(f"{spec.path}: [design] methods: direct minimises the residual after T, "
+                       "which needs the output's value at the final equilibrium; this FMU has "
+                       "no Model Exchange interface to find it by")
 
 
-def run_study(spec: Spec, workers: int | None = None,
-              progress: Callable[[str], None] | None = None,
+def design_windows(method: str, windows: list[Window] | None,
+                   route: str = "linearized") -> tuple[Window, ...] | None:
+    """The settle windows a method's design runs over: direct minimises the residual in them,
+    and the modal method on identified modes fits its cost to the output there; the other
+    costs are read at T, so their candidates' runs end there."""
+    fitted = method == "modal" and route == "identified"
+    return tuple(windows) if (method == "direct" or fitted) and windows is not None else None
+
+
+def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = None,
               scheduler: str | None = None, checkpoint: Checkpoint | None = None,
               skip_failed_samples: bool = False) -> Study:
-    """Design every method of ``spec`` and evaluate all shapers. ``progress(None)`` is called
-    once the spec has passed its checks, ``progress(None, more=n)`` when n optimizer starts are
-    sent out, and ``progress(method)`` when one of them is done."""
+    """Design every method of ``spec`` and evaluate all shapers. ``progress`` (a
+    cosim.progress.Phases) is given each phase with its total once the spec has passed its
+    checks: linearizing samples, designing (every start and exchange round), validating."""
     started = time.perf_counter()
     need_modes = any(m in MODAL_METHODS for m in spec.methods)
+    progress = progress or Quiet()
     with Session(spec, workers, need_modes, scheduler) as session:
-        check_direct(session)
-        if progress:
-            progress(None)
         notes = list(session.notes)
         design_points, validation_points = design_samples(spec), validation_samples(spec)
+        nominal_points = nominal_samples(spec)
+        session.progress = progress
+        progress.phase("linearizing samples", 2 * skip_failed_samples + session.linearizations(
+            design_points, validation_points, nominal_points,
+            windows=(design_points, validation_points)) + 1)
         if skip_failed_samples:
             design_points, dropped = _drop_failed(session, design_points, "design")
+            progress.step("probing design samples")
             validation_points, more = _drop_failed(session, validation_points, "validation")
+            progress.step("probing validation samples")
             notes += dropped + more
         design = session.sample_set("design", design_points)
         validation = session.sample_set("validation", validation_points)
-        nominal = session.models(nominal_samples(spec))[0] if need_modes else None
+        check_direct(spec, design.windows)
+        nominal = session.models(nominal_points)[0] if need_modes else None
         if nominal is not None:
             notes.append(modes_note(session.route, nominal, spec.energy))
         filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
         superpose, note = linearity(session, design.samples, filt, nominal)
+        progress.finish("linearity check")
         notes.append(note)
         rng = np.random.default_rng(spec.seed)
         problems, starts = {}, {}
         for method in spec.methods:
             problems[method] = Problem(method, filt, tuple(design.samples),
                                        design.samples.weights, _tuple(design.models),
-                                       spec.performance, spec.direct_with_energy,
-                                       spec.final_time, spec.max_iterations,
-                                       spec.optimizer_tolerance, superpose,
-                                       windows=session.fitted_windows(method, design.samples))
+                                       stop_time=spec.final_time,
+                                       max_iterations=spec.max_iterations,
+                                       tolerance=spec.optimizer_tolerance,
+                                       superposition=superpose,
+                                       windows=design_windows(method, design.windows,
+                                                              session.route))
             starts[method] = design_starts(spec, filt, nominal, rng)
+        progress.phase("designing", sum(len(s) for s in starts.values())
+                       + len(seed_starts(spec.methods)) + REFINE_ROUNDS * (1 + len(problems)),
+                       unit="start")
         designs = session.design(problems, starts, progress, checkpoint)
+        designs = seed_direct(session, problems, designs, progress, checkpoint)
         designs = refine(session, problems, designs, validation, progress, checkpoint)
+        progress.finish("no more exchange rounds needed")
+        designs = {m: dataclasses.replace(d, shaper=d.shaper.without_negligible())
+                   for m, d in designs.items()}
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         labelled += baselines(spec, nominal)
-        evaluations = {s.name: session.evaluate(labelled, s, spec.methods)
-                       for s in (design, validation)}
-        responses = session.responses(labelled, spec.nominal)
+        progress.phase("validating", 4 + (spec.cycle_time is not None)
+                       + (spec.controller is not None), unit="set")
+        evaluations = {}
+        for sample_set in (design, validation):
+            evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
+            progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
+        [nominal_window] = session.windows(nominal_points)
+        responses = session.responses(labelled, spec.nominal, nominal_window)
+        progress.step("nominal responses")
+        after = session.after_T(labelled, spec.nominal, nominal_window,
+                                evaluations["validation"], validation)
+        progress.step("settle windows at the nominal and worst samples")
         at_cycle = at_cycle_time(session, designs, validation)
+        actuator, coupling = {}, None
+        if spec.controller is not None:
+            actuator, coupling = demand.measure(session, labelled, evaluations["validation"],
+                                                validation.samples)
+            notes += [demand.short_note(label, d) for label, d in actuator.items()
+                      if d.short_of_reference]
+            progress.step("actuator demand")
+        progress.finish(f"at the cycle time {spec.cycle_time:g} s" if at_cycle else None)
+        progress.close()
         study = Study(spec, {"design": design, "validation": validation}, designs,
                       evaluations, responses, nominal,
                       output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle)
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
+                      actuator=actuator, coupling=coupling, after=after)
         study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     study.elapsed = time.perf_counter() - started
     return study
@@ -602,6 +683,28 @@ def at_cycle_time(session: Session, designs: dict[str, DesignResult],
     return {m: (rounded[m], evaluations[m]) for m in rounded}
 
 
+def seed_starts(methods) -> list[str]:
+    """The methods whose designs ``direct`` starts from once more (seed_direct)."""
+    return [m for m in methods if m != "direct"] if "direct" in methods else []
+
+
+def seed_direct(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
+                progress=None, checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
+    """``direct`` solved once more from each of the other methods' designs, the best start
+    kept. Its minimax of the residual after T has many local minima (the lobes of several
+    modes at several samples trade against each other), and a design that keeps every mode's
+    residual energy low at T, such as the modal one, is often in a better basin than the
+    classic and random starts."""
+    others = [(f"from {m}", designs[m].shaper) for m in seed_starts(list(designs))]
+    if not others:
+        return designs
+    seeded = session.design({"direct": problems["direct"]}, {"direct": others}, progress,
+                            checkpoint, "seeded")["direct"]
+    first = designs["direct"]
+    best = best_of("direct", first.starts + seeded.starts)
+    return {**designs, "direct": best}
+
+
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
            validation: SampleSet, progress=None,
            checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
@@ -613,12 +716,16 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
     for round_ in range(REFINE_ROUNDS):
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         costs = session.evaluate(labelled, validation, tuple(designs))
+        if progress:
+            progress(f"exchange {round_ + 1}: validation costs")
         again, starts, added = {}, {}, {}
         for method, design in designs.items():
             weighted = weights * costs[method].costs[method]
             over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
                     if weighted[j] > design.worst * (1 + REFINE_TOLERANCE)]
             if not over:
+                if progress:
+                    progress(f"exchange {round_ + 1}: {method} holds")
                 continue
             problem = problems[method]
             models = None if problem.models is None else problem.models + tuple(

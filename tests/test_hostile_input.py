@@ -9,6 +9,7 @@ as subprocesses."""
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import re
 import subprocess
@@ -202,7 +203,7 @@ def test_too_many_workers_are_capped_to_the_work(tmp_path):
     with Session(spec) as session:
         assert session.capacity == workload.useful_workers(100_000, 7) <= 7
         assert "not the 100000 asked for" in session.notes[0]
-        assert len(session.executor._pool._processes) <= session.capacity
+        assert 1 <= len(multiprocessing.active_children()) <= session.capacity
 
 
 def test_memory_is_estimated_before_any_worker_starts(tmp_path):
@@ -248,6 +249,17 @@ def test_table_ranges_are_bounded(tmp_path, write, args, words):
     (("shaper", "zv", "--frequency", "1", "--damping", "inf"), ("--damping", "finite")),
 ])
 def test_command_line_numbers_are_finite_and_bounded(args, words):
+    refused(run(*args), *words)
+
+
+@pytest.mark.parametrize("args, words", [
+    (("linearize", OSCILLATOR, "--reference", "0"), ("No such option", "--reference", "--help")),
+    (("design",), ("Missing argument", "SPEC.toml")),
+    (("design", "s.toml", "--workers", "0"), ("--workers", "0 is not in the range")),
+    (("simulate", OSCILLATOR, "--points", "1e9"), ("--points", "not a valid integer")),
+    (("desing", "s.toml"), ("No such command", "desing")),
+])
+def test_usage_errors_are_one_line_too(args, words):
     refused(run(*args), *words)
 
 
@@ -318,6 +330,15 @@ def test_every_file_argument_refuses_what_is_no_file(tmp_path, write, argument, 
 def test_an_fmu_argument_refuses_what_is_no_file(tmp_path, kind):
     hostile, _ = _hostile(kind, tmp_path)
     refused(run("info", hostile))
+
+
+@pytest.mark.parametrize("kind", ["/dev/zero", "folder", "fifo"])
+def test_the_spec_s_fmu_refuses_what_is_no_file(tmp_path, write, kind):
+    hostile, _ = _hostile(kind, tmp_path)
+    text = swap(spec_text(), f'"{ROOT}/fmus/ThreeMassOscillator.fmu"', f'"{hostile}"')
+    refused(run("design", write(text), "--out", tmp_path / "out"), "plant.fmu",
+            "not a regular file")
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("kind", ["/dev/zero", "folder", "fifo"])

@@ -32,6 +32,7 @@ def test_identified_modes_and_costs_are_the_linearizations(plants, k):
     model = sample_model(linear, parameters, SPEC.output, SPEC.final)
     # y = x3 sees all three modes of the linear plant: an exact realization of order 6
     assert found.order == 6 and found.unexplained < 1e-6
+    assert found.y_f == pytest.approx(SPEC.final, rel=1e-6)  # y = x3 rests at the reference
     np.testing.assert_allclose(found.modes.frequencies, model.output_modes.frequencies, rtol=1e-6)
     np.testing.assert_allclose(found.modes.damping, model.output_modes.damping, rtol=1e-4)
     t = window_times(found.modes)

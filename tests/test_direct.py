@@ -1,0 +1,89 @@
+"""The direct method: the minimax of the residual vibration after T (cosim.design's epigraph over
+the settle windows' time points), through the command line a user runs."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from small_spec import small_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = ROOT / "specs"
+OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
+
+
+def cosim(*args, timeout=1800):
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def evaluate(spec, shapers, *options):
+    result = cosim("evaluate", spec, *shapers, "--json", *options)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)["shapers"]
+
+
+def test_direct_has_the_lowest_worst_residual_on_a_small_spec(tmp_path):
+    """Four samples of k in [0.7, 1.3], a four-impulse filter over T = 12 s: the direct design
+    leaves a worst-case residual on its samples at least 10% below the modal design's (which
+    minimises Eq. 28 at T instead, and is one of direct's starts), and the worst cost the
+    design reports is the residual `cosim evaluate` measures, co-simulated, to 1e-6 (the design
+    judged its candidates by superposition, exact for this linear plant to ~1e-7)."""
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(OSCILLATOR, iterations=25))
+    out = tmp_path / "out"
+    result = cosim("design", spec, "--out", out)
+    assert result.returncode == 0, result.stderr[-2000:]
+    shapers = [out / "shaper-direct.toml", out / "shaper-modal.toml"]
+    direct, modal = evaluate(spec, shapers)
+    assert direct["residual_max"] < 0.9 * modal["residual_max"], (direct, modal)
+    results = json.loads((out / "results.json").read_text())
+    reported = results["designs"]["direct"]["worst_cost"]
+    # the design's samples: the spec's four, plus any an exchange round added
+    added = results["designs"]["direct"]["added_samples"]
+    if not added:
+        assert reported == pytest.approx(direct["residual_max"], abs=1e-6)
+    else:  # the added samples can only raise the design's worst over the spec's four
+        assert reported >= direct["residual_max"] - 1e-6
+
+
+@pytest.mark.slow
+def test_direct_meets_the_residual_target_on_the_crane(tmp_path):
+    """specs/crane.toml with direct added (minutes: the crane fails the linearity check, so
+    every candidate's settle window is co-simulated), on the validation grid (33 samples): the
+    worst-case residual of direct at most the best of the energy, modal and observability
+    designs'. (The oscillator's target: test_design.test_oscillator_direct_design_of_the_residual.)"""
+    name = "crane"
+    text = (SPECS / f"{name}.toml").read_text()
+    text = text.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
+    text = text.replace('methods = ["energy", "modal", "observability"]',
+                        'methods = ["energy", "modal", "observability", "direct"]')
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(text)
+    out = tmp_path / "out"
+    result = cosim("design", spec, "--out", out)
+    assert result.returncode == 0, result.stderr[-2000:]
+    methods = ("direct", "energy", "modal", "observability")
+    worst = {m: e["residual_max"] for m, e in zip(methods, evaluate(
+        spec, [out / f"shaper-{m}.toml" for m in methods], "--samples", 33))}
+    assert worst["direct"] <= min(worst[m] for m in methods[1:]), worst
+
+
+def test_direct_is_refused_where_the_residual_cannot_be_measured(tmp_path):
+    """A window without y_f (a plant without Model Exchange, no identified modes) has no
+    residual to minimise: direct is refused with a line saying why; other methods pass."""
+    from cosim.errors import BadInput
+    from cosim.settle import window_for
+    from cosim.spec import load_spec
+    from cosim.study import check_direct
+
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(OSCILLATOR))
+    loaded = load_spec(spec)
+    unknown = [window_for(None, "y", 0.02, duration=10.0)]
+    with pytest.raises(BadInput, match="needs the output's value at the final equilibrium"):
+        check_direct(loaded, unknown)
+    check_direct(dataclasses.replace(loaded, methods=("modal",)), unknown)
