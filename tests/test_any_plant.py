@@ -93,7 +93,7 @@ def test_no_energy_and_expressions_through_evaluate(tmp_path):
             end = plant.run(shaper, stop_time=spec.final_time, final=spec.final)
             x = np.array([end.states[n] for n in model.states])
             assert row["performance"] == pytest.approx(end.outputs["F"], rel=1e-9, abs=1e-15)
-            assert row["costs"]["direct"] == row["performance"]
+            assert row["costs"]["direct"] == row["residual"]  # direct: the residual after T
             modal = float(model.output_modes.residual_cost(x - model.equilibrium))
             assert row["costs"]["modal"] == pytest.approx(modal, rel=1e-6)
 

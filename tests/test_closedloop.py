@@ -228,6 +228,7 @@ REDUCED = """
 fmu = "{fmu}"
 output = "y"
 performance = "{performance}"
+energy = "E"
 {controller}
 [parameters]
 {parameters}
