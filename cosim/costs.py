@@ -197,13 +197,14 @@ def sample_model_task(setup, parameters: dict[str, float], output: str) -> Sampl
 
 
 def identified_model(plant, parameters: dict[str, float], output: str, initial: float,
-                     final: float, final_time: float, describe: str = "") -> SampleModel:
+                     final: float, final_time: float, describe: str = "",
+                     before_run=None) -> SampleModel:
     """One sample's modes identified from ``plant``'s co-simulated responses about the
     equilibrium of ``final`` (cosim.identify), with the linearization's beside them where the
     FMU has Model Exchange (for the report to compare)."""
     from cosim.identify import identify
 
-    found = identify(plant, parameters, output, initial, final, final_time, describe)
+    found = identify(plant, parameters, output, initial, final, final_time, describe, before_run)
     modes = found.modes
     poles = np.concatenate([modes.eigenvalues, np.conj(modes.eigenvalues[modes.oscillatory])])
     linearized = None
@@ -216,13 +217,13 @@ def identified_model(plant, parameters: dict[str, float], output: str, initial: 
 def identified_model_task(setup, parameters: dict[str, float], output: str,
                           final_time: float) -> SampleModel:
     """A task for an executor: one sample's identified modes, made in a worker."""
-    from cosim.evaluation import _describe, reporting, worker_runner
+    from cosim.evaluation import _STATUS, _describe, reporting, worker_runner
 
     plant = worker_runner(setup).plant
     describe = _describe(parameters)
-    with reporting(f"{describe} (identifying its modes)", 4 * setup.time_limit):
+    with reporting(f"{describe} (identifying its modes)", setup.time_limit):
         return identified_model(plant, {**setup.parameters, **parameters}, output, setup.initial,
-                                setup.final, final_time, describe)
+                                setup.final, final_time, describe, _STATUS.restart_clock)
 
 
 def identified_or_failure_task(setup, parameters: dict[str, float], output: str,

@@ -82,11 +82,13 @@ def _perturbed_response(plant, output: str, initial: float, final: float, delta:
 
 
 def identify(plant, parameters: dict[str, float], output: str, initial: float, final: float,
-             final_time: float, describe: str = "") -> Identified:
+             final_time: float, describe: str = "", before_run=None) -> Identified:
     """Identify the modes of ``plant`` (a cosim.plant.Plant, any interface) at ``parameters``
     about the equilibrium of the reference ``final``, as seen from ``output``.
 
-    Raises IdentificationFailed (naming ``describe``, the sample) when the responses show no
+    ``before_run``: called before each of the two co-simulations (a worker's watchdog counts
+    its time limit per run). Raises IdentificationFailed (naming ``describe``, the sample) when
+    the responses show no
     dynamics, the identified model is unstable, or it leaves more than UNEXPLAINED_LIMIT of the
     response unexplained.
     """
@@ -99,8 +101,13 @@ def identify(plant, parameters: dict[str, float], output: str, initial: float, f
     count = int(round(HORIZON * SAMPLES_PER_T))
     times = dt * np.arange(count + 1)
     settle = SETTLE * final_time
-    up = _perturbed_response(plant, output, initial, final, delta, settle, times)
-    down = _perturbed_response(plant, output, initial, final, -delta, settle, times)
+    responses = []
+    for sign in (1.0, -1.0):
+        if before_run is not None:
+            before_run()
+        responses.append(_perturbed_response(plant, output, initial, final, sign * delta,
+                                             settle, times))
+    up, down = responses
     step = (up - down) / (2 * delta)
     markov = np.concatenate([[step[0]], np.diff(step)])
     where = f" at {describe}" if describe else ""
