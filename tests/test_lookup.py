@@ -113,13 +113,16 @@ def test_the_cost_scales_with_the_square_of_the_move(built):
     the modal cost of Eq. 28 scales with d**2, and the design problem, whose objective is the
     worst cost over the step's (scale d**2 too), is the same for every d. The two designs then
     follow the same iterates up to the integrator's rounding (relative 1e-8); seen: shapers
-    within 1e-7, cost ratios 0.25 within 1e-9 relative."""
+    within 1e-7, cost ratios 0.25 within 1e-9 relative. Each entry's worst residual after T
+    scales with d, as y - y_f does."""
     _, table, _, _ = built
     for T in table.final_times:
         half, whole = table.entry(T, 0.5, "modal"), table.entry(T, 1.0, "modal")
         np.testing.assert_allclose(half.shaper.amplitudes, whole.shaper.amplitudes, atol=1e-5)
         np.testing.assert_allclose(half.shaper.times, whole.shaper.times, atol=1e-5 * T)
         assert half.worst_cost / whole.worst_cost == pytest.approx(0.25, rel=1e-5)
+        # the worst residual after T (peak |y - y_f|, validation samples) scales with d itself
+        assert half.residual / whole.residual == pytest.approx(0.5, rel=1e-4)
 
 
 def test_the_table_file_round_trips(built, tmp_path):
