@@ -9,13 +9,14 @@ time after T from which |y - y_f| stays inside the settle band.
 The window (``window_for``) comes from each sample's linearization about the final equilibrium
 (``settle_model``): by default three periods of its slowest flexible mode. Output points: the
 peak of a signal whose fastest component has period P, sampled every h = P / N, is missed by at
-most 1 - cos(pi / N) of its height; a parabola through the three samples around each candidate
-peak cuts that to ~(pi / N)^4 / 5 (8.9e-7 at N = 80, 5.6e-8 at N = 160), so ``FINE_POINTS`` = 160
-per period of the fastest flexible mode puts the peak within 1e-7 of the move's height.
+most 1 - cos(pi / N) of its height; the vertex of a parabola through the three samples around
+each candidate peak errs by a fraction falling as N^-4 (for a sinusoid, worst over its phase:
+2.3e-4 at N = 20, 1.4e-5 at N = 40, 8.9e-7 at N = 80), so ``FINE_POINTS`` = 160 per period of
+the fastest flexible mode puts the peak within about 6e-8 of its height.
 
-Reading the FMU 160 times per fastest period would cost a communication step each (a Python call
-of ~10 us, against ~0.2 us per integrator step), several times the cost per unit of simulated time
-of the run up to T. The run therefore communicates only ``SYNC_POINTS`` times per slowest period,
+Reading the FMU 160 times per fastest period would cost a communication step each (about 13 us
+of Python and FMI calls per point, measured on the bundled oscillator), twenty times the cost
+per unit of simulated time of the run up to T. The run therefore communicates only ``SYNC_POINTS`` times per slowest period,
 reading the co-simulated state x_k and output y_k there, and between those points fills the fine
 grid with the linearization's increment: y(t_k + tau) = y_k + c (expm(A tau) - I)(x_k - x_eq).
 That is exact for a linear plant and, since every point restarts from the co-simulated state, off
@@ -44,7 +45,7 @@ SYNC_POINTS = 4  # communication points per period of the slowest flexible mode
 DESIGN_POINTS = 32
 DENSE_POINTS = 2001  # output points of a window co-simulated point by point, periods unknown
 # ... and per fastest period where the periods are known: a parabola's vertex then errs by at
-# most ~(pi / 32)^4 / 5 = 1.8e-5 of the peak (see above)
+# most about 3.5e-5 of the peak (see above)
 DENSE_FINE_POINTS = 32
 # An eigenvalue is oscillatory (a flexible mode) when |Im| exceeds this fraction of |lambda|.
 OSCILLATORY = 1e-9
@@ -234,8 +235,9 @@ def measure(times: np.ndarray, values: np.ndarray, band: float) -> Residual:
     return Residual(peak, settling, times, values)
 
 
-# the parabola's vertex exceeds the sampled maximum by at most this fraction of it at
-# FINE_POINTS per fastest period (1 - cos(pi / N), rounded up): only such lobes are refined
+# a sampled lobe top lies below the true one by at most 1 - cos(pi / N) of it at N points per
+# fastest period; N >= 32 on every grid here, and twice that margin is kept: only lobes within
+# it of the highest sample can hold the peak, and only they are refined
 _CANDIDATE_FRACTION = 2 * (1 - math.cos(math.pi / 32))
 
 
