@@ -16,11 +16,12 @@ the fastest flexible mode puts the peak within about 6e-8 of its height.
 
 Reading the FMU 160 times per fastest period would cost a communication step each (about 13 us
 of Python and FMI calls per point, measured on the bundled oscillator), twenty times the cost
-per unit of simulated time of the run up to T. The run therefore communicates only ``SYNC_POINTS`` times per slowest period,
-reading the co-simulated state x_k and output y_k there, and between those points fills the fine
-grid with the linearization's increment: y(t_k + tau) = y_k + c (expm(A tau) - I)(x_k - x_eq).
-That is exact for a linear plant and, since every point restarts from the co-simulated state, off
-by only the nonlinearity's effect over one interval for a nonlinear one (measured in bench/).
+per unit of simulated time of the run up to T. The run therefore communicates only
+``SYNC_POINTS`` times per slowest period, reading the co-simulated state x_k and output y_k
+there, and between those points fills the fine grid with the linearization's increment,
+y(t_k + tau) = y_k + c (expm(A tau) - I)(x_k - x_eq). That is exact for a linear plant and,
+since every point restarts from the co-simulated state, off by only the nonlinearity's effect
+over one interval for a nonlinear one (2.4e-8 of the move on the crane, bench/settle.py).
 Where there is no linearization (no Model Exchange), the window is co-simulated point by point:
 ``DENSE_FINE_POINTS`` per fastest period where identified modes give the periods and y_f, else
 ``DENSE_POINTS`` over a window the spec must give, and without y_f the residual is unknown (nan).
