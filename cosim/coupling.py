@@ -23,6 +23,7 @@ import numpy as np
 
 from cosim.controller import Controller
 from cosim.errors import SimulationFailed
+from cosim.expression import REFERENCE, parse_expression
 from cosim.plant import MERGE_INTERVAL, RunResult
 from cosim.settle import Residual, Window, measure
 
@@ -111,10 +112,19 @@ class _Run:
         linear increments from the closed loop's state there."""
         if window is None:
             return result
-        index = [*self.output_names, *self.state_names].index(window.output)  # output or state
+        # the output may be an expression over the loop's outputs, states and r (held)
+        expression = parse_expression(window.output)
+        columns = [*self.output_names, *self.state_names]
+        indices = [columns.index(name) for name in expression.plant_names]
         n, r = len(self.output_names), result.reference
+
+        def output(values) -> float:
+            return float(expression.evaluate({**{name: values[i] for name, i in
+                                                 zip(expression.plant_names, indices)},
+                                              REFERENCE: r}))
+
         target = 0.0 if window.target is None else window.target
-        y = result[window.output]
+        y = output([result[name] for name in columns])
         x = np.array([result.states[name] for name in self.state_names])
         blocks = []
         for point in window.communication_points:
@@ -124,7 +134,7 @@ class _Run:
                 blocks.append(y - target + window.increments @ (x - window.equilibrium))
             self.advance([result.time + point], [r])
             values = self.row(result.time + point, r)[2:]
-            y, x = values[index], np.array(values[n:])
+            y, x = output(values), np.array(values[n:])
         if not math.isfinite(y) or not np.all(np.isfinite(x)):
             raise SimulationFailed(f"{self.plant.name} returned non-finite values in the settle "
                                    f"window after T with {self.plant._describe_parameters()}")

@@ -401,3 +401,27 @@ def test_the_settle_window_after_T_is_the_compiled_in_loops(case):
         compiled = twin.run(shaper, T, window=windows[1]).residual
     assert closed.peak == pytest.approx(compiled.peak, rel=1e-6, abs=1e-9)
     assert closed.settling_time == pytest.approx(compiled.settling_time, abs=1e-6)
+
+
+@pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])
+def test_an_output_expression_is_evaluated_in_the_settle_window(interface):
+    """``output`` may be an expression (cosim.expression): the window evaluates it at every
+    point instead of reading an FMU variable. The residual max |y - y_f| over the window is
+    linear in y, so ``2*y`` gives twice the residual of ``y`` (band doubled: the same settling
+    time), and ``y - r`` (r held at its final value) the same as ``y``; both for the loop closed
+    here and for a plant run (cosim.plant)."""
+    from cosim.settle import settle_model, window_for
+
+    loop, twin, shaper, T = loop_and_reference("oscillator", interface)
+    parameters = CASES["oscillator"][3]
+    with loop, twin:
+        for plant in (loop, twin):
+            model = {text: settle_model(plant, parameters, text, 1.0)
+                     for text in ("y", "2*y", "y - r")}
+            plain, double, shifted = (
+                plant.run(shaper, T, window=window_for(model[text], text, band)).residual
+                for text, band in (("y", 0.02), ("2*y", 0.04), ("y - r", 0.02)))
+            assert plain.peak > 1e-4  # a residual worth comparing
+            assert double.peak == pytest.approx(2 * plain.peak, rel=1e-9)
+            assert double.settling_time == pytest.approx(plain.settling_time, abs=1e-9)
+            assert shifted.peak == pytest.approx(plain.peak, rel=1e-9, abs=1e-12)
