@@ -160,6 +160,11 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
         raise BadInput(f"--stop-time must be positive, not {stop_time:g}")
     if settle_window is not None and not settle_window > 0:
         raise BadInput(f"--settle-window must be positive, not {settle_window:g}")
+    from cosim.spec import MAX_SECONDS
+
+    for option, seconds in (("--stop-time", stop_time), ("--settle-window", settle_window)):
+        if seconds is not None and seconds > MAX_SECONDS:
+            raise BadInput(f"{option} must be at most {MAX_SECONDS:g} s, not {seconds:g}")
     if settle_window is not None and stop_time is not None:
         raise BadInput("give --stop-time or --settle-window, not both")
     shaper = read_shaper(shaper_file) if shaper_file else Shaper.step()

@@ -188,10 +188,10 @@ class CostModel:
 def sample_model_task(setup, parameters: dict[str, float], output: str) -> SampleModel:
     """A task for an executor: one sample's linear model, made in a worker (the FMU's code
     runs there, not in the directing process)."""
-    from cosim.evaluation import _describe, reporting, worker_runner
+    from cosim.evaluation import _where, reporting, worker_runner
 
     plant = worker_runner(setup).plant
-    with reporting(f"{_describe(parameters)} (linearizing)", setup.time_limit):
+    with reporting(_where(parameters, "linearizing"), setup.time_limit):
         return sample_model(plant, {**setup.parameters, **parameters}, output, setup.final,
                             setup.energy)
 
@@ -217,11 +217,11 @@ def identified_model(plant, parameters: dict[str, float], output: str, initial: 
 def identified_model_task(setup, parameters: dict[str, float], output: str,
                           final_time: float) -> SampleModel:
     """A task for an executor: one sample's identified modes, made in a worker."""
-    from cosim.evaluation import _STATUS, _describe, reporting, worker_runner
+    from cosim.evaluation import _STATUS, _describe, _where, reporting, worker_runner
 
     plant = worker_runner(setup).plant
     describe = _describe(parameters)
-    with reporting(f"{describe} (identifying its modes)", setup.time_limit):
+    with reporting(_where(parameters, "identifying its modes"), setup.time_limit):
         return identified_model(plant, {**setup.parameters, **parameters}, output, setup.initial,
                                 setup.final, final_time, describe, _STATUS.restart_clock)
 

@@ -70,11 +70,11 @@ class Coupling:
 def demand_task(setup, shaper: Shaper, parameters: dict[str, float],
                 stop_time: float) -> ActuatorDemand:
     """A task for an executor: the actuator demand of ``shaper`` at ``parameters``."""
-    from cosim.evaluation import _describe, reporting, worker_runner
+    from cosim.evaluation import _where, reporting, worker_runner
 
     loop = worker_runner(setup).plant
     loop.set_parameters({**setup.parameters, **parameters})
-    with reporting(f"{_describe(parameters)} (actuator demand)", setup.time_limit):
+    with reporting(_where(parameters, "finding its actuator demand"), setup.time_limit):
         result = loop.run(shaper, stop_time=stop_time, initial=setup.initial, final=setup.final)
     controller = loop.current_controller()
     position = result[controller.position]
@@ -87,7 +87,7 @@ def coupling_task(setup, shaper: Shaper, parameters: dict[str, float],
                   stop_time: float) -> Coupling:
     """A task for an executor: the coupling error of the Co-Simulation loop at ``parameters``."""
     from cosim.closedloop import ClosedLoop
-    from cosim.evaluation import _describe, reporting, worker_runner
+    from cosim.evaluation import _where, reporting, worker_runner
     from cosim.plant import Plant
 
     loop = worker_runner(setup).plant
@@ -95,7 +95,7 @@ def coupling_task(setup, shaper: Shaper, parameters: dict[str, float],
     controller, original = loop.current_controller(), loop.controller
     step = loop.step(controller)
     names = list(loop.states)
-    with reporting(f"{_describe(parameters)} (coupling error)", setup.time_limit * 3):
+    with reporting(_where(parameters, "measuring its coupling error"), setup.time_limit * 3):
         finals = []
         for h in (step, step / 2):
             loop.controller = dataclasses.replace(original, step=h)

@@ -128,7 +128,7 @@ class Runner:
                 if job.parameters != parameters:  # jobs come sample by sample: set them once
                     parameters = job.parameters
                     plant.set_parameters(parameters)
-                    _STATUS.running(_describe(parameters), setup.time_limit)
+                    _STATUS.running(_where(parameters), setup.time_limit)
                 else:
                     _STATUS.restart_clock()
                 result = plant.run(Shaper(job.amplitudes, job.times), stop_time=job.stop_time,
@@ -154,7 +154,7 @@ class Runner:
         by_sample = []
         for j, (sample, window) in enumerate(zip(samples, windows)):
             plant.set_parameters(sample)
-            _STATUS.running(_describe(sample), setup.time_limit * (1 + len(variants)))
+            _STATUS.running(_where(sample), setup.time_limit * (1 + len(variants)))
             results = plant.run_family(base, variants, stop_time, setup.initial, setup.final,
                                        window)
             _STATUS.idle()
@@ -186,7 +186,7 @@ class Runner:
         no target; every point co-simulated where it has no linear increments)."""
         plant, setup = self.plant, self.setup
         plant.set_parameters(parameters)
-        with reporting(f"{_describe(parameters)} (settle window)", setup.time_limit):
+        with reporting(_where(parameters, "running over the settle window"), setup.time_limit):
             result = plant.run(shaper, stop_time=stop_time, initial=setup.initial,
                                final=setup.final, window=window)
         self.runs += 1
@@ -318,6 +318,13 @@ def _describe(parameters: dict[str, float]) -> str:
     return ", ".join(f"{k} = {v:g}" for k, v in parameters.items()) or "the default parameters"
 
 
+def _where(parameters: dict[str, float], doing: str = "") -> str:
+    """Where a worker is, as the failure messages name it after their verb ("crashed its
+    worker process ..."): ``at k = 1.4``, or ``while identifying its modes at k = 1.4``."""
+    where = f"at {_describe(parameters)}"
+    return f"while {doing} {where}" if doing else where
+
+
 def worker_runner(setup: RunSetup) -> Runner:
     """This process's runner for ``setup``, made on first use from the FMU's bytes (written
     once per hash into the machine's FMU cache, where cosim.archive unpacks it once)."""
@@ -369,7 +376,7 @@ def trajectory_task(setup: RunSetup, shaper: Shaper, parameters: dict[str, float
     """A task for an executor: one run recording its trajectory."""
     plant = worker_runner(setup).plant
     plant.set_parameters({**setup.parameters, **parameters})
-    _STATUS.running(_describe(parameters), setup.time_limit)
+    _STATUS.running(_where(parameters), setup.time_limit)
     trajectory = plant.run(shaper, stop_time=stop_time, initial=setup.initial,
                            final=setup.final, trajectory=points).trajectory
     _STATUS.idle()
@@ -437,7 +444,7 @@ class SuperposedRunner:
         for sample in samples:
             key = tuple(sorted(sample.items()))
             plant.set_parameters(sample)
-            with reporting(f"{_describe(sample)} (step response)", setup.time_limit):
+            with reporting(_where(sample, "running its step response"), setup.time_limit):
                 trajectory = plant.run(Shaper.step(), stop_time=stop_time, initial=setup.initial,
                                        final=setup.final, trajectory=STEP_POINTS).trajectory
             self.runs += 1

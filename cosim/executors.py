@@ -140,9 +140,9 @@ class WorkerPool(Executor):
                 if not statuses:
                     raise SimulationFailed(_NEVER_STARTED) from None
                 running = [s for s in statuses if s.get("state") == "running"]
-                what = running[0]["what"] if running else "a run it did not report"
+                what = running[0]["what"] if running else "in a run it did not report"
                 raise SimulationFailed(
-                    f"the FMU crashed its worker process at {what} (twice; the worker was "
+                    f"the FMU crashed its worker process {what} (twice; the worker was "
                     "replaced and the run retried, and it crashed again)"
                 ) from None
             if on_done:
@@ -189,7 +189,7 @@ def _fail_if_hung(status: dict | None, worker: str = "worker") -> None:
     """SimulationFailed naming the run, where a worker's watchdog recorded it as hung."""
     if status and status.get("state") == "hung":
         raise SimulationFailed(
-            f"the FMU did not return within the time limit of {status['limit']:g} s at "
+            f"the FMU did not return within the time limit of {status['limit']:g} s "
             f"{status['what']}; its {worker} was stopped (raise [execution] time_limit if "
             "runs this long are expected)"
         )
@@ -282,7 +282,7 @@ class DaskExecutor(Executor):
             _fail_if_hung(record, "Dask worker")
             what = record.get("what") if record.get("state") == "running" else None
             raise SimulationFailed(
-                f"the FMU crashed its Dask worker at {what or 'a run it did not report'} (Dask "
+                f"the FMU crashed its Dask worker {what or 'in a run it did not report'} (Dask "
                 "ran the task on other workers, then cosim once more alone, and every worker "
                 "that ran it died)"
             ) from None

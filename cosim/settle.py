@@ -113,10 +113,10 @@ def flexible_periods(eigenvalues: np.ndarray) -> tuple[float | None, float | Non
 
 def settle_model_task(setup, parameters: dict[str, float], output: str) -> SettleModel:
     """A task for an executor: one sample's settle model, made in a worker."""
-    from cosim.evaluation import _describe, reporting, worker_runner
+    from cosim.evaluation import _where, reporting, worker_runner
 
     plant = worker_runner(setup).plant
-    with reporting(f"{_describe(parameters)} (linearizing for the settle window)",
+    with reporting(_where(parameters, "linearizing for the settle window"),
                    setup.time_limit):
         return settle_model(plant, {**setup.parameters, **parameters}, output, setup.final)
 

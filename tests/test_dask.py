@@ -63,9 +63,11 @@ def test_an_unreachable_scheduler_is_bad_input(tmp_path):
 
 
 @pytest.mark.parametrize("name, message", [
-    ("FaultyCrash", r"the FMU crashed its Dask worker at k = 1.4 \(Dask ran the task on other "
+    ("FaultyCrash", r"the FMU crashed its Dask worker while identifying its modes at k = 1.4 "
+                    r"\(Dask ran the task on other "
                     r"workers, then cosim once more alone, and every worker that ran it died\)"),
-    ("FaultyHang", r"the FMU did not return within the time limit of 2 s at k = 1.4.*; its Dask "
+    ("FaultyHang", r"the FMU did not return within the time limit of 2 s while identifying its modes "
+                   r"at k = 1.4; its Dask "
                    r"worker was stopped \(raise \[execution\] time_limit"),
 ])
 def test_a_crash_or_hang_on_dask_is_diagnosed_naming_the_sample(tmp_path, cluster, name, message):

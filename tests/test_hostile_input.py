@@ -253,7 +253,7 @@ def test_command_line_numbers_are_finite_and_bounded(args, words):
 
 
 @pytest.mark.parametrize("args, words", [
-    (("linearize", OSCILLATOR, "--reference", "0"), ("No such option", "--reference", "--help")),
+    (("linearize", OSCILLATOR, "--referance", "0"), ("No such option", "--referance", "--help")),
     (("design",), ("Missing argument", "SPEC.toml")),
     (("design", "s.toml", "--workers", "0"), ("--workers", "0 is not in the range")),
     (("simulate", OSCILLATOR, "--points", "1e9"), ("--points", "not a valid integer")),

@@ -67,10 +67,10 @@ def assert_nothing_left(folder):
                     r"kp = 5, kd = 0.1, k = 1.4; the FMU said: \[Error\] spring broke: k = 1.4 > 1.2"),
     ("FaultyNaN", r"FaultyNaN.fmu returned non-finite values for x1, .* with kp = 5, kd = 0.1, k = 1.4"),
     # a Co-Simulation-only FMU's modes are identified first, where these two strike
-    ("FaultyCrash", r"the FMU crashed its worker process at k = 1.4 (\(identifying its modes\) )?"
+    ("FaultyCrash", r"the FMU crashed its worker process while identifying its modes at k = 1.4 "
                     r"\(twice; the worker was replaced"),
-    ("FaultyHang", r"did not return within the time limit of 2 s at k = 1.4( \(identifying its "
-                   r"modes\))?; its worker was stopped"),
+    ("FaultyHang", r"did not return within the time limit of 2 s while identifying its modes at "
+                   r"k = 1.4; its worker was stopped"),
 ])
 def test_a_failing_sample_stops_the_design_with_status_1(tmp_path, fmus, name, message):
     import re
