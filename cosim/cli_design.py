@@ -111,13 +111,8 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
-    header = (f"  {'shaper':<24} {'max residual':>12} {'mean residual':>13} "
-              f"{'max ' + spec.performance:>12} {'mean ' + spec.performance:>12}")
-    if study.actuator:  # the loop cosim closed: what each shaper asks of the drive
-        header += f" {'peak |' + spec.controller.actuator + '|':>14}"
-        if spec.controller.limit is not None:
-            header += f" {'saturated s':>12}"
-    click.echo(header + "   (validation samples; residual: peak |y - y_f| after T)")
+    header, notes = summary_header(spec, bool(study.actuator))
+    click.echo(header)
     for label, evaluation in study.evaluations["validation"].items():
         s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
         name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
@@ -130,11 +125,41 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
                 line += f" {d.saturated_time:>12.4g}" + ("  short of r at T" if d.short_of_reference else "")
         click.echo(line)
     _late_note([e.shaper for e in study.evaluations["validation"].values()], spec)
+    for note in notes:
+        click.echo(note)
     if study.coupling is not None:
         k = study.coupling
         click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
                    f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
+
+
+# The performance column's heading: the index's own name where it is one short variable, else
+# this short name, the expression printed once under the table.
+PERFORMANCE_COLUMN = "perf"
+_SHORT_NAME = 7  # "mean " + the name fills the column's 12 characters
+
+
+def performance_column(performance: str) -> str:
+    """The design summary's heading for the performance index ``performance``."""
+    from cosim.expression import parse_expression
+
+    variable = parse_expression(performance).variable
+    return variable if variable is not None and len(variable) <= _SHORT_NAME else PERFORMANCE_COLUMN
+
+
+def summary_header(spec, closed_loop: bool) -> tuple[str, list[str]]:
+    """The design summary table's header line, and the notes to print under the table."""
+    name = performance_column(spec.performance)
+    header = (f"  {'shaper':<24} {'max residual':>12} {'mean residual':>13} "
+              f"{'max ' + name:>12} {'mean ' + name:>12}")
+    if closed_loop:  # the loop cosim closed: what each shaper asks of the drive
+        header += f" {'peak |' + spec.controller.actuator + '|':>14}"
+        if spec.controller.limit is not None:
+            header += f" {'saturated s':>12}"
+    notes = [] if name == spec.performance else [
+        f"  {name}: the performance index {spec.performance} at T"]
+    return header + "   (validation samples; residual: peak |y - y_f| after T)", notes
 
 
 LATE_MARK = " \u2020"  # a dagger, as the report marks them

@@ -153,3 +153,21 @@ def test_the_readmes_spec_for_a_plant_under_other_names_checks_out(foreign_fmus,
     with Plant(spec.fmu) as plant:
         check_against(spec, plant)
         assert plant.kinds == ["CoSimulation"] and modes_route(spec, plant) == "identified"
+
+
+def test_the_design_summary_names_an_expression_once(tmp_path):
+    """A performance written as an expression heads its columns with a short name, the
+    expression said once under the table; a short variable heads them itself."""
+    from cosim.cli_design import PERFORMANCE_COLUMN, summary_header
+
+    expression = "0.5*sqrt(v3**2 + (x3 - r)**2)"
+    spec = load_spec(spec_file(tmp_path, performance=expression))
+    header, notes = summary_header(spec, closed_loop=False)
+    assert expression not in header
+    assert f"max {PERFORMANCE_COLUMN}" in header and f"mean {PERFORMANCE_COLUMN}" in header
+    assert notes == [f"  {PERFORMANCE_COLUMN}: the performance index {expression} at T"]
+    columns = header.split("   (")[0]
+    assert len(columns) == 2 + 24 + 1 + 12 + 1 + 13 + 1 + 12 + 1 + 12  # the rows' widths
+    plain = load_spec(spec_file(tmp_path, name="plain.toml"))
+    header, notes = summary_header(plain, closed_loop=False)
+    assert "max F" in header and "mean F" in header and notes == []
