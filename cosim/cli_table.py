@@ -8,7 +8,7 @@ import click
 
 from cosim.cli_common import output_path, parse_number
 from cosim.errors import BadInput
-from cosim.progress import StartsBar
+from cosim.progress import Phases
 
 MAX_COUNT = 1000  # values of one axis; the table's whole work is bounded by [execution] max_work
 
@@ -81,7 +81,7 @@ def table_command(spec_file, final_time, distance, methods, output, workers, sch
         check_writable_folder(path.parent, str(path))
     if final_times[-1] > MAX_SECONDS:
         raise BadInput(f"--final-time: must be at most {MAX_SECONDS:g} s, not {final_times[-1]:g}")
-    bar = StartsBar(f"table {spec.name}")
+    bar = Phases(f"table {spec.name}")
     try:
         table = design_table(spec, final_times, distances, methods or None, workers=workers,
                              scheduler=scheduler, progress=bar, rounds=rounds)

@@ -91,7 +91,7 @@ import itertools
 import math
 import sys
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,6 +101,7 @@ import tomli_w
 from cosim import workload
 from cosim.errors import BadInput
 from cosim.files import read_text, shown, write_atomically
+from cosim.progress import Phases, Quiet
 from cosim.shaper import Shaper
 from cosim.spec import METHODS, Spec
 
@@ -187,12 +188,13 @@ def design_table(spec: Spec, final_times: Sequence[float],
                  distances: Sequence[float] | None = None,
                  methods: Sequence[str] | None = None, workers: int | None = None,
                  scheduler: str | None = None,
-                 progress: Callable[..., None] | None = None, rounds: int = 1) -> LookupTable:
+                 progress: Phases | None = None, rounds: int = 1) -> LookupTable:
     """One minimax design per manoeuvre (T in ``final_times``, d in ``distances``, default the
     spec's own move) and per method (default the spec's), all starts over one executor at
-    once, then ``rounds`` exchange rounds (see the module docstring). ``progress`` is called as
-    run_study calls it: ``progress(None)`` once the spec has passed its checks,
-    ``progress(None, more=n)`` when n starts are sent out, ``progress(label)`` as each ends."""
+    once, then ``rounds`` exchange rounds (see the module docstring). ``progress`` (a
+    cosim.progress.Phases) is given each phase with its total known as it begins: designing
+    (every start, and one start per design and exchange round it may need), then the
+    residuals after T (one step per distance)."""
     from cosim.costs import MODAL_METHODS
     from cosim.executors import make_executor
     from cosim.minimax import Filter, Problem, best_of, start_task
@@ -239,13 +241,12 @@ def design_table(spec: Spec, final_times: Sequence[float],
         requested = workload.useful_workers(requested, len(final_times) * len(distances)
                                             * len(methods) * spec.starts)
     executor, capacity = make_executor(requested, scheduler)
+    progress = progress or Quiet()
     sessions: dict[float, Session] = {}
     try:
         for d in distances:
             moved = dataclasses.replace(base, final=spec.initial + d)
             sessions[d] = Session(moved, need_modes=need_modes, executor=(executor, capacity))
-        if progress:
-            progress(None)
         samples = design_samples(spec)
         design_models = {d: s.models(samples) for d, s in sessions.items()}
         design_window = {d: s.windows(samples) for d, s in sessions.items()}
@@ -265,6 +266,9 @@ def design_table(spec: Spec, final_times: Sequence[float],
                                             windows=design_windows(method, design_window[d],
                                                                    sessions[d].route))
                     starts[key] = design_starts(spec, filt, nominal[d], rng)
+        # the total up front: an exchange round sends at most one start per design
+        progress.phase("designing", sum(len(s) for s in starts.values()) + rounds * len(problems),
+                       unit="start")
         designs = _solve(sessions, problems, starts, progress, start_task, best_of)
         if rounds:
             validation = validation_samples(spec)
@@ -306,7 +310,10 @@ def design_table(spec: Spec, final_times: Sequence[float],
                 for key, result in _solve(sessions, again, again_starts, progress, start_task,
                                           best_of).items():
                     designs[key] = result.after(designs[key], added[key])
-        residual = _residuals(sessions, designs, validation_samples(spec))
+        progress.finish("no more exchange rounds needed")
+        progress.phase("residuals after T", len(distances), unit="distance")
+        residual = _residuals(sessions, designs, validation_samples(spec), progress)
+        progress.close()
     finally:
         for session in sessions.values():
             session.close()
@@ -320,7 +327,7 @@ def design_table(spec: Spec, final_times: Sequence[float],
                        spec.min_spacing, entries)
 
 
-def _residuals(sessions, designs, validation) -> dict[tuple, float]:
+def _residuals(sessions, designs, validation, progress) -> dict[tuple, float]:
     """Each entry's worst residual after its own T over the validation samples, co-simulated
     over each sample's settle window (cosim.settle)."""
     from cosim.settle import RESIDUAL
@@ -333,6 +340,7 @@ def _residuals(sessions, designs, validation) -> dict[tuple, float]:
                                                 session.windows(validation))
         peaks = np.max(values[..., session.evaluator.index(RESIDUAL)], axis=1)
         found.update((k, float(p)) for k, p in zip(keys, peaks))
+        progress.step(f"d={d:g}")
     return found
 
 
@@ -340,15 +348,12 @@ def _solve(sessions, problems, starts, progress, start_task, best_of):
     """Every start of every problem, one task each, all at once over the one executor; the best
     start per problem (best_of: the earlier start on a tie, whatever order they finish in)."""
     order = [(key, label, shaper) for key in problems for label, shaper in starts[key]]
-    if progress:
-        progress(None, more=len(order))
     calls = [(start_task, (sessions[key[1]].setup, problems[key], label, shaper))
              for key, label, shaper in order]
 
     def done(i, _):
-        if progress:
-            T, d, method = order[i][0]
-            progress(f"{method} T={T:g} d={d:g}")
+        T, d, method = order[i][0]
+        progress.step(f"{method} T={T:g} d={d:g}")
 
     executor = next(iter(sessions.values())).executor
     results = _run_tasks(executor, calls, done)

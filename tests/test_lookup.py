@@ -20,6 +20,7 @@ from cosim.lookup import (
     read_table,
     write_table,
 )
+from cosim.progress import Quiet
 from cosim.shaper import Shaper, read_shaper
 from cosim.spec import load_spec
 
@@ -71,6 +72,28 @@ def small_spec(folder: Path) -> Path:
     return path
 
 
+class Recorded(Quiet):
+    """Phases that record each phase's total and how far each step took it."""
+
+    def __init__(self):
+        super().__init__()
+        self.phases = []  # [name, total, done, steps past the total]
+
+    def phase(self, name, total, unit="step"):
+        self.phases.append([name, total, 0, 0])
+
+    def step(self, note=None, count=1):
+        record = self.phases[-1]
+        record[2] += count
+        record[3] += record[2] > record[1]
+
+    def finish(self, note=None):
+        self.phases[-1][2] = max(self.phases[-1][2], self.phases[-1][1])
+
+
+PROGRESS = Recorded()  # the table's in ``built``
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     """The table over T = 10, 11, 12 s and d = 0.5, 1, and the unshaped step's worst modal cost
@@ -81,7 +104,7 @@ def built(tmp_path_factory):
     folder = tmp_path_factory.mktemp("lookup")
     spec = load_spec(small_spec(folder))
     table = design_table(spec, parse_range("10:12:3", "T"), parse_range("0.5:1:2", "d"),
-                         workers=2)
+                         workers=2, progress=PROGRESS)
     with Session(spec, workers=1) as session:
         samples = session.sample_set("design", design_samples(spec))
         step = session.evaluate([("step", "baseline", Shaper.step())], samples, ("modal",))
@@ -274,3 +297,13 @@ def test_the_commands_refuse_bad_input_in_one_line(built, tmp_path):
     # and in a process of its own, as a user runs them
     assert_one_line_error(cosim(*cases[1][0]), cases[1][1])
     assert_one_line_error(cosim(*cases[-1][0]), cases[-1][1])
+
+
+def test_the_progress_totals_are_known_up_front(built):
+    """cosim table's bar: every phase's total is given as it begins and never outgrown: 3 final
+    times x 2 distances x 1 method x 2 starts, and one start per design for the one exchange
+    round; then one step per distance for the residuals after T."""
+    (name, total, done, past), residuals = PROGRESS.phases
+    assert (name, total) == ("designing", 3 * 2 * 2 + 6)
+    assert done == total and past == 0
+    assert residuals == ["residuals after T", 2, 2, 0]
