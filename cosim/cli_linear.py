@@ -76,11 +76,11 @@ def _linear_model(fmu: str, assignments, reference: str, energy: str | None,
 def linearize_command(fmu, assignments, reference, energy, as_json):
     """State-space model of FMU at the equilibrium of its reference: eigenvalues, frequencies,
     damping ratios; with --json the matrices A, B, C, D (and M, K from the energy output)."""
-    from cosim.linearize import contract_dict, eigenvalues
+    from cosim.linearize import eigenvalues, json_document
 
     lin = _linear_model(fmu, assignments, reference, energy)
     if as_json:
-        click.echo(json.dumps(contract_dict(lin), indent=2))
+        click.echo(json.dumps(json_document(lin), indent=2))
         return
     click.echo(str(lin).splitlines()[0])
     click.echo(f"states:  {', '.join(lin.states)}")

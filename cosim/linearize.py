@@ -9,7 +9,7 @@ pure-Python ones. Nothing here touches fmpy or does I/O.
   differences, or by the model's exact directional derivatives cross-checked against them.
 - `mass_stiffness(model, u, x)`: M and K over the position states, the Hessian of the model's
   energy output (`E` of the bundled FMUs, the paper's Eq. 33) at the equilibrium.
-- `linear_model(model, u, x)`: all of the above in one `LinearModel`; `contract_dict` turns it into
+- `linear_model(model, u, x)`: all of the above in one `LinearModel`; `json_document` turns it into
   the object `cosim linearize --json` prints.
 """
 
@@ -369,7 +369,7 @@ def eigenvalues(system: control.StateSpace) -> np.ndarray:
     return values[np.lexsort((values.imag, np.abs(values)))]
 
 
-def contract_dict(lin: LinearModel) -> dict:
+def json_document(lin: LinearModel) -> dict:
     """The object `cosim linearize --json` prints (README: Commands): names, A, B, C, D as nested lists
     of rows, eigenvalues as [re, im] pairs, and positions, M, K when the energy gave them."""
     sys = lin.system

@@ -1,6 +1,6 @@
 """Pure-Python stand-ins for the bundled FMUs, implementing cosim.linearize.ModelFunctions.
 
-Same names, parameters and equations as CONTRACT.md: the three-mass oscillator with collocated PD
+Same names, parameters and equations as the README documents: the three-mass oscillator with collocated PD
 (paper Eq. 8, energy Eq. 33) and the double-pendulum crane with its nonlinear Lagrangian equations
 of motion (small-angle form Eqs. 39-41). Their `directional_jacobians` are exact: closed form for
 the linear oscillator, complex-step differentiation (no subtraction, exact to rounding) for the
@@ -78,7 +78,7 @@ CRANE_DEFAULTS = {"m": 8.0, "m1": 0.5, "m2": 6.0, "l2": 0.3, "ratio": 5.0, "l1c"
 
 
 class Crane:
-    """Double-pendulum gantry crane, nonlinear (CONTRACT.md's Lagrangian), PD on the trolley."""
+    """Double-pendulum gantry crane, nonlinear (the documented Lagrangian), PD on the trolley."""
 
     energy_output = "E"
 

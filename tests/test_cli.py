@@ -1,4 +1,4 @@
-"""The command line: exit statuses, one-line messages, files written whole (CONTRACT)."""
+"""The command line: exit statuses, one-line messages, files written whole (README: Commands)."""
 
 import csv
 import subprocess
@@ -28,7 +28,7 @@ def assert_one_line_error(result, status, pattern):
 
 
 @pytest.mark.parametrize("fmu", [OSCILLATOR, CRANE])
-def test_info_lists_the_contract_names(fmu):
+def test_info_lists_the_documented_names(fmu):
     result = cosim("info", fmu)
     assert result.returncode == 0, result.stderr
     out = result.stdout

@@ -1,4 +1,4 @@
-"""`cosim linearize` and `cosim modes` as a user runs them (CONTRACT: linearize --json)."""
+"""`cosim linearize` and `cosim modes` as a user runs them (README: the linearize --json object)."""
 
 import json
 import subprocess
@@ -24,7 +24,7 @@ def order(values):
     return sorted(values, key=lambda z: (round(z.real, 6), z.imag))
 
 
-def test_linearize_json_is_the_contracts_object():
+def test_linearize_json_is_the_documented_object():
     result = cosim("linearize", OSCILLATOR, "--set", "k=1.4", "--energy", "E", "--json")
     assert result.returncode == 0, result.stderr
     document = json.loads(result.stdout)

@@ -47,7 +47,7 @@ def worst(entry, key):
     return max(s["costs"][key] for s in entry["samples"])
 
 
-def test_design_writes_the_contract_files(designed):
+def test_design_writes_the_documented_files(designed):
     name, out = designed
     methods = METHODS + (("direct",) if name == "oscillator" else ())
     for method in methods:

@@ -1,4 +1,4 @@
-"""The bundled plant FMUs (CONTRACT "Bundled plant FMUs") against the paper and closed forms.
+"""The bundled plant FMUs (README: "The bundled plants") against the paper and closed forms.
 
 Reference: Kumar & Singh (2010), Sect. 5-6; equation numbers below are the paper's.
 All checks drive the FMUs through fmpy directly.
@@ -132,7 +132,7 @@ def crane_linear(p):
 
 
 def crane_python(p, s, r):
-    """Independent Python evaluation of the contract's crane quantities at state s."""
+    """Independent Python evaluation of the documented crane quantities at state s."""
     c = crane_c(p)
     x, th1, th2, v, w1, w2 = s
     L, l2, m2 = c["L"], p["l2"], p["m2"]
@@ -149,7 +149,7 @@ def crane_python(p, s, r):
     xd = L * np.cos(th1) * w1 + l2 * np.cos(th2) * w2                    # d/dt of Eq. 45
     yd = L * np.sin(th1) * w1 + l2 * np.sin(th2) * w2                    # d/dt of Eq. 46
     KE = 0.5 * (m2 * (xd**2 + yd**2) + p["I2"] * w2**2)                  # Eq. 44
-    # E straight from the contract's Lagrangian (positions of link 1 and payload centres)
+    # E straight from the documented Lagrangian (positions of link 1 and payload centres)
     l1 = c["l1"]
     v1 = np.array([v + l1 * np.cos(th1) * w1, l1 * np.sin(th1) * w1])
     v2 = np.array([v + L * np.cos(th1) * w1 + l2 * np.cos(th2) * w2,
@@ -176,7 +176,7 @@ def test_validate_fmu(fmu):
     assert not md.coSimulation.needsExecutionTool
 
 
-def test_variables_match_contract(unzipped):
+def test_variables_match_the_documented_ones(unzipped):
     _, md = unzipped["ThreeMassOscillator"]
     v = {x.name: x for x in md.modelVariables}
     assert {n: float(v[n].start) for n in ["m1", "m2", "m3", "k", "kp", "kd", "r"]} == {

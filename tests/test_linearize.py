@@ -13,9 +13,9 @@ from cosim.linearize import (
     FIRST_DERIVATIVE_STEP,
     LinearizationWarning,
     ModelFunctions,
-    contract_dict,
     equilibrium,
     finite_difference_jacobians,
+    json_document,
     linear_model,
     linearize,
     mass_stiffness,
@@ -198,7 +198,7 @@ def test_no_energy_output():
         lin = linear_model(model, [1.0])
     assert lin.mass_stiffness is None
     assert "no energy output" in lin.notes[-1]
-    assert "M" not in contract_dict(lin)
+    assert "M" not in json_document(lin)
 
 
 def test_no_second_order_structure():
@@ -225,9 +225,9 @@ def test_bad_input_vector():
         linearize(Oscillator(), [1.0, 2.0])
 
 
-def test_contract_dict():
+def test_json_document():
     lin = linear_model(Crane(ratio=5.0), [1.0])
-    out = json.loads(json.dumps(contract_dict(lin)))
+    out = json.loads(json.dumps(json_document(lin)))
     assert out["states"] == ["x", "theta1", "theta2", "v", "w1", "w2"]
     assert out["inputs"] == ["r"] and out["outputs"] == ["y", "F", "E"]
     assert np.shape(out["A"]) == (6, 6) and np.shape(out["B"]) == (6, 1)

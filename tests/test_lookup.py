@@ -40,7 +40,7 @@ def cosim(*args, cwd=None):
 
 def invoke(*args):
     """A command in this process (click's CliRunner) on a small group with cosim's error
-    handling (cosim.cli._Group: one line on stderr, the contract's exit status)."""
+    handling (cosim.cli._Group: one line on stderr, the documented exit status)."""
     from click.testing import CliRunner
 
     from cosim.cli import _Group

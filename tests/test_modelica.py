@@ -1,7 +1,7 @@
 """The Modelica definitions of the two bundled plants (fmus/src/*/*.mo).
 
 They are compiled and simulated with rumoca 0.10.2 and checked against
-  * CONTRACT.md ("Bundled plant FMUs"): parameter names and defaults, states, outputs;
+  * the README ("The bundled plants"): parameter names and defaults, states, outputs;
   * the closed-form solution of the oscillator (Kumar & Singh 2010, Eq. 8 with the PD law
     u = kp*(r - x1) - kd*v1), a matrix exponential;
   * the paper's small-angle crane equations, Eqs. 39-41, and the energy balance of Eq. 36;
@@ -44,7 +44,7 @@ CRANE_MO = ROOT / "fmus" / "src" / "DoublePendulumCrane" / "DoublePendulumCrane.
 OSC_FMU = ROOT / "fmus" / "ThreeMassOscillator.fmu"
 CRANE_FMU = ROOT / "fmus" / "DoublePendulumCrane.fmu"
 
-# CONTRACT.md, "Bundled plant FMUs": parameter defaults, states, outputs.
+# the README, "The bundled plants": parameter defaults, states, outputs.
 OSC_DEFAULTS = {"m1": 1.0, "m2": 1.0, "m3": 1.0, "k": 1.0, "kp": 5.0, "kd": 0.1}
 OSC_STATES = ["x1", "x2", "x3", "v1", "v2", "v3"]
 CRANE_DEFAULTS = {
@@ -103,7 +103,7 @@ def columns(result, names):
     ],
     ids=["oscillator", "crane"],
 )
-def test_compiles_with_contract_interface(session, path, plant, defaults, states):
+def test_compiles_with_the_documented_interface(session, path, plant, defaults, states):
     for name, r_is_free in [(plant, True), (plant + "Step", False)]:
         m = session.load(str(path), model=name)
         assert m.structure().is_balanced, name
@@ -117,7 +117,7 @@ def test_compiles_with_contract_interface(session, path, plant, defaults, states
         if not r_is_free:
             assert got["r_final"] == 1.0
     if plant == "DoublePendulumCrane":
-        # the calculated parameters of the contract exist (their values are bindings,
+        # the documented calculated parameters exist (their values are bindings,
         # checked numerically in test_crane_calculated_lengths)
         assert {"l1", "L"} <= set(got)
 
@@ -256,8 +256,8 @@ def test_crane_nonlinearity_matters_for_1m_move(crane_step, ratio):
     assert max(np.abs(nl[n] - lin[n]).max() for n in CRANE_STATES) > 5e-3
 
 
-def contract_lagrangian(ratio):
-    """T(q, qd) and V(q) of CONTRACT.md, literally: positions of the two centres of mass
+def documented_lagrangian(ratio):
+    """T(q, qd) and V(q) as documented, literally: positions of the two centres of mass
     differentiated by hand, nothing else derived. Works on complex numbers (complex step)."""
     p = CRANE_DEFAULTS
     l2 = p["l2"]
@@ -286,7 +286,7 @@ def euler_lagrange_solution(ratio, r, t):
     M(q) by polarisation of the quadratic form T(q, .), and every partial derivative by the
     complex step (exact to rounding). Independent of the hand-derived equations in the .mo."""
     p = CRANE_DEFAULTS
-    T, V = contract_lagrangian(ratio)
+    T, V = documented_lagrangian(ratio)
     eye = np.eye(3)
     h = 1e-30
 
@@ -311,7 +311,7 @@ def euler_lagrange_solution(ratio, r, t):
 
 
 @pytest.mark.parametrize("ratio, r_final", [(2.0, 1.0), (5.0, 3.0)])
-def test_crane_is_euler_lagrange_of_contract_lagrangian(crane_step, ratio, r_final):
+def test_crane_is_euler_lagrange_of_documented_lagrangian(crane_step, ratio, r_final):
     # 1 m: angles up to 0.13 rad; 3 m: up to 0.35 rad, where the large-angle terms are large.
     t, mo = crane_run(crane_step, ratio, r_final)
     ref = euler_lagrange_solution(ratio, r_final, t)
@@ -326,7 +326,7 @@ def crane_energy_terms(c, ratio, r):
     l1 = ratio * l2
     L = l1 + p["l1c"]
     th1, th2, v, w1, w2 = c["theta1"], c["theta2"], c["v"], c["w1"], c["w2"]
-    # velocities straight from the contract's Lagrangian (positions differentiated by hand)
+    # velocities straight from the documented Lagrangian (positions differentiated by hand)
     v1x, v1y = v + l1 * np.cos(th1) * w1, l1 * np.sin(th1) * w1
     dx2 = L * np.cos(th1) * w1 + l2 * np.cos(th2) * w2  # Eq. 45 differentiated
     dy2 = L * np.sin(th1) * w1 + l2 * np.sin(th2) * w2  # Eq. 46 differentiated
@@ -342,7 +342,7 @@ def crane_energy_terms(c, ratio, r):
 
 @pytest.mark.parametrize("ratio, r_final", [(2.0, 1.0), (8.0, 0.7)])
 def test_crane_outputs_and_energy_balance(crane_step, ratio, r_final):
-    """Outputs are Eq. 42, Eqs. 43-46 and the contract's E; and dE/dt = -(a + kd) v^2
+    """Outputs are Eq. 42, Eqs. 43-46 and the documented E; and dE/dt = -(a + kd) v^2
     (the equations of motion conserve the T + V that make up E, up to the dissipation)."""
     t, c = crane_run(crane_step, ratio, r_final, t_end=8.0, dt=0.01)
     ref = crane_energy_terms(c, ratio, r_final)

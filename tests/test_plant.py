@@ -33,7 +33,7 @@ def oscillator():
         yield plant
 
 
-def test_describes_the_contract_variables(oscillator):
+def test_describes_the_documented_variables(oscillator):
     assert oscillator.fmi_version == "2.0"
     assert set(oscillator.kinds) == {"CoSimulation", "ModelExchange"}
     assert oscillator.states == STATES

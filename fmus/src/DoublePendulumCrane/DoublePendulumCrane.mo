@@ -1,11 +1,11 @@
 // DoublePendulumCrane.mo -- the double-rigid-body pendulum gantry crane of
 // Kumar & Singh (2010), Sect. 6.2 (after Tanaka & Kouno 1998), Table 2,
 // with a PD position loop on the trolley.
-// Names, defaults and outputs follow /work/shared/CONTRACT.md
+// Names, defaults and outputs as the README documents them
 // ("Bundled plant FMUs", fmus/DoublePendulumCrane.fmu).
 //
 // The equations of motion are the NONLINEAR (large-angle) Euler-Lagrange
-// equations of the contract's Lagrangian, generalised coordinates
+// equations of this Lagrangian, generalised coordinates
 // q = (x, theta1, theta2):
 //
 //   T = 1/2 m v^2 + 1/2 m1 |d/dt (x + l1 sin th1, -l1 cos th1)|^2 + 1/2 I1 w1^2

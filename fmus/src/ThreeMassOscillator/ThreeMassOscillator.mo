@@ -1,7 +1,7 @@
 // ThreeMassOscillator.mo -- the three-mass floating oscillator of
 // Kumar & Singh (2010), Sect. 6.1: plant Eq. (8) with springs of stiffness k,
 // closed by the collocated PD law of Eq. (35) on mass 1.
-// Names, defaults and outputs follow /work/shared/CONTRACT.md
+// Names, defaults and outputs as the README documents them
 // ("Bundled plant FMUs", fmus/ThreeMassOscillator.fmu).
 //
 // Two classes live in this file:
