@@ -158,7 +158,7 @@ def test_the_readmes_spec_for_a_plant_under_other_names_checks_out(foreign_fmus,
 def test_the_design_summary_names_an_expression_once(tmp_path):
     """A performance written as an expression heads its columns with a short name, the
     expression said once under the table; a short variable heads them itself."""
-    from cosim.cli_design import PERFORMANCE_COLUMN, summary_header
+    from cosim.cli.design import PERFORMANCE_COLUMN, summary_header
 
     expression = "0.5*sqrt(v3**2 + (x3 - r)**2)"
     spec = load_spec(spec_file(tmp_path, performance=expression))

@@ -199,6 +199,7 @@ def test_no_module_shadows_a_public_name():
     import pkgutil
 
     for module in pkgutil.walk_packages(cosim.__path__, "cosim."):
-        importlib.import_module(module.name)
+        if not module.name.endswith(".__main__"):  # running it would run the command line
+            importlib.import_module(module.name)
     for name in cosim.__all__:
         assert not isinstance(getattr(cosim, name), type(cosim)), name

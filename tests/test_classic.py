@@ -20,8 +20,8 @@ from cosim.classic import (
     zvd,
     zvdd,
 )
-from cosim.cli import _Group as Group  # the main group's error handling
-from cosim.cli_shaper import shaper_command
+from cosim.cli.group import _Group as Group  # the main group's error handling
+from cosim.cli.shaper import shaper_command
 from cosim.errors import BadInput
 from cosim.shaper import Shaper
 

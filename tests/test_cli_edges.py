@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import BROKEN_PIPE, main
+from cosim.cli.group import BROKEN_PIPE, main
 from cosim.plant import Variable
 
 ROOT = Path(__file__).resolve().parents[1]

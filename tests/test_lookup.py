@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.cli_table import parse_range
+from cosim.cli.table import parse_range
 from cosim.errors import BadInput
 from cosim.lookup import (
     AMPLITUDE_TOLERANCE,
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # The commands as the user runs them; added to the group here until cosim.cli registers them.
 SHIM = ("import sys; from cosim.cli import main; "
-        "from cosim.cli_table import table_command, lookup_command; "
+        "from cosim.cli.table import table_command, lookup_command; "
         "[main.add_command(c) for c in (table_command, lookup_command) "
         "if c.name not in main.commands]; main()")
 
@@ -40,11 +40,11 @@ def cosim(*args, cwd=None):
 
 def invoke(*args):
     """A command in this process (click's CliRunner) on a small group with cosim's error
-    handling (cosim.cli._Group: one line on stderr, the documented exit status)."""
+    handling (cosim.cli.group._Group: one line on stderr, the documented exit status)."""
     from click.testing import CliRunner
 
-    from cosim.cli import _Group
-    from cosim.cli_table import lookup_command, table_command
+    from cosim.cli.group import _Group
+    from cosim.cli.table import lookup_command, table_command
 
     return CliRunner().invoke(_Group("cosim", commands=[table_command, lookup_command]),
                               [str(a) for a in args])

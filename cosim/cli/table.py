@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cosim.cli_common import output_path, parse_number
+from cosim.cli.common import output_path, parse_number
 from cosim.errors import BadInput
 from cosim.progress import Phases
 

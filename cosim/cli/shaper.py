@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cosim.cli_common import FINITE, output_path
+from cosim.cli.common import FINITE, output_path
 from cosim.errors import BadInput
 
 TOLERANT = ("ei", "2hump_ei", "si")  # the shapers with a vibration tolerance

@@ -191,7 +191,7 @@ def _late_note(shapers, spec) -> None:
 def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time, workers,
                      scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
-    from cosim.cli_common import parse_number
+    from cosim.cli.common import parse_number
     from cosim.costs import MODAL_METHODS
     from cosim.export import round_to_cycles
     from cosim.sampling import check_count, design_samples, validation_samples

@@ -9,7 +9,7 @@ import sys
 
 import click
 
-from cosim.cli_common import FINITE, output_path, parse_assignments
+from cosim.cli.common import FINITE, output_path, parse_assignments
 from cosim.errors import BadInput, CosimError
 from cosim.files import is_utf8, shown
 
@@ -204,11 +204,11 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
             click.echo(f"wrote {plot_path}")
 
 
-from cosim.cli_design import design_command, evaluate_command  # noqa: E402
-from cosim.cli_export import export_command  # noqa: E402
-from cosim.cli_linear import linearize_command, modes_command  # noqa: E402
-from cosim.cli_shaper import shaper_command  # noqa: E402
-from cosim.cli_table import lookup_command, table_command  # noqa: E402
+from cosim.cli.design import design_command, evaluate_command  # noqa: E402
+from cosim.cli.export import export_command  # noqa: E402
+from cosim.cli.linear import linearize_command, modes_command  # noqa: E402
+from cosim.cli.shaper import shaper_command  # noqa: E402
+from cosim.cli.table import lookup_command, table_command  # noqa: E402
 
 main.add_command(design_command)
 main.add_command(evaluate_command)
@@ -219,6 +219,3 @@ main.add_command(shaper_command)
 main.add_command(table_command)
 main.add_command(lookup_command)
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -14,7 +14,7 @@ import warnings
 import click
 import numpy as np
 
-from cosim.cli_common import parse_assignments, parse_number
+from cosim.cli.common import parse_assignments, parse_number
 from cosim.errors import BadInput
 
 _SET = click.option(

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from cosim.cli_common import output_path, parse_number
+from cosim.cli.common import output_path, parse_number
 
 SUFFIXES = {"c": (".h",), "st": (".st",), "csv": (".csv",), "json": (".json",)}
 

@@ -1,0 +1,7 @@
+"""``python -m cosim.cli``: the same as the ``cosim`` command."""
+
+import sys
+
+from cosim.cli.group import main
+
+sys.exit(main())
