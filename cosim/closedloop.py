@@ -38,7 +38,7 @@ from cosim.coupling import (  # noqa: F401 (the result and the warnings, named h
     _native_library,
 )
 from cosim.errors import BadInput
-from cosim.plant import Plant, Variable, _points, _restart_point
+from cosim.plant import Plant, Variable, _points, _restart_point, run_schedule
 from cosim.settle import Window
 from cosim.shaper import Shaper
 
@@ -188,23 +188,8 @@ class ClosedLoop:
             window: Window | None = None) -> ClosedLoopResult:
         """As cosim.plant.Plant.run, with the shaper driving the reference ``r`` (and the run
         continued over the settle ``window`` with r held)."""
-        shaper = shaper or Shaper.step()
-        if stop_time is None:
-            stop_time = shaper.final_time
-            if stop_time <= 0:
-                stop_time = self.default_experiment.get("stop_time", 1.0)
-        stop_time = float(stop_time)
-        if not (stop_time > 0 and math.isfinite(stop_time)):
-            raise BadInput(f"the stop time must be a positive number, not {stop_time}")
-        points = _points(shaper, stop_time)
-        record = None
-        if trajectory is not None:
-            if isinstance(trajectory, (int, np.integer)):
-                record = np.linspace(0.0, stop_time, int(trajectory))
-            else:
-                record = np.asarray(trajectory, dtype=float)
-                record = record[(record >= 0) & (record <= stop_time)]
-            points = sorted(set(points) | {float(t) for t in record if t > 0})
+        shaper, stop_time, points, record = run_schedule(
+            shaper, stop_time, trajectory, self.default_experiment.get("stop_time", 1.0))
         run = self._start(stop_time + (window.duration if window else 0.0), shaper, initial,
                           final)
         levels = [shaper.level(t, initial, final) for t in [0.0, *points[:-1]]]

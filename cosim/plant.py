@@ -352,23 +352,8 @@ class Plant:
         ``window``: then continue the same run over this settle window with the input held, and
         put what the output did there in ``result.residual`` (cosim.settle).
         """
-        shaper = shaper or Shaper.step()
-        if stop_time is None:
-            stop_time = shaper.final_time
-            if stop_time <= 0:
-                stop_time = self.default_experiment.get("stop_time", 1.0)
-        stop_time = float(stop_time)
-        if not (stop_time > 0 and math.isfinite(stop_time)):
-            raise BadInput(f"the stop time must be a positive number, not {stop_time}")
-        points = _points(shaper, stop_time)
-        record = None
-        if trajectory is not None:
-            if isinstance(trajectory, (int, np.integer)):
-                record = np.linspace(0.0, stop_time, int(trajectory))
-            else:
-                record = np.asarray(trajectory, dtype=float)
-                record = record[(record >= 0) & (record <= stop_time)]
-            points = sorted(set(points) | {t for t in record if t > 0})
+        shaper, stop_time, points, record = run_schedule(
+            shaper, stop_time, trajectory, self.default_experiment.get("stop_time", 1.0))
         instance = self._begin(stop_time + (window.duration if window else 0.0), initial)
         rows = []
         wanted = set(record) if record is not None else set()
@@ -1131,6 +1116,32 @@ class _Fmi3Instance(_Instance):
     def get_real(self, vrs) -> list[float]:
         return self._call(self.fmu.getFloat64, vrs) if vrs else []
 
+
+
+def run_schedule(shaper: Shaper | None, stop_time: float | None, trajectory,
+                 default_stop: float) -> tuple[Shaper, float, list[float], np.ndarray | None]:
+    """What one run does when: the shaper (a unit step where None), the stop time (the shaper's
+    end, or ``default_stop`` for a step), the communication points, and the recording times
+    asked for by ``trajectory`` (an array of times, or their number evenly spaced; None: no
+    recording), which become communication points too."""
+    shaper = shaper or Shaper.step()
+    if stop_time is None:
+        stop_time = shaper.final_time
+        if stop_time <= 0:
+            stop_time = default_stop
+    stop_time = float(stop_time)
+    if not (stop_time > 0 and math.isfinite(stop_time)):
+        raise BadInput(f"the stop time must be a positive number, not {stop_time}")
+    points = _points(shaper, stop_time)
+    record = None
+    if trajectory is not None:
+        if isinstance(trajectory, (int, np.integer)):
+            record = np.linspace(0.0, stop_time, int(trajectory))
+        else:
+            record = np.asarray(trajectory, dtype=float)
+            record = record[(record >= 0) & (record <= stop_time)]
+        points = sorted(set(points) | {float(t) for t in record if t > 0})
+    return shaper, stop_time, points, record
 
 
 def _points(shaper: Shaper, stop_time: float) -> list[float]:
