@@ -81,6 +81,15 @@ class _Run:
         if controller.filtered:  # the filter starts at rest on the measured position
             self.controller_states[-2] = self.fmu.get_real([self.position_vr])[0]
 
+    def advance(self, points: list[float], levels: list[float]) -> None:
+        """Carry the run through ``points``, the reference at ``levels[k]`` up to ``points[k]``:
+        integrated (Model Exchange) or stepped (Co-Simulation), in C where the subclass built
+        the loop's struct, else in Python."""
+        if self.struct is not None:
+            self._advance_native(points, levels)
+        else:
+            self._advance_python(points, levels)
+
     def measured(self) -> tuple[float, float]:
         p, v = self.fmu.get_real([self.position_vr, self.velocity_vr])
         return p, self.controller.measured_velocity(v, self.controller_states)
@@ -228,13 +237,6 @@ class _MeRun(_Run):
         self.x = np.concatenate([self.fmu.continuous_states(), self.controller_states])
         self.struct = _loop_struct(self, _ME_FUNCTIONS, self.nx) if native else None
 
-    def advance(self, points: list[float], levels: list[float]) -> None:
-        """Integrate through ``points``, the reference at ``levels[k]`` up to ``points[k]``."""
-        if self.struct is not None:
-            self._advance_native(points, levels)
-        else:
-            self._advance_python(points, levels)
-
     def _advance_native(self, points, levels) -> None:
         from cosim import native
 
@@ -320,13 +322,6 @@ class _CsRun(_Run):
         super().__init__(loop, controller, stop_time, initial, native)
         self.step = step
         self.struct = _loop_struct(self, _CS_FUNCTIONS, 0) if native else None
-
-    def advance(self, points: list[float], levels: list[float]) -> None:
-        """Step through ``points``, the reference at ``levels[k]`` up to ``points[k]``."""
-        if self.struct is not None:
-            self._advance_native(points, levels)
-        else:
-            self._advance_python(points, levels)
 
     def _advance_native(self, points, levels) -> None:
         from cosim import native
