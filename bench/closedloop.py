@@ -4,8 +4,8 @@ an FMU (issue 13, item 6).
 For each bundled bare plant with the paper's gains and the paper's modal shaper (Table 1 on the
 oscillator at k = 1, Table 3 on the crane at ratio = 5), this times one run to T of
 
-  compiled     the FMU with the PD compiled in, through Co-Simulation (cosim.plant.Plant.run)
-  me-native    the bare plant closed through Model Exchange in compiled code (cosim.native:
+  compiled     the FMU with the PD compiled in, through Co-Simulation (cosim.fmi.plant.Plant.run)
+  me-native    the bare plant closed through Model Exchange in compiled code (cosim.control.native:
                a Dormand-Prince loop in C calling the FMU binary's own functions)
   me-python    the same loop in Python: scipy's RK45 (the same Dormand-Prince pair) over a
                right-hand side of a few fmpy calls per evaluation
@@ -39,11 +39,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import cosim.closedloop as closedloop  # noqa: E402
-from cosim.closedloop import ClosedLoop  # noqa: E402
-from cosim.plant import Plant, _points  # noqa: E402
-from cosim.shaper import read_shaper  # noqa: E402
-from cosim.spec import load_spec  # noqa: E402
+import cosim.control.loop as closedloop  # noqa: E402
+from cosim.control.loop import ClosedLoop  # noqa: E402
+from cosim.fmi.plant import Plant  # noqa: E402
+from cosim.run.schedule import switch_points  # noqa: E402
+from cosim.shapers.filter import read_shaper  # noqa: E402
+from cosim.spec.reader import load_spec  # noqa: E402
 
 CASES = {
     "oscillator": ("oscillator-plant.toml", "ThreeMassOscillator.fmu", "table1-modal.toml",
@@ -72,12 +73,12 @@ class Python:
         self.loop = loop
 
     def run(self, *args):
-        saved = closedloop._native_library
-        closedloop._native_library = lambda: None
+        saved = closedloop.native_library
+        closedloop.native_library = lambda: None
         try:
             return self.loop.run(*args)
         finally:
-            closedloop._native_library = saved
+            closedloop.native_library = saved
 
 
 def case(name: str, rounds: int, quick: bool) -> None:
@@ -116,8 +117,8 @@ def case(name: str, rounds: int, quick: bool) -> None:
         for label in order[r % len(order):] + order[: r % len(order)]:
             times[label].append(timed(methods[label], repeats[label]))
     median = {label: statistics.median(t) for label, t in times.items()}
-    cs_steps = round(T / step) + len(_points(shaper, T))  # the grid and the switching times
-    compiled_steps = len(_points(shaper, T))
+    cs_steps = round(T / step) + len(switch_points(shaper, T))  # the grid and the switching times
+    compiled_steps = len(switch_points(shaper, T))
     per_step = {"compiled": median["compiled"] / compiled_steps,
                 "cs-native": median["cs-native"] / cs_steps,
                 "cs-python": median["cs-python"] / cs_steps}

@@ -36,8 +36,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cosim.plant import Plant  # noqa: E402
-from cosim.shaper import Shaper, read_shaper  # noqa: E402
+from cosim.fmi.plant import Plant  # noqa: E402
+from cosim.shapers.filter import Shaper, read_shaper  # noqa: E402
 
 CASES = [
     ("oscillator", ROOT / "specs/oscillator.toml", ROOT / "specs/paper/table1-modal.toml"),
@@ -169,8 +169,8 @@ def endurance(name: str, spec: Path, shaper_path: Path, runs: int, families: int
 CHILD = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, {root!r})
-    from cosim.plant import Plant
-    from cosim.shaper import Shaper
+    from cosim.fmi.plant import Plant
+    from cosim.shapers.filter import Shaper
     mode = sys.argv[1]
     plant = Plant({fmu!r})
     print(plant._directory, flush=True)
@@ -186,7 +186,7 @@ CHILD = textwrap.dedent("""
 
 
 def _shared(directory: Path) -> bool:
-    """The machine's shared copy of an FMU (cosim.archive), which outlives every process."""
+    """The machine's shared copy of an FMU (cosim.fmi.archive), which outlives every process."""
     return directory.parent.name.startswith("cosim-fmus-")
 
 

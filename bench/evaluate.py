@@ -6,8 +6,8 @@ For each bundled plant (the paper's Table 1 modal shaper on the oscillator, k ov
   naive    fmpy.simulate_fmu once per sample (extracts, parses, instantiates every time)
   bare     a low-level fmpy loop: one FMU2Slave instantiated once; per run reset,
            setupExperiment, parameters, init, one doStep per impulse interval, getReal
-  runner   cosim.evaluation.Runner in this process
-  eval-1   cosim.evaluation.Evaluator on a 1-process executor (make_executor(1))
+  runner   cosim.evaluation.runner.Runner in this process
+  eval-1   cosim.evaluation.runner.Evaluator on a 1-process executor (make_executor(1))
   eval-2   Evaluator on make_executor(2), chunks=2
   ctrl-1/2 a control: pure-Python work as long as one batch, on the 1-worker pool and split
            over the 2-worker pool: what two processes can gain on this shared machine right now
@@ -45,9 +45,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cosim.evaluation import Evaluator, Runner, RunSetup  # noqa: E402
-from cosim.executors import make_executor  # noqa: E402
-from cosim.shaper import Shaper, read_shaper  # noqa: E402
+from cosim.evaluation.runner import Evaluator, Runner, RunSetup  # noqa: E402
+from cosim.runtime.executors import make_executor  # noqa: E402
+from cosim.shapers.filter import Shaper, read_shaper  # noqa: E402
 
 CASES = [
     # name, spec, shaper file

@@ -2,7 +2,7 @@
 
 For each bundled plant (Table 1's modal shaper on the oscillator over its 9 design samples of k,
 Table 3's modal shaper on the crane over its 9 samples of ratio) this times, in one process on
-one cosim.evaluation.Runner, in interleaved rounds (the order rotates each round):
+one cosim.evaluation.runner.Runner, in interleaved rounds (the order rotates each round):
 
   to T      every run ends at T (what evaluation cost before the window)
   window    every run continues over its sample's default settle window (three periods of the
@@ -33,9 +33,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cosim.evaluation import Job, Runner, RunSetup  # noqa: E402
-from cosim.settle import Window, settle_model, window_for  # noqa: E402
-from cosim.shaper import read_shaper  # noqa: E402
+from cosim.evaluation.runner import Job, Runner, RunSetup  # noqa: E402
+from cosim.modes.model import settle_model  # noqa: E402
+from cosim.run.settle import Window, window_for  # noqa: E402
+from cosim.shapers.filter import read_shaper  # noqa: E402
 
 CASES = [
     ("oscillator", ROOT / "specs/oscillator.toml", ROOT / "specs/paper/table1-modal.toml"),

@@ -8,7 +8,7 @@ same spec and seed.
 >>> study.shapers["modal"].times
 >>> study.write("out/oscillator")
 
-Worker processes start without running the caller's script again (cosim.executors), so all of
+Worker processes start without running the caller's script again (cosim.runtime.executors), so all of
 this works from a plain script without an ``if __name__ == "__main__":`` guard.
 
 References
@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import BadInput
-from cosim.plant import Plant
-from cosim.shaper import Shaper
-from cosim.spec import Spec
+from cosim.fmi.plant import Plant
+from cosim.shapers.filter import Shaper
+from cosim.spec.model import Spec
 
 __all__ = ["Evaluation", "Plant", "Shaper", "Spec", "Study", "design", "evaluate", "load_spec"]
 
@@ -53,7 +53,7 @@ def load_spec(path: str | os.PathLike) -> Spec:
         The file is missing or malformed, or a key has a bad value; the message names the file,
         the key and its line.
     """
-    from cosim.spec import load_spec as load
+    from cosim.spec.reader import load_spec as load
 
     return load(path)
 
@@ -71,14 +71,14 @@ class Study:
     designs : dict of str to DesignResult
         Each method's optimizer outcome (worst cost, convergence, starts).
     evaluations : dict
-        Set name ("design", "validation") to label to ``cosim.study.Evaluation``: every shaper,
+        Set name ("design", "validation") to label to ``cosim.study.results.Evaluation``: every shaper,
         designed and baseline, on that set.
     elapsed : float
         Wall time of the design in seconds.
     """
 
     def __init__(self, result, progress: bool = True):
-        self.result = result  # the cosim.study.Study the report and results file are made from
+        self.result = result  # the cosim.study.results.Study the report and results file are made from
         self.progress = progress
 
     @property
@@ -119,8 +119,8 @@ class Study:
         Path
             The report's path.
         """
-        from cosim.outputs import write_design
-        from cosim.progress import Phases, Quiet
+        from cosim.common.progress import Phases, Quiet
+        from cosim.report.outputs import write_design
 
         bar = Phases(self.spec.name) if self.progress else Quiet()
         try:
@@ -169,8 +169,8 @@ def design(spec: Spec | str | os.PathLike, workers: int | None = None,
     .. [1] A. Kumar and T. Singh, "Robust time-delay filter design using modal costs",
        Automatica, 2010.
     """
-    from cosim.progress import Phases
-    from cosim.study import run_study
+    from cosim.common.progress import Phases
+    from cosim.study.run import run_study
 
     spec = _spec(spec)
     bar = Phases(spec.name) if progress else None
@@ -244,7 +244,7 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
         this linearizes every sample).
     cycle_time : float, optional
         Evaluate each shaper as a controller of this cycle time [s] runs it: its impulse times
-        rounded to whole cycles (``cosim.export.round_to_cycles``, as ``cosim export`` writes
+        rounded to whole cycles (``cosim.shapers.export.round_to_cycles``, as ``cosim export`` writes
         it); ``Evaluation.shaper`` is then the rounded shaper.
     workers, scheduler
         Where the runs go, as for ``design``.
@@ -259,13 +259,13 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
     .. [1] A. Kumar and T. Singh, "Robust time-delay filter design using modal costs",
        Automatica, 2010.
     """
-    from cosim.costs import MODAL_METHODS
-    from cosim.study import Session
+    from cosim.robust.costs import MODAL_METHODS
+    from cosim.study.session import Session
 
     spec = _spec(spec)
     labelled = _labelled(shapers)
     if cycle_time is not None:
-        from cosim.export import round_to_cycles
+        from cosim.shapers.export import round_to_cycles
 
         labelled = [(label, round_to_cycles(s, cycle_time).shaper) for label, s in labelled]
     methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
@@ -311,7 +311,7 @@ def _shaper(item) -> Shaper:
 
 
 def _samples(spec: Spec, samples):
-    from cosim.sampling import Samples, design_samples, validation_samples
+    from cosim.robust.sampling import Samples, design_samples, validation_samples
 
     if samples is None:
         return design_samples(spec)

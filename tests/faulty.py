@@ -1,7 +1,7 @@
 """Test FMUs built from tests/fmus/src/: the faulty oscillators and the FMI 3.0 oscillator.
 
 ``faulty_fmu(name, directory)`` builds one of the faulty FMI 2.0 variants of the three-mass
-oscillator (FAULTS) into ``directory`` with cosim.fmubuild and returns its path;
+oscillator (FAULTS) into ``directory`` with cosim.fmi.build and returns its path;
 ``oscillator3_fmu(directory)`` does the same for the FMI 3.0 build of the oscillator. A build is
 done once per (name, directory) in a session; use a session-scoped directory, e.g.
 ``tmp_path_factory.mktemp("fmus")``.
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.fmubuild import build_fmu
+from cosim.fmi.build import build_fmu
 
 REPO = Path(__file__).resolve().parent.parent
 TEST_SRC = Path(__file__).resolve().parent / "fmus" / "src"

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.fmubuild import build_fmu
+from cosim.fmi.build import build_fmu
 
 TESTS = Path(__file__).resolve().parent
 REPO = TESTS.parent

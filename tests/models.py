@@ -1,4 +1,4 @@
-"""Pure-Python stand-ins for the bundled FMUs, implementing cosim.linearize.ModelFunctions.
+"""Pure-Python stand-ins for the bundled FMUs, implementing cosim.modes.linearize.ModelFunctions.
 
 Same names, parameters and equations as the README documents: the three-mass oscillator with collocated PD
 (paper Eq. 8, energy Eq. 33) and the double-pendulum crane with its nonlinear Lagrangian equations

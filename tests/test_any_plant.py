@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from small_spec import small_spec
 
-from cosim.costs import sample_model
-from cosim.plant import Plant
-from cosim.shaper import read_shaper
-from cosim.spec import check_against, load_spec, modes_route
+from cosim.fmi.plant import Plant
+from cosim.modes.model import sample_model
+from cosim.shapers.filter import read_shaper
+from cosim.spec.check import check_against, modes_route
+from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

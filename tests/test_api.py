@@ -43,28 +43,28 @@ def test_the_public_names_are_declared_and_importable():
     for name in cosim.__all__:
         assert getattr(cosim, name) is not None, name
     assert {"load_spec", "design", "evaluate", "Shaper", "Plant", "Study"} <= set(cosim.__all__)
-    assert cosim.Shaper is __import__("cosim.shaper").shaper.Shaper
+    assert cosim.Shaper is __import__("cosim.shapers.filter").shaper.Shaper
     with pytest.raises(AttributeError):
         cosim.run_study  # noqa: B018  internals stay internal
     # no submodule shadows an API name once the machinery has loaded
-    from cosim.study import run_study
+    from cosim.study.run import run_study
 
     assert callable(cosim.design) and cosim.design.__module__ == "cosim.api"
-    assert callable(cosim.evaluate) and run_study.__module__ == "cosim.study"
+    assert callable(cosim.evaluate) and run_study.__module__ == "cosim.study.run"
 
 
 def test_every_public_name_has_numpy_sections_and_the_examples_run():
     import doctest
     import inspect
 
-    import cosim.shaper
+    import cosim.shapers.filter
 
     for name in ("load_spec", "design", "evaluate", "Study", "Evaluation", "Shaper", "Plant",
                  "Spec"):
         doc = inspect.getdoc(getattr(cosim, name)) or ""
         sections = re.findall(r"^(Parameters|Returns|Attributes|Raises)\n-{4,}$", doc, re.M)
         assert sections, name
-    failures, tried = doctest.testmod(cosim.shaper, extraglobs={}, report=False)[:2]
+    failures, tried = doctest.testmod(cosim.shapers.filter, extraglobs={}, report=False)[:2]
     assert tried >= 2 and failures == 0
 
 
@@ -179,7 +179,7 @@ def test_a_worker_start_that_fails_says_what_to_add_and_never_blames_the_fmu(tmp
     code = (
         "import multiprocessing.spawn\n"
         "import cosim\n"
-        "import cosim.executors as executors\n"
+        "import cosim.runtime.executors as executors\n"
         "multiprocessing.spawn.get_preparation_data = executors._stdlib_preparation_data\n"
         "try:\n"
         f"    cosim.design({str(spec_path)!r}, workers=1, progress=False)\n"

@@ -1,4 +1,4 @@
-"""The FMU archive (cosim.archive): bounded before extraction, extracted once per machine per
+"""The FMU archive (cosim.fmi.archive): bounded before extraction, extracted once per machine per
 FMU hash into a cache every process shares, safe under concurrent workers."""
 
 import multiprocessing
@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from small_spec import small_spec
 
-from cosim.archive import LOG_FILE, Limits, cache_folder, unpack
 from cosim.errors import BadInput
-from cosim.plant import Plant
+from cosim.fmi.archive import LOG_FILE, Limits, cache_folder, unpack
+from cosim.fmi.plant import Plant
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cosim.classic import (
+from cosim.cli.group import Group as Group  # the main group's error handling
+from cosim.cli.shaper import shaper_command
+from cosim.errors import BadInput
+from cosim.shapers.classic import (
     SHAPERS,
     classic,
     convolve,
@@ -20,10 +23,7 @@ from cosim.classic import (
     zvd,
     zvdd,
 )
-from cosim.cli.group import _Group as Group  # the main group's error handling
-from cosim.cli.shaper import shaper_command
-from cosim.errors import BadInput
-from cosim.shaper import Shaper
+from cosim.shapers.filter import Shaper
 
 F = 2.0  # design frequency [Hz]
 DAMPINGS = [0.0, 0.05, 0.2, 0.4]

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from cosim.cli.group import BROKEN_PIPE, main
-from cosim.plant import Variable
+from cosim.fmi.plant import Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 CRANE = ROOT / "fmus" / "DoublePendulumCrane.fmu"

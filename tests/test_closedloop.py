@@ -1,4 +1,4 @@
-"""A bare plant closed by cosim's controller (cosim.closedloop) against the FMUs with the loop
+"""A bare plant closed by cosim's controller (cosim.control.loop) against the FMUs with the loop
 compiled in (Kumar & Singh 2010, Sect. 5; Sect. 6.1 Eq. 8 and 6.2 Eqs. 39-41 are the two loops).
 
 Through Model Exchange the closed loop is the compiled-in loop's ODE, integrated with the same
@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import cosim.closedloop as closedloop
-from cosim.closedloop import STEP_FRACTION, ClosedLoop
-from cosim.controller import Controller
-from cosim.linearize import linear_model
-from cosim.modal import modal_analysis
-from cosim.plant import Plant
-from cosim.shaper import Shaper, read_shaper
-from cosim.spec import load_spec
+import cosim.control.loop as closedloop
+from cosim.control.controller import Controller
+from cosim.control.loop import STEP_FRACTION, ClosedLoop
+from cosim.fmi.plant import Plant
+from cosim.modes.linearize import linear_model
+from cosim.modes.modal import modal_analysis
+from cosim.shapers.filter import Shaper, read_shaper
+from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS, SPECS = ROOT / "fmus", ROOT / "specs"
@@ -79,12 +79,12 @@ def test_the_python_loop_is_the_compiled_loop():
         twin.close()
         with loop:
             compiled = loop.run(shaper, T)
-            saved = closedloop._native_library
-            closedloop._native_library = lambda: None
+            saved = closedloop.native_library
+            closedloop.native_library = lambda: None
             try:
                 python = loop.run(shaper, T)
             finally:
-                closedloop._native_library = saved
+                closedloop.native_library = saved
         assert worst(compiled.states, python.states, loop.states) <= 1e-7
         # the peak at the Python solver's own steps, a few percent apart at most
         assert python.actuator_peak == pytest.approx(compiled.actuator_peak, rel=0.05)
@@ -187,12 +187,12 @@ def test_a_saturated_drive_reports_its_limit_and_time_there():
         step = loop.run(Shaper.step(), T)
         # a step asks kp * 1 = 5 N at t = 0: clipped to 1 N for a while
         assert step.actuator_peak == 1.0 and 0.5 < step.saturated_time < T
-        saved = closedloop._native_library
-        closedloop._native_library = lambda: None
+        saved = closedloop.native_library
+        closedloop.native_library = lambda: None
         try:
             python = loop.run(Shaper.step(), T)
         finally:
-            closedloop._native_library = saved
+            closedloop.native_library = saved
         assert python.saturated_time == pytest.approx(step.saturated_time, abs=0.02)
 
 
@@ -267,9 +267,9 @@ DESIGNS = {
 def test_designs_from_the_bare_plant_reach_the_compiled_in_designs(tmp_path, case):
     """The same reduced spec on both sides: every method's worst design cost from the bare
     plant closed here is the compiled-in loop's within 1e-6 relative."""
-    from cosim.outputs import results_document
-    from cosim.report import render
-    from cosim.study import run_study
+    from cosim.report.html import render
+    from cosim.report.outputs import results_document
+    from cosim.study.run import run_study
 
     d = DESIGNS[case]
     worst = {}
@@ -319,7 +319,7 @@ def test_an_uncertain_gain_is_set_per_sample_like_a_parameter():
 
 
 def test_a_saturated_loop_short_of_the_reference_says_so():
-    from cosim.demand import ActuatorDemand, Coupling, short_note
+    from cosim.robust.demand import ActuatorDemand, CouplingAccuracy, short_note
 
     short = ActuatorDemand({"k": 0.7}, 2.0, 3.4, 0.057, 2.0, 1.0)
     assert short.short_of_reference and not short.reached
@@ -327,7 +327,7 @@ def test_a_saturated_loop_short_of_the_reference_says_so():
     assert "k = 0.7" in short_note("step", short)
     fits = ActuatorDemand({"k": 0.7}, 1.5, 0.0, 0.057, 2.0, 1.0)  # never saturated
     assert not fits.short_of_reference
-    assert Coupling(0.05, 0.2, 0.1, "the Model Exchange loop", True).order == pytest.approx(1.0)
+    assert CouplingAccuracy(0.05, 0.2, 0.1, "the Model Exchange loop", True).order == pytest.approx(1.0)
 
 
 def test_without_a_compiler_the_loop_runs_in_python_and_says_so(tmp_path):
@@ -339,10 +339,10 @@ def test_without_a_compiler_the_loop_runs_in_python_and_says_so(tmp_path):
 
     script = (
         "import warnings\n"
-        "from cosim.closedloop import ClosedLoop\n"
-        "from cosim.plant import Plant\n"
-        "from cosim.shaper import Shaper\n"
-        "from cosim.spec import load_spec\n"
+        "from cosim.control.loop import ClosedLoop\n"
+        "from cosim.fmi.plant import Plant\n"
+        "from cosim.shapers.filter import Shaper\n"
+        "from cosim.spec.reader import load_spec\n"
         f"spec = load_spec({str(SPECS / 'oscillator-plant.toml')!r})\n"
         "loop = ClosedLoop(Plant(spec.fmu, interface='ModelExchange'), spec.controller, owns=True)\n"
         "with warnings.catch_warnings(record=True) as caught:\n"
@@ -386,10 +386,11 @@ def test_an_fmi3_plant_is_closed_by_the_python_loop(foreign_fmus, interface):
 
 @pytest.mark.parametrize("case", CASES)
 def test_the_settle_window_after_T_is_the_compiled_in_loops(case):
-    """The run continues past T with r held (the residual vibration, cosim.settle): the closed
+    """The run continues past T with r held (the residual vibration, cosim.run.settle): the closed
     loop's residual and settling time are the compiled-in loop's, through the window each one's
     own linearization gives."""
-    from cosim.settle import settle_model, window_for
+    from cosim.modes.model import settle_model
+    from cosim.run.settle import window_for
 
     loop, twin, shaper, T = loop_and_reference(case)
     parameters = CASES[case][3]
@@ -405,12 +406,13 @@ def test_the_settle_window_after_T_is_the_compiled_in_loops(case):
 
 @pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])
 def test_an_output_expression_is_evaluated_in_the_settle_window(interface):
-    """``output`` may be an expression (cosim.expression): the window evaluates it at every
+    """``output`` may be an expression (cosim.common.expression): the window evaluates it at every
     point instead of reading an FMU variable. The residual max |y - y_f| over the window is
     linear in y, so ``2*y`` gives twice the residual of ``y`` (band doubled: the same settling
     time), and ``y - r`` (r held at its final value) the same as ``y``; both for the loop closed
-    here and for a plant run (cosim.plant)."""
-    from cosim.settle import settle_model, window_for
+    here and for a plant run (cosim.fmi.plant)."""
+    from cosim.modes.model import settle_model
+    from cosim.run.settle import window_for
 
     loop, twin, shaper, T = loop_and_reference("oscillator", interface)
     parameters = CASES["oscillator"][3]

@@ -1,4 +1,4 @@
-"""The spec's [controller] table (cosim.controller, cosim.spec): what it reads, every bad input
+"""The spec's [controller] table (cosim.control.controller, cosim.spec.reader): what it reads, every bad input
 refused with one line naming the key and its line, and the control law itself."""
 
 from __future__ import annotations
@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.controller import FILTER_N, Controller
+from cosim.control.controller import FILTER_N, Controller
 from cosim.errors import BadInput
-from cosim.plant import Plant
-from cosim.spec import check_against, load_spec
+from cosim.fmi.plant import Plant
+from cosim.spec.check import check_against
+from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU = ROOT / "fmus" / "ThreeMassOscillatorPlant.fmu"

@@ -11,7 +11,7 @@ import pytest
 from closed_form import oscillator_matrices, shaped_response
 from small_spec import small_spec
 
-from cosim.shaper import read_shaper
+from cosim.shapers.filter import read_shaper
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs"

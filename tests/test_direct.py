@@ -76,9 +76,9 @@ def test_direct_is_refused_where_the_residual_cannot_be_measured(tmp_path):
     """A window without y_f (a plant without Model Exchange, no identified modes) has no
     residual to minimise: direct is refused with a line saying why; other methods pass."""
     from cosim.errors import BadInput
-    from cosim.settle import window_for
-    from cosim.spec import load_spec
-    from cosim.study import check_direct
+    from cosim.run.settle import window_for
+    from cosim.spec.reader import load_spec
+    from cosim.study.run import check_direct
 
     spec = tmp_path / "small.toml"
     spec.write_text(small_spec(OSCILLATOR))

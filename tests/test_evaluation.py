@@ -1,12 +1,12 @@
 """Runs in workers: the in-process runner, superposition and its linearity check, the
-evaluator over a pool (issue 5)."""
+evaluator over a pool."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cosim.evaluation import (
+from cosim.evaluation.runner import (
     LINEARITY_TOLERANCE,
     Evaluator,
     Runner,
@@ -14,10 +14,11 @@ from cosim.evaluation import (
     SuperposedRunner,
     linearity_task,
 )
-from cosim.executors import WorkerPool
-from cosim.minimax import Filter
-from cosim.settle import RESIDUAL, settle_model, window_for
-from cosim.shaper import read_shaper
+from cosim.modes.model import settle_model
+from cosim.robust.minimax import Filter
+from cosim.run.settle import RESIDUAL, window_for
+from cosim.runtime.executors import WorkerPool
+from cosim.shapers.filter import read_shaper
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

@@ -1,5 +1,5 @@
-"""Shapers for machine controllers (cosim.export, ``cosim export``): rounding to cycles, the C
-filter compiled with the system compiler against cosim's own staircase (cosim.shaper, Eq. 16),
+"""Shapers for machine controllers (cosim.shapers.export, ``cosim export``): rounding to cycles, the C
+filter compiled with the system compiler against cosim's own staircase (cosim.shapers.filter, Eq. 16),
 the Structured Text function block run line for line against the C, and the command's bad
 input."""
 
@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.export import MAX_HISTORY, c_header, round_to_cycles, structured_text
-from cosim.shaper import Shaper, read_shaper
+from cosim.shapers.export import MAX_HISTORY, c_header, round_to_cycles, structured_text
+from cosim.shapers.filter import Shaper, read_shaper
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_MODAL = ROOT / "specs" / "paper" / "table1-modal.toml"
@@ -283,7 +283,7 @@ def test_evaluate_at_a_cycle_time_is_the_rounded_shaper(tmp_path):
 ])
 def test_a_bad_cycle_time_in_the_spec_names_the_key(tmp_path, value, message):
     from cosim.errors import BadInput
-    from cosim.spec import load_spec
+    from cosim.spec.reader import load_spec
 
     text = (ROOT / "specs" / "oscillator.toml").read_text()
     text = text.replace("final_time = 12.0", f"final_time = 12.0\ncycle_time = {value}")

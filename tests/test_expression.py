@@ -4,10 +4,11 @@ construct they refuse (parsed against a whitelist, never evaluated as Python).""
 import numpy as np
 import pytest
 
+from cosim.common.expression import ExpressionError, parse_expression
 from cosim.errors import BadInput
-from cosim.expression import ExpressionError, parse_expression
-from cosim.plant import Plant
-from cosim.spec import check_against, load_spec
+from cosim.fmi.plant import Plant
+from cosim.spec.check import check_against
+from cosim.spec.reader import load_spec
 from tests.test_spec import ROOT, spec_text, write
 
 

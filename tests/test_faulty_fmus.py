@@ -22,8 +22,8 @@ from fmpy.fmi2 import (
 )
 
 from cosim.errors import SimulationFailed
-from cosim.plant import Plant
-from cosim.shaper import Shaper
+from cosim.fmi.plant import Plant
+from cosim.shapers.filter import Shaper
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from faulty import oscillator3_fmu
 
-from cosim.plant import Plant
-from cosim.shaper import Shaper
+from cosim.fmi.plant import Plant
+from cosim.shapers.filter import Shaper
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

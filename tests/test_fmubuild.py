@@ -1,4 +1,4 @@
-"""cosim.fmubuild: the bundled FMUs are what the repository's sources build."""
+"""cosim.fmi.build: the bundled FMUs are what the repository's sources build."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import fmpy
 import numpy as np
 import pytest
 
-from cosim import fmubuild
 from cosim.errors import BadInput
+from cosim.fmi import build as fmubuild
 
 REPO = Path(__file__).resolve().parent.parent
 SRC = REPO / "fmus" / "src"
@@ -35,7 +35,7 @@ def test_bundled_fmu_matches_repository_sources(name):
         assert zf.read("modelDescription.xml") == (SRC / name / "modelDescription.xml").read_bytes()
         shipped = {n[len("sources/"):] for n in names if n.startswith("sources/")}
         want = expected_sources(name)
-        assert shipped == set(want), "stale FMU: run python -m cosim.fmubuild"
+        assert shipped == set(want), "stale FMU: run python -m cosim.fmi.build"
         for f, path in want.items():
             assert zf.read(f"sources/{f}") == path.read_bytes(), f"stale sources/{f}"
         assert f"binaries/{fmpy.platform}/{name}{fmpy.sharedLibraryExtension}" in names

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from foreign import NAMES
 
-from cosim.plant import Plant
-from cosim.shaper import Shaper
+from cosim.fmi.plant import Plant
+from cosim.shapers.filter import Shaper
 
 OSCILLATOR = Path(__file__).resolve().parents[1] / "fmus" / "ThreeMassOscillator.fmu"
 SHAPER = Shaper((0.2, 0.12, 0.33, 0.12, 0.04, 0.19), (0.0, 3.24, 5.87, 8.08, 9.91, 12.0))

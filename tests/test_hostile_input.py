@@ -21,12 +21,12 @@ import pytest
 from click.testing import CliRunner
 from small_spec import small_spec
 
-from cosim import workload
 from cosim.cli import main
+from cosim.common.files import TEXT_LIMIT
 from cosim.errors import BadInput
-from cosim.files import TEXT_LIMIT
-from cosim.spec import load_spec
-from cosim.study import Checkpoint
+from cosim.spec import workload
+from cosim.spec.reader import load_spec
+from cosim.study.checkpoint import Checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs"
@@ -178,7 +178,7 @@ def test_the_limits_are_raised_in_execution(write):
 def test_a_normal_mean_outside_the_range_but_in_reach_gives_finite_weights(write):
     """The weights are relative densities (Eq. 18's remark), summed as logarithms: a mean 5 std
     beyond the range still weights its near edge 1 and the far edge exp(-(z_far^2-z_near^2)/2)."""
-    from cosim.sampling import design_samples
+    from cosim.robust.sampling import design_samples
 
     text = swap(spec_text(), "nominal = 1.0", 'nominal = 1.0\ndistribution = "normal"\n'
                 "mean = 1.9\nstd = 0.1")
@@ -193,7 +193,7 @@ def test_a_normal_mean_outside_the_range_but_in_reach_gives_finite_weights(write
 def test_too_many_workers_are_capped_to_the_work(tmp_path):
     """workers = 100000 for a 4-sample design with 1 start of 1 method: no more processes than
     the largest batch of tasks (the 7 validation samples it linearizes) or the CPUs."""
-    from cosim.study import Session
+    from cosim.study.session import Session
 
     path = tmp_path / "s.toml"
     path.write_text(small_spec(OSCILLATOR, methods=("modal",), starts=1).replace(
@@ -535,12 +535,12 @@ def test_a_checkpoint_entry_that_is_no_finished_start_is_refused(tmp_path, write
 def test_sigterm_before_any_start_finished_does_not_advise_resume(tmp_path, write, monkeypatch):
     """The interruption arrives (as KeyboardInterrupt, which SIGTERM becomes) while the first
     starts run: nothing is saved, so --resume is not advised, and --resume then says why."""
-    import cosim.study
+    import cosim.study.run
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cosim.study, "run_study", interrupted)
+    monkeypatch.setattr(cosim.study.run, "run_study", interrupted)
     spec = write(spec_text())
     out = tmp_path / "out"
     result = run("design", spec, "--out", out)

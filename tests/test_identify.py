@@ -1,4 +1,4 @@
-"""Modes identified from co-simulated responses (cosim.identify), against the linearization's
+"""Modes identified from co-simulated responses (cosim.modes.identify), against the linearization's
 (item 2's A, C form) on the bundled oscillator, driven through its Co-Simulation interface only."""
 
 from pathlib import Path
@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import identify as identification
-from cosim.costs import sample_model
-from cosim.identify import IdentificationFailed, fitted_cost, identify, window_times
-from cosim.plant import Plant
-from cosim.shaper import Shaper, read_shaper
-from cosim.spec import load_spec
+from cosim.fmi.plant import Plant
+from cosim.modes import identify as identification
+from cosim.modes.identify import IdentificationFailed, fitted_cost, identify, window_times
+from cosim.modes.model import sample_model
+from cosim.shapers.filter import Shaper, read_shaper
+from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = load_spec(ROOT / "specs" / "oscillator.toml")

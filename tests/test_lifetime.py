@@ -1,5 +1,5 @@
 """Workers that die with their parent, and temporary folders of a killed run removed by the next
-run (cosim.lifetime): SIGKILL of ``cosim design`` leaves no process and, after the next run,
+run (cosim.runtime.lifetime): SIGKILL of ``cosim design`` leaves no process and, after the next run,
 no folder behind."""
 
 import os
@@ -13,7 +13,7 @@ import pytest
 from faulty import faulty_fmu
 from small_spec import small_spec
 
-from cosim.lifetime import owned_folder, remove_orphaned
+from cosim.runtime.lifetime import owned_folder, remove_orphaned
 
 # the processes are looked up in /proc
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc")
@@ -104,7 +104,7 @@ def test_a_worker_whose_parent_dies_ends_at_once(tmp_path):
     code = (
         "import os, subprocess, sys, time\n"
         "child = subprocess.Popen([sys.executable, '-c', 'import os, sys, time\\n"
-        "from cosim.lifetime import tie_to_parent\\n"
+        "from cosim.runtime.lifetime import tie_to_parent\\n"
         "tie_to_parent(int(sys.argv[1]))\\n"
         "print(os.getpid(), flush=True)\\n"
         "time.sleep(600)', str(os.getpid())], stdout=subprocess.PIPE, text=True)\n"

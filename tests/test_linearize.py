@@ -1,4 +1,4 @@
-"""cosim.linearize against closed forms (paper Eqs. 8, 39-41) on the pure-Python models."""
+"""cosim.modes.linearize against closed forms (paper Eqs. 8, 39-41) on the pure-Python models."""
 
 import json
 import warnings
@@ -9,7 +9,7 @@ import pytest
 from models import Crane, Oscillator, Wrapped, complex_step_jacobians
 
 from cosim.errors import BadInput, SimulationFailed
-from cosim.linearize import (
+from cosim.modes.linearize import (
     FIRST_DERIVATIVE_STEP,
     LinearizationWarning,
     ModelFunctions,
@@ -241,13 +241,13 @@ def test_json_document():
     assert "eigenvalues" in str(lin)
 
 
-# -- the bundled FMUs through cosim.plant (skipped where the plant layer or the FMUs are missing)
+# -- the bundled FMUs through cosim.fmi.plant (skipped where the plant layer or the FMUs are missing)
 
 FMUS = Path(__file__).resolve().parent.parent / "fmus"
 
 
 def _fmu_model(name, **parameters):
-    plant_module = pytest.importorskip("cosim.plant")
+    plant_module = pytest.importorskip("cosim.fmi.plant")
     path = FMUS / f"{name}.fmu"
     if not path.exists():
         pytest.skip(f"{path} not built")

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from cosim.cli.table import parse_range
+from cosim.common.progress import Quiet
 from cosim.errors import BadInput
-from cosim.lookup import (
+from cosim.lookup.tables import (
     AMPLITUDE_TOLERANCE,
     LookupTable,
     TableEntry,
@@ -20,9 +21,8 @@ from cosim.lookup import (
     read_table,
     write_table,
 )
-from cosim.progress import Quiet
-from cosim.shaper import Shaper, read_shaper
-from cosim.spec import load_spec
+from cosim.shapers.filter import Shaper, read_shaper
+from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,13 +40,13 @@ def cosim(*args, cwd=None):
 
 def invoke(*args):
     """A command in this process (click's CliRunner) on a small group with cosim's error
-    handling (cosim.cli.group._Group: one line on stderr, the documented exit status)."""
+    handling (cosim.cli.group.Group: one line on stderr, the documented exit status)."""
     from click.testing import CliRunner
 
-    from cosim.cli.group import _Group
+    from cosim.cli.group import Group
     from cosim.cli.table import lookup_command, table_command
 
-    return CliRunner().invoke(_Group("cosim", commands=[table_command, lookup_command]),
+    return CliRunner().invoke(Group("cosim", commands=[table_command, lookup_command]),
                               [str(a) for a in args])
 
 
@@ -98,8 +98,8 @@ PROGRESS = Recorded()  # the table's in ``built``
 def built(tmp_path_factory):
     """The table over T = 10, 11, 12 s and d = 0.5, 1, and the unshaped step's worst modal cost
     at T = 12 s, d = 1 on the same design samples."""
-    from cosim.sampling import design_samples
-    from cosim.study import Session
+    from cosim.robust.sampling import design_samples
+    from cosim.study.session import Session
 
     folder = tmp_path_factory.mktemp("lookup")
     spec = load_spec(small_spec(folder))

@@ -1,12 +1,12 @@
-"""cosim.modal against the paper: Eqs. 9, 11-12, 17, 37 and the weight orderings of Figs. 8, 15."""
+"""cosim.modes.modal against the paper: Eqs. 9, 11-12, 17, 37 and the weight orderings of Figs. 8, 15."""
 
 import numpy as np
 import pytest
 from models import Crane, Oscillator, Wrapped
 
 from cosim.errors import BadInput
-from cosim.linearize import linear_model
-from cosim.modal import METHODS, match_eigenvalues, modal_analysis, modal_weights, mode_shapes
+from cosim.modes.linearize import linear_model
+from cosim.modes.modal import METHODS, match_eigenvalues, modal_analysis, modal_weights, mode_shapes
 
 K_RANGE = np.linspace(0.6, 1.4, 9)  # Sect. 6.1's uncertainty in k
 RATIO_RANGE = np.linspace(2.0, 8.0, 13)  # Sect. 6.2's uncertainty in l1/l2

@@ -1,4 +1,4 @@
-"""The modal method without M (cosim.output_modes): Eq. 28 from each mode's residual amplitude in
+"""The modal method without M (cosim.modes.output_modes): Eq. 28 from each mode's residual amplitude in
 the output, from a linearization's A and C alone."""
 
 from pathlib import Path
@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.costs import sample_model
-from cosim.output_modes import from_linearization, modal_cost
-from cosim.plant import Plant
-from cosim.sampling import design_samples
-from cosim.shaper import Shaper, read_shaper
-from cosim.spec import load_spec
+from cosim.fmi.plant import Plant
+from cosim.modes.model import sample_model
+from cosim.modes.output_modes import from_linearization, modal_cost
+from cosim.robust.sampling import design_samples
+from cosim.shapers.filter import Shaper, read_shaper
+from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs"

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from closed_form import oscillator_matrices, shaped_response
 
-from cosim import plant as plant_module
 from cosim.errors import BadInput, SimulationFailed
-from cosim.plant import Plant
-from cosim.shaper import Shaper
+from cosim.fmi import plant as plant_module
+from cosim.fmi.plant import Plant
+from cosim.shapers.filter import Shaper
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
@@ -246,7 +246,7 @@ def test_link_entries_are_refused(tmp_path):
 
 
 def test_the_extraction_folder_is_the_machines_shared_copy():
-    """Unpacked once per machine per FMU hash (cosim.archive): it outlives the plant."""
+    """Unpacked once per machine per FMU hash (cosim.fmi.archive): it outlives the plant."""
     with Plant(OSCILLATOR) as plant:
         folder = plant._directory
         assert (folder / "modelDescription.xml").is_file()

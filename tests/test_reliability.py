@@ -1,5 +1,5 @@
 """Faulty FMUs, crashed and hung workers, interrupted designs: the exit status, the message,
-nothing half-written, nothing left behind (issue 6)."""
+nothing half-written, nothing left behind."""
 
 import json
 import os

@@ -1,5 +1,5 @@
-"""The HTML report (cosim.report) of a real, small study, opened in headless Chromium; and the
-filter-zero finder of cosim.figures against the closed-form zeros of two-impulse shapers."""
+"""The HTML report (cosim.report.html) of a real, small study, opened in headless Chromium; and the
+filter-zero finder of cosim.report.figures against the closed-form zeros of two-impulse shapers."""
 
 from __future__ import annotations
 
@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.figures import filter_zeros
-from cosim.report import FIGURE_FOLDER, amplitude_text, misjudged, times_text, write_report
-from cosim.spec import load_spec
-from cosim.study import run_study
+from cosim.report.figures import filter_zeros
+from cosim.report.html import FIGURE_FOLDER, amplitude_text, misjudged, times_text, write_report
+from cosim.spec.reader import load_spec
+from cosim.study.run import run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = Path("/usr/bin/chromium")

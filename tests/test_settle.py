@@ -1,4 +1,4 @@
-"""The settle window after T (cosim.settle, cosim.plant's continued run): the residual against the
+"""The settle window after T (cosim.run.settle, cosim.fmi.plant's continued run): the residual against the
 oscillator's closed form, the window's size from the modes, the dense path, bad input."""
 
 import json
@@ -14,18 +14,11 @@ from scipy.linalg import expm
 from scipy.optimize import minimize_scalar
 
 from cosim.errors import BadInput
-from cosim.evaluation import Runner, RunSetup
-from cosim.plant import Plant
-from cosim.settle import (
-    FINE_POINTS,
-    WINDOW_PERIODS,
-    SettleModel,
-    Window,
-    measure,
-    settle_model,
-    window_for,
-)
-from cosim.shaper import Shaper, read_shaper
+from cosim.evaluation.runner import Runner, RunSetup
+from cosim.fmi.plant import Plant
+from cosim.modes.model import SettleModel, settle_model
+from cosim.run.settle import FINE_POINTS, WINDOW_PERIODS, Window, measure_residual, window_for
+from cosim.shapers.filter import Shaper, read_shaper
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
@@ -166,14 +159,14 @@ def test_measure_refines_a_sampled_peak_and_interpolates_the_settling_time():
     one: its envelope at the settling time lies within one period's decay of the band."""
     times = np.linspace(0.0, 10.0, 201)
     values = 0.5 * np.cos(2 * np.pi * (times - 0.013))
-    result = measure(times, values, band=0.05)
+    result = measure_residual(times, values, band=0.05)
     assert result.peak == pytest.approx(0.5, abs=0.5 * 2.3e-4)
     assert 0.5 - np.max(np.abs(values)) > 10 * (0.5 - result.peak)
     values = 0.5 * np.exp(-0.3 * times) * np.cos(2 * np.pi * (times - 0.013))
-    result = measure(times, values, band=0.05)
+    result = measure_residual(times, values, band=0.05)
     assert 0.05 < 0.5 * np.exp(-0.3 * result.settling_time) < 0.05 * np.exp(0.3)
-    assert measure(times, 0.01 * values, band=0.05).settling_time == 0.0
-    assert math.isinf(measure(times, 10 * values, band=0.05).settling_time)
+    assert measure_residual(times, 0.01 * values, band=0.05).settling_time == 0.0
+    assert math.isinf(measure_residual(times, 10 * values, band=0.05).settling_time)
 
 
 def test_no_window_without_a_duration():

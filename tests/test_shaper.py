@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cosim.errors import BadInput
-from cosim.shaper import Shaper, read_shaper, write_shaper
+from cosim.shapers.filter import Shaper, read_shaper, write_shaper
 
 # Table 1 of the paper, "Modal disp. scaled" column (oscillator, T = 12 s).
 TABLE1_MODAL = ((0.20, 0.12, 0.33, 0.12, 0.04, 0.19), (0.0, 3.24, 5.87, 8.08, 9.91, 12.0))

@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 
 from cosim.errors import BadInput
-from cosim.plant import Plant
-from cosim.sampling import design_samples, make_samples, validation_samples
-from cosim.spec import check_against, load_spec
+from cosim.fmi.plant import Plant
+from cosim.robust.sampling import design_samples, make_samples, validation_samples
+from cosim.spec.check import check_against
+from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs"
@@ -55,7 +56,7 @@ def test_samples_and_the_four_times_finer_validation_grid():
 
 
 def test_quasi_random_samples_are_seeded_and_inside_the_box():
-    from cosim.spec import UncertainParameter
+    from cosim.spec.model import UncertainParameter
 
     box = (UncertainParameter("a", 1.0, 2.0, 1.5), UncertainParameter("b", -1.0, 0.0, -0.5))
     for sampling in ("lhs", "sobol"):
@@ -70,7 +71,7 @@ def test_quasi_random_samples_are_seeded_and_inside_the_box():
 
 def test_normal_distribution_weights_the_samples_by_density():
     """Eq. 18's remark: a sample's cost weighted by its probability density (largest 1)."""
-    from cosim.spec import UncertainParameter
+    from cosim.spec.model import UncertainParameter
 
     box = (UncertainParameter("k", 0.6, 1.4, 1.0, "normal", 1.0, 0.2),)
     samples = make_samples(box, "grid", 5)

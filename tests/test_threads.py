@@ -1,5 +1,5 @@
 """Shapers that do not depend on BLAS threading: every process that computes runs its numerical
-libraries on one thread (cosim.threads), so a design under OPENBLAS_NUM_THREADS=1 and one under
+libraries on one thread (cosim.runtime.threads), so a design under OPENBLAS_NUM_THREADS=1 and one under
 the machine's default give the same files, byte for byte."""
 
 import os
@@ -10,9 +10,9 @@ from pathlib import Path
 from small_spec import small_spec
 from threadpoolctl import threadpool_info
 
-from cosim.executors import WorkerPool
-from cosim.spec import load_spec
-from cosim.study import Session
+from cosim.runtime.executors import WorkerPool
+from cosim.spec.reader import load_spec
+from cosim.study.session import Session
 
 ROOT = Path(__file__).resolve().parents[1]
 OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import click
 
+from cosim.common.files import check_writable_folder, shown
 from cosim.errors import BadInput
-from cosim.files import check_writable_folder, shown
 
 
 def parse_assignments(assignments) -> dict[str, float]:

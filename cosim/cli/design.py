@@ -1,4 +1,4 @@
-"""``cosim design`` and ``cosim evaluate``: thin shells over cosim.study."""
+"""``cosim design`` and ``cosim evaluate``: thin shells over cosim.study.run."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from pathlib import Path
 
 import click
 
-from cosim import workload
+from cosim.common.files import check_writable_folder, read_json, shown
+from cosim.common.progress import Phases
 from cosim.errors import BadInput
-from cosim.files import check_writable_folder, read_json, shown
-from cosim.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
-from cosim.progress import Phases
+from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
+from cosim.spec import workload
 
 CHECKPOINT_FILE = "checkpoint.json"
 
@@ -20,7 +20,7 @@ def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = T
                    resume: bool = False) -> None:
     """Refuse, before any work, an --out folder that cannot be written, or whose contents the
     design would destroy: another spec's results, another spec's interrupted design (its
-    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.Checkpoint), files that
+    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.checkpoint.Checkpoint), files that
     are not cosim's. ``--force`` overrides the latter three."""
     where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
@@ -77,8 +77,9 @@ def _cosim_document(path: Path, what: str) -> dict | None:
               "(an error or non-finite values) instead of stopping; the report lists them.")
 def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_failed_samples):
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
-    from cosim.spec import load_spec
-    from cosim.study import Checkpoint, run_study
+    from cosim.spec.reader import load_spec
+    from cosim.study.checkpoint import Checkpoint
+    from cosim.study.run import run_study
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
@@ -142,7 +143,7 @@ _SHORT_NAME = 7  # "mean " + the name fills the column's 12 characters
 
 def performance_column(performance: str) -> str:
     """The design summary's heading for the performance index ``performance``."""
-    from cosim.expression import parse_expression
+    from cosim.common.expression import parse_expression
 
     variable = parse_expression(performance).variable
     return variable if variable is not None and len(variable) <= _SHORT_NAME else PERFORMANCE_COLUMN
@@ -192,12 +193,12 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
                      scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
     from cosim.cli.common import parse_number
-    from cosim.costs import MODAL_METHODS
-    from cosim.export import round_to_cycles
-    from cosim.sampling import check_count, design_samples, validation_samples
-    from cosim.shaper import read_shaper
-    from cosim.spec import load_spec
-    from cosim.study import Session
+    from cosim.robust.costs import MODAL_METHODS
+    from cosim.robust.sampling import check_count, design_samples, validation_samples
+    from cosim.shapers.export import round_to_cycles
+    from cosim.shapers.filter import read_shaper
+    from cosim.spec.reader import load_spec
+    from cosim.study.session import Session
 
     spec = load_spec(spec_file)
     shapers = [read_shaper(path) for path in shaper_files]

@@ -1,5 +1,5 @@
 """``cosim export``: a shaper file as source for a machine controller or as a table; a thin
-shell over cosim.export."""
+shell over cosim.shapers.export."""
 
 from __future__ import annotations
 
@@ -27,9 +27,9 @@ def export_command(shaper_file, form, cycle_time, output_file):
     impulses on the same cycle are merged, so the amplitudes keep their sum, and the largest
     shift is printed on stderr.
     """
-    from cosim.export import export
-    from cosim.files import write_atomically
-    from cosim.shaper import read_shaper
+    from cosim.common.files import write_atomically
+    from cosim.shapers.export import export
+    from cosim.shapers.filter import read_shaper
 
     ts = None if cycle_time is None else parse_number(cycle_time, "--cycle-time")
     path = output_path(output_file, SUFFIXES[form])

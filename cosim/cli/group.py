@@ -10,11 +10,11 @@ import sys
 import click
 
 from cosim.cli.common import FINITE, output_path, parse_assignments
+from cosim.common.files import is_utf8, shown
 from cosim.errors import BadInput, CosimError
-from cosim.files import is_utf8, shown
 
 
-class _Group(click.Group):
+class Group(click.Group):
     """Turns cosim's errors into one line on stderr and the documented exit status."""
 
     def parse_args(self, ctx, args):
@@ -75,18 +75,18 @@ def _terminated(signum, frame):
     raise KeyboardInterrupt  # SIGTERM ends a command as cleanly as Ctrl-C does
 
 
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="cosim")
 def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
-    from cosim.threads import pin_to_one_thread
+    from cosim.runtime.threads import pin_to_one_thread
 
     signal.signal(signal.SIGTERM, _terminated)
     pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
 
 
 def _open(fmu: str, interface: str | None = None):
-    from cosim.plant import Plant
+    from cosim.fmi.plant import Plant
 
     return Plant(fmu, interface=interface)
 
@@ -149,9 +149,9 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
              plot_vars, interface, csv_file, plot_file, points):
     """One run of FMU: an unshaped step of the input, or the reference shaped by --shaper, run
     on past the shaper's end so that the residual vibration shows."""
-    from cosim.files import write_atomically
-    from cosim.shaper import Shaper, read_shaper
-    from cosim.simulate import csv_text, look
+    from cosim.common.files import write_atomically
+    from cosim.evaluation.look import csv_text, look
+    from cosim.shapers.filter import Shaper, read_shaper
 
     values = parse_assignments(assignments)
     csv_path = output_path(csv_file, (".csv",))
@@ -160,7 +160,7 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
         raise BadInput(f"--stop-time must be positive, not {stop_time:g}")
     if settle_window is not None and not settle_window > 0:
         raise BadInput(f"--settle-window must be positive, not {settle_window:g}")
-    from cosim.spec import MAX_SECONDS
+    from cosim.spec.reader import MAX_SECONDS
 
     for option, seconds in (("--stop-time", stop_time), ("--settle-window", settle_window)):
         if seconds is not None and seconds > MAX_SECONDS:
@@ -192,7 +192,7 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
             write_atomically(csv_path, csv_text(seen))
             click.echo(f"wrote {csv_path}")
         if plot_path:
-            from cosim.figures import png_bytes, trajectory_figure
+            from cosim.report.figures import png_bytes, trajectory_figure
 
             title = f"{plant.model_name}: {shaper.method} reference"
             if values:

@@ -1,4 +1,4 @@
-"""``cosim linearize`` and ``cosim modes``: thin shells over cosim.linearize and cosim.modal.
+"""``cosim linearize`` and ``cosim modes``: thin shells over cosim.modes.linearize and cosim.modes.modal.
 
 Registered on the ``cosim`` group by cosim.cli. Both linearize at the equilibrium of a value of
 the input (``--reference``, default 0), through the FMU's Model Exchange interface; M and K come
@@ -34,8 +34,8 @@ _ENERGY = click.option(
 def _linear_model(fmu: str, assignments, reference: str, energy: str | None,
                   with_outputs: bool = False):
     # python-control takes a second to import: only the commands that need it pay for it
-    from cosim.linearize import linear_model
-    from cosim.plant import Plant
+    from cosim.fmi.plant import Plant
+    from cosim.modes.linearize import linear_model
 
     values = parse_assignments(assignments)
     r = parse_number(reference, "--reference")
@@ -76,7 +76,7 @@ def _linear_model(fmu: str, assignments, reference: str, energy: str | None,
 def linearize_command(fmu, assignments, reference, energy, as_json):
     """State-space model of FMU at the equilibrium of its reference: eigenvalues, frequencies,
     damping ratios; with --json the matrices A, B, C, D (and M, K from the energy output)."""
-    from cosim.linearize import eigenvalues, json_document
+    from cosim.modes.linearize import eigenvalues, json_document
 
     lin = _linear_model(fmu, assignments, reference, energy)
     if as_json:
@@ -121,10 +121,10 @@ def modes_command(fmu, output, assignments, reference, energy):
     """Modes of FMU at the equilibrium of the reference, seen from output NAME: each mode's
     frequency and damping; with --energy also its modal weight alpha_i (Eq. 27) and
     observability gamma_i^2 (Eq. 30), which need M."""
-    from cosim.costs import output_row
-    from cosim.expression import parse_expression
-    from cosim.modal import modal_analysis
-    from cosim.output_modes import check_row, from_linearization
+    from cosim.common.expression import parse_expression
+    from cosim.modes.modal import modal_analysis
+    from cosim.modes.model import output_row
+    from cosim.modes.output_modes import check_row, from_linearization
 
     expression = parse_expression(output)
     lin, y0, r = _linear_model(fmu, assignments, reference, energy, with_outputs=True)

@@ -24,8 +24,8 @@ FREQUENCIES = (1e-6, 1e6)  # Hz: delays from half a microsecond to about six day
 def shaper_command(name, frequencies, dampings, tolerance, output):
     """The classic shaper NAME (zv, zvd, zvdd, ei, 2hump_ei, si); several --frequency give one
     shaper per mode, convolved."""
-    from cosim.classic import multi_mode
-    from cosim.shaper import write_shaper
+    from cosim.shapers.classic import multi_mode
+    from cosim.shapers.filter import write_shaper
 
     path = output_path(output, (".toml",))
     for frequency in frequencies:

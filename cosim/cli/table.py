@@ -1,4 +1,4 @@
-"""``cosim table`` and ``cosim lookup``: thin shells over cosim.lookup."""
+"""``cosim table`` and ``cosim lookup``: thin shells over cosim.lookup.tables."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import click
 
 from cosim.cli.common import output_path, parse_number
+from cosim.common.progress import Phases
 from cosim.errors import BadInput
-from cosim.progress import Phases
 
 MAX_COUNT = 1000  # values of one axis; the table's whole work is bounded by [execution] max_work
 
@@ -65,9 +65,9 @@ def _number(text: str, option: str, whole: str) -> float:
 def table_command(spec_file, final_time, distance, methods, output, workers, scheduler, rounds):
     """A lookup table of minimax designs over manoeuvres (final time, distance): one shaper per
     manoeuvre and method, all designed at once over the workers."""
-    from cosim.files import check_writable_folder
-    from cosim.lookup import check_axis, design_table, write_table
-    from cosim.spec import MAX_SECONDS, load_spec
+    from cosim.common.files import check_writable_folder
+    from cosim.lookup.tables import check_axis, design_table, write_table
+    from cosim.spec.reader import MAX_SECONDS, load_spec
 
     final_times = check_axis("--final-time", parse_range(final_time, "--final-time"), True)
     distances = (None if distance is None else
@@ -112,8 +112,8 @@ def table_command(spec_file, final_time, distance, methods, output, workers, sch
 def lookup_command(table_file, final_time, distance, method, output):
     """The shaper TABLE.toml gives for a manoeuvre: the entry itself, interpolated between
     entries, or the nearest entry, and which."""
-    from cosim.lookup import lookup, read_table
-    from cosim.shaper import write_shaper
+    from cosim.lookup.tables import lookup, read_table
+    from cosim.shapers.filter import write_shaper
 
     path = output_path(output, (".toml",))
     final_time = _number(final_time, "--final-time", final_time)

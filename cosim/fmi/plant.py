@@ -1,0 +1,1106 @@
+"""The plant: an FMU behind plain methods. This is the one module of cosim that touches fmpy's FMI
+objects; everything above it speaks of parameters, references, states and outputs.
+
+A ``Plant`` opens an FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange), unpacked once per
+machine into a folder shared by every process (cosim.fmi.archive), and runs it with a shaped
+reference (Eq. 16): the input holds the staircase of the shaper between its switching times,
+which are the only communication points. One FMU instance is reused from run to run through the
+FMI reset, and replaced by a fresh one where an FMU's reset fails. Model Exchange FMUs are
+integrated with fmpy's CVode.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import math
+import warnings
+import weakref
+from ctypes import byref, c_double
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim.common.expression import REFERENCE, parse_expression
+from cosim.errors import BadInput, SimulationFailed
+from cosim.fmi.archive import Limits, locked, unpack
+from cosim.run.schedule import MERGE_INTERVAL, RunResult, restart_point, run_schedule, switch_points
+from cosim.run.settle import Residual, Window, measure_residual
+from cosim.shapers.filter import Shaper
+
+DEFAULT_TOLERANCE = 1e-8
+# CVode's BDF method keeps the local error per step within its tolerance; over a manoeuvre the
+# global error grows to about 100 times that (measured on the oscillator against the closed
+# form), so the Model Exchange path asks CVode for 1/100 of the tolerance to match Co-Simulation.
+CVODE_TOLERANCE_FACTOR = 0.01
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One model variable as the FMU declares it."""
+
+    name: str
+    value_reference: int
+    type: str
+    causality: str
+    variability: str
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    unit: str | None = None
+    description: str | None = None
+    derivative_of: str | None = None  # for a derivative variable: the state it differentiates
+
+    def __str__(self) -> str:
+        parts = [f"{self.name}"]
+        if self.start is not None:
+            parts.append(f"= {self.start:g}")
+        if self.unit:
+            parts.append(f"[{self.unit}]")
+        if self.min is not None or self.max is not None:
+            parts.append(_range(self.min, self.max))
+        if self.description:
+            parts.append(f"  {self.description}")
+        return " ".join(parts)
+
+
+def _range(low: float | None, high: float | None) -> str:
+    """A declared range as people write it: ``in [0, 1]``, ``>= 0`` or ``<= 5``."""
+    if high is None:
+        return f">= {low:g}"
+    if low is None:
+        return f"<= {high:g}"
+    return f"in [{low:g}, {high:g}]"
+
+
+class Plant:
+    """An FMU as a plant: its variables, parameters set by name, runs driven by a shaper.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The FMU file (FMI 2.0 or 3.0, Model Exchange and/or Co-Simulation).
+    interface : {"CoSimulation", "ModelExchange"}, optional
+        Which interface runs (default: Co-Simulation where there is one).
+    tolerance : float, optional
+        The integrator's relative tolerance (default: the FMU's default experiment, else 1e-8).
+    name : str, optional
+        What messages call the FMU (default: its file name).
+
+    Attributes
+    ----------
+    variables : dict of str to Variable
+        Every model variable as the FMU declares it (start, min, max, unit).
+    parameters, inputs, outputs : list of Variable
+    states : list of str
+        The continuous states, in the FMU's order.
+
+    Raises
+    ------
+    BadInput
+        The file is not a usable FMU.
+
+    Examples
+    --------
+    >>> with Plant("fmus/ThreeMassOscillator.fmu") as plant:
+    ...     plant.set_parameters({"k": 0.6})
+    ...     result = plant.run(Shaper.step(), stop_time=12.0)
+    ...     result.outputs["F"]
+    """
+
+    def __init__(self, path, interface: str | None = None, tolerance: float | None = None,
+                 name: str | None = None, limits: Limits | None = None,
+                 input: str | None = None):
+        """``name``: what messages call the FMU (default: its file name); ``limits``: how far
+        the archive may unpack (default: cosim.fmi.archive's, from the environment); ``input``: the
+        input the shaper drives (default: the FMU's one real input)."""
+        self.path = Path(path)
+        self.name = name or self.path.name
+        self.input_name = input
+        self._directory = unpack(self.path, limits)  # shared: never written to but by locked()
+        self._read_description()
+        self.interface = self._choose_interface(interface)
+        self._ensure_binary()
+        experiment_tolerance = self.default_experiment.get("tolerance")
+        self.tolerance = tolerance or experiment_tolerance or DEFAULT_TOLERANCE
+        self._parameters: dict[str, float] = {}
+        self._instance: _Instance | None = None
+        self._warned_reset = False
+        self._log: list[str] = []  # the FMU's log lines since the current run started
+
+    # -- what the FMU is ---------------------------------------------------------------------
+
+    def _read_description(self) -> None:
+        from fmpy import read_model_description
+
+        try:
+            md = read_model_description(str(self._directory), validate=False)
+        except Exception as error:  # fmpy raises bare Exceptions for malformed descriptions
+            raise BadInput(f"{self.path}: cannot read modelDescription.xml ({error})") from None
+        self.model_description = md
+        if md.fmiVersion not in ("2.0",) and not md.fmiVersion.startswith("3."):
+            raise BadInput(f"{self.path}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
+        self.fmi_version = md.fmiVersion
+        self.model_name = md.modelName
+        variables = {}
+        for v in md.modelVariables:
+            variables[v.name] = Variable(
+                name=v.name,
+                value_reference=v.valueReference,
+                type=v.type,
+                causality=v.causality,
+                variability=v.variability,
+                start=_number(v.start),
+                min=_number(v.min),
+                max=_number(v.max),
+                unit=v.declaredType.unit if v.unit is None and v.declaredType else v.unit,
+                description=v.description,
+                derivative_of=v.derivative.name if v.derivative is not None else None,
+            )
+        self.variables: dict[str, Variable] = variables
+        self.states = [d.variable.derivative.name for d in md.derivatives]
+        self._derivative_names = [d.variable.name for d in md.derivatives]
+        self.parameters = [v for v in variables.values() if v.causality == "parameter"]
+        self.calculated_parameters = [
+            v for v in variables.values() if v.causality == "calculatedParameter"
+        ]
+        self.inputs = [v for v in variables.values() if v.causality == "input"]
+        self.outputs = [v for v in variables.values() if v.causality == "output"]
+        de = md.defaultExperiment
+        self.default_experiment = {}
+        if de is not None:
+            for key, attribute in (
+                ("start_time", "startTime"),
+                ("stop_time", "stopTime"),
+                ("tolerance", "tolerance"),
+                ("step_size", "stepSize"),
+            ):
+                value = _number(getattr(de, attribute, None))
+                if value is not None:
+                    self.default_experiment[key] = value
+        self.kinds = [
+            kind
+            for kind, present in (
+                ("CoSimulation", md.coSimulation),
+                ("ModelExchange", md.modelExchange),
+            )
+            if present is not None
+        ]
+
+    def _choose_interface(self, interface: str | None) -> str:
+        if not self.kinds:
+            raise BadInput(f"{self.path}: the FMU offers neither Co-Simulation nor Model Exchange")
+        if interface is None:
+            return self.kinds[0]
+        if interface not in ("CoSimulation", "ModelExchange"):
+            raise BadInput(f"unknown FMI interface {interface!r} (CoSimulation or ModelExchange)")
+        if interface not in self.kinds:
+            raise BadInput(f"{self.path}: the FMU has no {interface} interface")
+        return interface
+
+    def _library_paths(self) -> dict[str, Path]:
+        import fmpy
+
+        platform = fmpy.platform if self.fmi_version == "2.0" else fmpy.platform_tuple
+        paths = {}
+        for kind, element in (
+            ("CoSimulation", self.model_description.coSimulation),
+            ("ModelExchange", self.model_description.modelExchange),
+        ):
+            if element is not None:
+                name = element.modelIdentifier + fmpy.sharedLibraryExtension
+                paths[kind] = self._directory / "binaries" / platform / name
+        return paths
+
+    def _ensure_binary(self) -> None:
+        import fmpy
+
+        missing = [p for p in self._library_paths().values() if not p.is_file()]
+        if not missing:
+            return
+        platform = fmpy.platform if self.fmi_version == "2.0" else fmpy.platform_tuple
+        if not (self._directory / "sources").is_dir():
+            raise BadInput(
+                f"{self.path}: the FMU has no binary for this platform ({platform}) and ships no "
+                "sources to build one from"
+            )
+        from cosim.fmi.build import build_binary
+
+        try:
+            with locked(self._directory):  # one process builds into the shared folder
+                if any(not p.is_file() for p in self._library_paths().values()):
+                    build_binary(self._directory)
+        except BadInput as error:
+            raise BadInput(
+                f"{self.path}: the FMU has no binary for {platform}; building it from its sources "
+                f"failed: {error}"
+            ) from None
+        if any(not p.is_file() for p in self._library_paths().values()):
+            raise BadInput(f"{self.path}: building the {platform} binary from sources made no library")
+
+    # -- looking things up -------------------------------------------------------------------
+
+    def variable(self, name: str, causality: str | tuple[str, ...] | None = None) -> Variable:
+        """The variable ``name``; BadInput with the closest names where there is none, or where
+        it is not of the given causality."""
+        if name not in self.variables:
+            close = difflib.get_close_matches(name, list(self.variables), n=3, cutoff=0.5)
+            hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+            raise BadInput(f"{self.name} has no variable {name!r}{hint}")
+        variable = self.variables[name]
+        if causality is not None:
+            wanted = (causality,) if isinstance(causality, str) else causality
+            if variable.causality not in wanted:
+                raise BadInput(
+                    f"{name!r} in {self.name} is a {variable.causality} variable, not "
+                    f"{' or '.join(wanted)}"
+                )
+        return variable
+
+    @property
+    def input(self) -> Variable:
+        """The input the shaper drives: the one named at construction, else the FMU's one real
+        input."""
+        if self.input_name is not None:
+            return self.variable(self.input_name, "input")
+        reals = [v for v in self.inputs if v.type in ("Real", "Float64")]
+        if len(reals) != 1:
+            names = ", ".join(v.name for v in reals) or "none"
+            raise BadInput(
+                f"{self.name} has {len(reals)} real inputs ({names}); cosim drives exactly one"
+            )
+        return reals[0]
+
+    # -- parameters --------------------------------------------------------------------------
+
+    def set_parameters(self, values: dict[str, float]) -> None:
+        """Set parameters (or start values of states) for every following run."""
+        checked = {}
+        for name, value in values.items():
+            variable = self.variable(name)
+            if variable.causality == "calculatedParameter":
+                raise BadInput(f"{name!r} is a calculated parameter of {self.name}; set the "
+                               "parameters it is computed from instead")
+            settable = variable.causality in ("parameter", "input") or (
+                variable.name in self.states and variable.start is not None
+            )
+            if not settable:
+                raise BadInput(
+                    f"{name!r} in {self.name} is a {variable.causality} variable and cannot be set"
+                )
+            if variable.type not in ("Real", "Float64"):
+                raise BadInput(f"{name!r} is of type {variable.type}; cosim sets only real values")
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                raise BadInput(f"value of {name!r} must be a number, not {value!r}") from None
+            if not math.isfinite(number):
+                raise BadInput(f"value of {name!r} must be finite, not {value!r}")
+            if variable.min is not None and number < variable.min or (
+                variable.max is not None and number > variable.max
+            ):
+                raise BadInput(f"{name} = {number:g} is outside its declared range: "
+                               f"{name} {_range(variable.min, variable.max)}")
+            checked[name] = number
+        self._parameters.update(checked)
+
+    @property
+    def parameter_values(self) -> dict[str, float]:
+        """The values set so far with ``set_parameters``."""
+        return dict(self._parameters)
+
+    # -- running -----------------------------------------------------------------------------
+
+    def run(
+        self,
+        shaper: Shaper | None = None,
+        stop_time: float | None = None,
+        initial: float = 0.0,
+        final: float = 1.0,
+        trajectory: np.ndarray | int | None = None,
+        window: Window | None = None,
+    ) -> RunResult:
+        """Drive the input with ``shaper``'s staircase from ``initial`` to ``final`` and return the
+        state and outputs at ``stop_time`` (default: the shaper's final time, or the FMU's default
+        stop time for a step at 0), read after the input has been set to its value there.
+
+        ``trajectory``: output times (an array) or their number (an int, evenly spaced) at which to
+        record the reference, outputs and states; these become extra communication points.
+        ``window``: then continue the same run over this settle window with the input held, and
+        put what the output did there in ``result.residual`` (cosim.run.settle).
+        """
+        shaper, stop_time, points, record = run_schedule(
+            shaper, stop_time, trajectory, self.default_experiment.get("stop_time", 1.0))
+        instance = self._begin(stop_time + (window.duration if window else 0.0), initial)
+        rows = []
+        wanted = set(record) if record is not None else set()
+
+        def sample(point: float, r: float) -> None:
+            if point in wanted:
+                rows.append((point, r, *self._outputs_now(instance), *self._states_now(instance)))
+
+        t, r = self._drive(instance, shaper, 0.0, points, initial, final, sample)
+        result = self._ended(instance, stop_time, t, r, window)
+        if record is not None:
+            names = ["time", self.input.name, *(v.name for v in self.outputs), *self.states]
+            result.trajectory = np.array(rows, dtype=[(n, float) for n in names])
+        return result
+
+    def _settle(self, instance: _Instance, window: Window, t: float,
+                result: RunResult) -> Residual:
+        """Continue a run from its end ``t`` (its ``result``) over ``window`` with the input held
+        at its last value: the output at every fine point of the window, from the co-simulated
+        state at each communication point and the window's linear increments between them."""
+        # the output may be an expression over outputs, states and r (held at its final value)
+        expression = parse_expression(window.output)
+        names = expression.plant_names
+        output_vrs = [self.variable(n).value_reference for n in names]
+
+        def output(readings) -> float:
+            return float(expression.evaluate({**dict(zip(names, readings)),
+                                              REFERENCE: result.reference}))
+
+        state_vrs = [self.variables[n].value_reference for n in self.states]
+        target = 0.0 if window.target is None else window.target
+        y = output([result[n] for n in names])
+        x = np.array([result.states[n] for n in self.states])
+        blocks = []
+        try:
+            for point in window.communication_points:
+                if window.increments is None:
+                    blocks.append([y - target])
+                else:
+                    blocks.append(y - target + window.increments @ (x - window.equilibrium))
+                end = result.time + point
+                instance.advance(t, end - t)
+                t = end
+                if window.increments is None:
+                    y = output(instance.get_real(output_vrs))
+                else:
+                    readings = instance.get_real(state_vrs + output_vrs)
+                    x = np.array(readings[:len(state_vrs)])
+                    y = output(readings[len(state_vrs):])
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(f"{message} (in the settle window after T)") from None
+        if not math.isfinite(y) or not np.all(np.isfinite(x)):
+            raise SimulationFailed(f"{self.name} returned non-finite values in the settle window "
+                                   f"after T with {self.describe_parameters()}")
+        blocks.append([y - target])
+        values = np.concatenate(blocks)
+        times = window.step * np.arange(len(values))
+        if window.target is None:  # y_f unknown: the values are y itself, for a fit of y_f
+            return Residual(math.nan, math.nan, times, values)
+        return measure_residual(times, values, window.band)
+
+    def run_family(self, base: Shaper, variants: list[Shaper], stop_time: float,
+                   initial: float = 0.0, final: float = 1.0,
+                   window: Window | None = None) -> list[RunResult]:
+        """The runs of ``base`` and of each of ``variants`` to ``stop_time``, such as an
+        optimizer's point and its finite-difference neighbours. A variant restarts from the FMU
+        state the base run saved at the last switching time up to which the two agree, so only
+        what differs is integrated again. The results are those of separate runs, bit for bit:
+        a fresh run reaches exactly the restored state there. Without get/set FMU state (or
+        through Model Exchange) the runs are simply separate. ``window``: each run continues
+        over it, as in ``run``."""
+        stop_time = float(stop_time)
+        if not self.can_restore():
+            return [self.run(s, stop_time, initial, final, window=window)
+                    for s in [base, *variants]]
+        instance = self._begin(stop_time + (window.duration if window else 0.0), initial)
+        saved: dict[float, tuple] = {}
+        try:
+            saved[0.0] = (instance.get_state(), 0.0)
+
+            def save(point: float, r: float, t: float) -> None:
+                saved[point] = (instance.get_state(), t)
+
+            points = switch_points(base, stop_time)
+            t, r = self._drive(instance, base, 0.0, points, initial, final, save_state=save)
+            results = [self._ended(instance, stop_time, t, r, window)]
+            for variant in variants:
+                restart = restart_point(base, variant, stop_time, initial, final)
+                if restart is None:
+                    results.append(results[0])
+                    continue
+                state, t = saved[restart]
+                instance.set_state(state)
+                later = [p for p in switch_points(variant, stop_time) if p > restart]
+                if restart > 0.0:
+                    # the restored state precedes the input's switch at the restart point
+                    r = variant.level(restart, initial, final)
+                    instance.set_real([self.input.value_reference], [r])
+                t, r = self._drive(instance, variant, t, later, initial, final,
+                                   first=(restart == 0.0))
+                results.append(self._ended(instance, stop_time, t, r, window))
+            return results
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(message) from None
+        finally:
+            if self._instance is not None:
+                for state, _ in saved.values():
+                    self._instance.free_state(state)
+
+    def _ended(self, instance: _Instance, stop_time: float, t: float, r: float,
+               window: Window | None) -> RunResult:
+        result = self._result(instance, stop_time, t, r)
+        if window is not None:
+            result.residual = self._settle(instance, window, t, result)
+        return result
+
+    def can_restore(self) -> bool:
+        element = self.model_description.coSimulation
+        return (self.interface == "CoSimulation" and element is not None
+                and bool(element.canGetAndSetFMUstate))
+
+    def _begin(self, stop_time: float, initial: float) -> _Instance:
+        """An instance initialized for a run to ``stop_time`` with the input at ``initial``."""
+        instance = self._ready_instance()
+        self._log.clear()
+        try:
+            instance.start(self.tolerance, stop_time, self._start_values(initial))
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            self._drop_instance()
+            raise BadInput(message) from None
+        return instance
+
+    def _drive(self, instance: _Instance, shaper: Shaper, t: float, points: list[float],
+               initial: float, final: float, sample=None, save_state=None,
+               first: bool = True) -> tuple[float, float]:
+        """Hold the input at the staircase's value from ``t`` to each of ``points`` in turn and
+        set it anew there; returns the FMU's time and the input's last value. ``first``: set the
+        input's value at ``t`` first (a run's start)."""
+        input_vr = self.input.value_reference
+        r = shaper.level(t, initial, final)
+        try:
+            if first:
+                instance.set_real([input_vr], [r])
+                if sample:
+                    sample(t, r)
+            negligible = MERGE_INTERVAL * points[-1] if points else 0.0
+            for point in points:
+                if point - t > negligible:
+                    instance.advance(t, point - t)
+                    t = point
+                # else: impulses closer than an FMU can step apart act as one, at time t
+                if save_state:
+                    save_state(point, r, t)
+                r = shaper.level(point, initial, final)
+                instance.set_real([input_vr], [r])
+                if sample:
+                    sample(point, r)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(message) from None
+        return t, r
+
+    def _states_now(self, instance: _Instance) -> list[float]:
+        return instance.get_real([self.variables[n].value_reference for n in self.states])
+
+    def _outputs_now(self, instance: _Instance) -> list[float]:
+        return instance.get_real([v.value_reference for v in self.outputs])
+
+    def _result(self, instance: _Instance, stop_time: float, t: float, r: float) -> RunResult:
+        try:
+            states = dict(zip(self.states, self._states_now(instance)))
+            outputs = dict(zip((v.name for v in self.outputs), self._outputs_now(instance)))
+        except _FmuFailed as failure:
+            message = self._failure_message(failure)
+            self._drop_instance()
+            raise SimulationFailed(message) from None
+        bad = [n for n, v in {**states, **outputs}.items() if not math.isfinite(v)]
+        if bad:
+            raise SimulationFailed(
+                f"{self.name} returned non-finite values for {', '.join(bad)} at t = {t:g} "
+                f"with {self.describe_parameters()}"
+            )
+        return RunResult(stop_time, r, states, outputs)
+
+    def _start_values(self, initial: float) -> dict[int, float]:
+        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+        values[self.input.value_reference] = float(initial)
+        return values
+
+    def _ready_instance(self) -> _Instance:
+        if self._instance is not None:
+            if self._instance.reset():
+                return self._instance
+            if not self._warned_reset:
+                warnings.warn(
+                    f"{self.name}: fmi2Reset failed; using a fresh instance for every run",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                self._warned_reset = True
+            self._instance.discard()
+        self._instance = self._new_instance(self.interface)
+        return self._instance
+
+    def _new_instance(self, interface: str) -> _Instance:
+        cls = _Fmi2Instance if self.fmi_version == "2.0" else _Fmi3Instance
+        try:
+            return cls(self.model_description, self._directory, interface, self._log)
+        except _FmuFailed as failure:
+            raise BadInput(f"{self.path}: cannot instantiate the FMU: {failure}") from None
+
+    def describe_parameters(self) -> str:
+        if not self._parameters:
+            return "the default parameters"
+        return ", ".join(f"{k} = {v:g}" for k, v in self._parameters.items())
+
+    def _drop_instance(self) -> None:
+        if self._instance is not None:
+            self._instance.discard()
+            self._instance = None
+
+    def _failure_message(self, failure: _FmuFailed, what: str = "failed") -> str:
+        errors = [line for line in self._log if line.startswith(("[Error]", "[Fatal]"))]
+        said = errors or self._log
+        said = f"; the FMU said: {said[0]}" if said else ""
+        return f"{self.name} {what} ({failure}) with {self.describe_parameters()}{said}"
+
+    # -- Model Exchange view for linearization -----------------------------------------------
+
+    def model_functions(self, energy_output: str | None = None,
+                        inputs: list[str] | None = None) -> ModelFunctions:
+        """The model's right-hand side and outputs as functions of states and inputs, through its
+        Model Exchange interface, with the parameters set so far (cosim.modes.linearize's protocol).
+        ``inputs``: the real inputs u stands for (default: the plant's one real input)."""
+        if "ModelExchange" not in self.kinds:
+            raise BadInput(
+                f"{self.name} has no Model Exchange interface; linearization needs it to set "
+                "states and read derivatives (export the FMU with Model Exchange)"
+            )
+        if energy_output is not None and energy_output not in {v.name for v in self.outputs}:
+            energy_output = None
+        instance = self._new_instance("ModelExchange")
+        self._log.clear()
+        try:
+            values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+            for name in inputs or [self.input.name]:
+                values.setdefault(self.variables[name].value_reference, 0.0)
+            instance.start(self.tolerance, None, values, continuous=True)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            instance.discard()
+            raise BadInput(message) from None
+        return ModelFunctions(self, instance, energy_output, inputs)
+
+    # -- for code that steps the FMU itself (cosim.control.loop) -------------------------------
+
+    def loop_instance(self, stop_time: float, inputs: dict[str, float]) -> LoopInstance:
+        """This plant's instance, reset and initialized for a run to ``stop_time`` with the
+        parameters set so far and the real ``inputs`` at the given values, for a caller that
+        steps it itself; a Model Exchange instance is left in continuous-time mode."""
+        instance = self._ready_instance()
+        self._log.clear()
+        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+        values.update({self.variables[n].value_reference: float(v) for n, v in inputs.items()})
+        try:
+            instance.start(self.tolerance, stop_time, values, continuous=True)
+        except _FmuFailed as failure:
+            message = self._failure_message(failure, "refused to initialize")
+            self._drop_instance()
+            raise BadInput(message) from None
+        return LoopInstance(self, instance)
+
+    # -- lifetime ----------------------------------------------------------------------------
+
+    def close(self) -> None:
+        self._drop_instance()
+
+    def __enter__(self) -> Plant:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (f"Plant({str(self.path)!r}, FMI {self.fmi_version}, {self.interface}, "
+                f"{len(self.states)} states)")
+
+
+class ModelFunctions:
+    """States -> derivatives and outputs of a Model Exchange instance (as
+    cosim.modes.linearize.ModelFunctions wants them)."""
+
+    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None,
+                 inputs: list[str] | None = None):
+        self._plant = plant
+        self._instance = instance
+        self._finalizer = weakref.finalize(self, instance.discard)
+        v = plant.variables
+        self.states = list(plant.states)
+        self.inputs = list(inputs) if inputs else [plant.input.name]
+        self.outputs = [o.name for o in plant.outputs]
+        self.energy_output = energy_output
+        self._input_vrs = [v[n].value_reference for n in self.inputs]
+        self._output_vrs = [v[n].value_reference for n in self.outputs]
+        self._derivative_vrs = [v[n].value_reference for n in plant._derivative_names]
+        self._state_vrs = [v[n].value_reference for n in self.states]
+        self.start_states = np.array([v[n].start or 0.0 for n in self.states])
+        self.nominals = instance.nominals(len(self.states))
+        self.positions, self.rates = self._second_order_structure()
+
+    def _second_order_structure(self) -> tuple[list[str], list[str]]:
+        """Pairs (position, rate) with der(position) = rate: the derivative variable is an alias
+        of the rate state, or numerically equal to it at a random point."""
+        vr_to_state = {vr: name for vr, name in zip(self._state_vrs, self.states)}
+        rng = np.random.default_rng(0)
+        x = rng.uniform(-1.0, 1.0, len(self.states)) * np.maximum(self.nominals, 1e-3)
+        dx = self.derivatives(x, np.zeros(len(self.inputs)))
+        positions, rates = [], []
+        for i, (state, dvr) in enumerate(zip(self.states, self._derivative_vrs)):
+            rate = vr_to_state.get(dvr)
+            if rate is None:
+                matches = [j for j in range(len(x)) if j != i and dx[i] == x[j]]
+                rate = self.states[matches[0]] if len(matches) == 1 else None
+            if rate is not None and rate != state:
+                positions.append(state)
+                rates.append(rate)
+        return positions, rates
+
+    def derivatives(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._set(x, u)
+        return self._instance.derivatives(len(self.states))
+
+    def output_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._set(x, u)
+        return np.array(self._instance.get_real(self._output_vrs))
+
+    def directional_jacobians(self, x: np.ndarray, u: np.ndarray):
+        """Exact (A, B, C, D) from the FMU's directional derivatives, or None without them."""
+        if not self._instance.provides_directional_derivative:
+            return None
+        self._set(x, u)
+        unknowns = self._derivative_vrs + self._output_vrs
+        columns = []
+        for known in self._state_vrs + self._input_vrs:
+            columns.append(self._instance.directional_derivative(unknowns, [known], [1.0]))
+        jacobian = np.array(columns).T
+        n = len(self.states)
+        return jacobian[:n, :n], jacobian[:n, n:], jacobian[n:, :n], jacobian[n:, n:]
+
+    def _set(self, x, u) -> None:
+        x = np.asarray(x, dtype=float)
+        self._instance.set_real(self._input_vrs, [float(a) for a in np.atleast_1d(u)])
+        self._instance.set_continuous_states(x)
+
+    def close(self) -> None:
+        self._finalizer()
+
+
+class LoopInstance:
+    """A started instance (``Plant.coupled``) for code that steps it itself: plain operations,
+    and for FMI 2.0 the component and function addresses a compiled loop calls directly. Every
+    failure is a SimulationFailed carrying the FMU's message; the instance is then dropped."""
+
+    def __init__(self, plant: Plant, instance: _Instance):
+        self._plant = plant
+        self._instance = instance
+        self.interface = instance.interface
+        self.nx = instance.nx if instance.interface == "ModelExchange" else 0
+
+    def _do(self, function, *args):
+        try:
+            return function(*args)
+        except _FmuFailed as failure:
+            raise self.failure(str(failure)) from None
+
+    def failure(self, what: str) -> SimulationFailed:
+        """The SimulationFailed for ``what`` went wrong, with the FMU's log; drops the instance."""
+        message = self._plant._failure_message(_FmuFailed(what))
+        self._plant._drop_instance()
+        return SimulationFailed(message)
+
+    def addresses(self, names: list[str]) -> tuple[int, dict[str, int]] | None:
+        """(component, {function name: address}) of an FMI 2.0 instance, None for FMI 3."""
+        from ctypes import c_void_p, cast
+
+        if not isinstance(self._instance, _Fmi2Instance):
+            return None
+        fmu = self._instance.fmu
+        cache = self._instance.__dict__.setdefault("_addresses", {})  # the same every run
+        key = (id(fmu), tuple(names))
+        if key not in cache:
+            cache[key] = (cast(fmu.component, c_void_p).value or 0,
+                          {n: cast(getattr(fmu.dll, n), c_void_p).value for n in names})
+        return cache[key]
+
+    def get_real(self, vrs) -> list[float]:
+        return self._do(self._instance.get_real, list(vrs))
+
+    def set_real(self, vrs, values) -> None:
+        self._do(self._instance.set_real, list(vrs), [float(v) for v in values])
+
+    def continuous_states(self) -> np.ndarray:
+        values = (c_double * self.nx)()
+        self._do(self._instance._call, self._instance.fmu.getContinuousStates, values, self.nx)
+        return np.array(values[:])
+
+    def set_continuous_states(self, x) -> None:
+        self._do(self._instance.set_continuous_states, np.asarray(x, dtype=float))
+
+    def derivatives(self) -> np.ndarray:
+        return self._do(self._instance.derivatives, self.nx)
+
+    def set_time(self, t: float) -> None:
+        self._do(self._instance._call, self._instance.fmu.setTime, t)
+
+    def completed_step(self) -> bool:
+        """The FMU's completedIntegratorStep: True where it asks for an event."""
+        return self._do(self._instance._completed_step)
+
+    def handle_event(self) -> None:
+        self._do(self._instance._handle_event)
+
+    def do_step(self, t: float, h: float) -> None:
+        self._do(self._instance._do_step, t, h)
+
+    @property
+    def can_restore(self) -> bool:
+        return self._plant.can_restore()
+
+    def get_state(self):
+        return self._do(self._instance.get_state)
+
+    def set_state(self, state) -> None:
+        self._do(self._instance.set_state, state)
+
+    def free_state(self, state) -> None:
+        if self._plant._instance is self._instance:
+            self._do(self._instance.free_state, state)
+
+
+# -- the FMI layer proper ---------------------------------------------------------------------
+
+
+@functools.cache
+def _fmi_call_exception():
+    from fmpy.fmi1 import FMICallException
+
+    return FMICallException
+
+
+class _FmuFailed(Exception):
+    """An FMI call returned an error status, or the integrator failed."""
+
+
+class _NoInput:
+    """fmpy's CVode wrapper asks an input object to apply itself; cosim sets inputs itself."""
+
+    def apply(self, time, continuous=True, discrete=True, after_event=False):
+        return None
+
+
+class _Instance:
+    """One FMU instance, either interface, with the handful of operations cosim needs."""
+
+    provides_directional_derivative = False
+
+    def __init__(self, md, directory: Path, interface: str, log: list[str]):
+        self.md = md
+        self.interface = interface
+        self.log = log
+        self.solver = None
+        self.nx = md.numberOfContinuousStates if hasattr(md, "numberOfContinuousStates") else 0
+        self.nz = md.numberOfEventIndicators or 0
+        try:
+            self._create(directory)
+        except _FmuFailed:
+            raise
+        except Exception as error:
+            raise _FmuFailed(str(error)) from None
+
+    def _call(self, function, *args):
+        try:
+            return function(*args)
+        except (_fmi_call_exception(), RuntimeError) as error:  # an FMI status, or CVode
+            raise _FmuFailed(str(error)) from None
+
+    def start(self, tolerance, stop_time, values: dict[int, float], continuous: bool = False):
+        """Initialize with start ``values`` (value reference -> value); Model Exchange instances
+        then enter continuous-time mode, with CVode ready unless ``continuous`` (no runs)."""
+        self.tolerance = tolerance
+        self._initialize(tolerance, stop_time, values)
+        if self.interface == "ModelExchange":
+            self._handle_event(entered=True)
+            if not continuous:
+                self._make_solver()
+
+    def _handle_event(self, entered: bool = False) -> None:
+        if not entered:
+            self._call(self.fmu.enterEventMode)
+        while True:
+            needed, terminate, *_ = self._update_discrete_states()
+            if terminate:
+                raise _FmuFailed("the FMU asked to terminate the simulation")
+            if not needed:
+                break
+        self._call(self.fmu.enterContinuousTimeMode)
+
+    def _completed_step(self) -> bool:
+        event, terminate = self._call(self.fmu.completedIntegratorStep)
+        if terminate:
+            raise _FmuFailed("the FMU asked to terminate the simulation")
+        return bool(event)
+
+    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
+        return self._call(self.fmu.getDirectionalDerivative, unknowns, knowns, seed)
+
+    def reset(self) -> bool:
+        try:
+            self.fmu.reset()
+        except Exception:  # any failure of the FMU's reset means: use a fresh instance
+            return False
+        self.solver = None
+        return True
+
+    def advance(self, t: float, h: float) -> None:
+        if self.interface == "CoSimulation":
+            self._do_step(t, h)
+        else:
+            self._integrate(t, t + h)
+
+    def _integrate(self, t0: float, t1: float) -> None:
+        # the input may have jumped at t0: restart the multistep integrator there
+        self._call(self.solver.reset, t0)
+        t = t0
+        while t < t1:
+            state_event, _, t = self._call(self.solver.step, t, t1)
+            self._call(self.fmu.setTime, t)
+            step_event = self._completed_step()
+            if state_event or step_event:
+                self._handle_event()
+                self._call(self.solver.reset, t)
+
+    def _make_solver(self) -> None:
+        from fmpy.sundials import CVodeSolver
+
+        fmu = self.fmu
+        self.solver = CVodeSolver(
+            nx=self.nx,
+            nz=self.nz,
+            get_x=fmu.getContinuousStates,
+            set_x=fmu.setContinuousStates,
+            get_dx=self._get_dx_function(),
+            get_z=fmu.getEventIndicators,
+            get_nominals=fmu.getNominalsOfContinuousStates,
+            set_time=fmu.setTime,
+            input=_NoInput(),
+            startTime=0.0,
+            relativeTolerance=self.tolerance * CVODE_TOLERANCE_FACTOR,
+            maxNumSteps=1_000_000,
+        )
+
+    def nominals(self, n: int) -> np.ndarray:
+        values = (c_double * n)()
+        self._call(self.fmu.getNominalsOfContinuousStates, values, n)
+        return np.array(values[:])
+
+    def derivatives(self, n: int) -> np.ndarray:
+        values = (c_double * n)()
+        self._call(self._get_dx_function(), values, n)
+        return np.array(values[:])
+
+    def set_continuous_states(self, x: np.ndarray) -> None:
+        values = (c_double * len(x))(*x)
+        self._call(self.fmu.setContinuousStates, values, len(x))
+
+    def discard(self) -> None:
+        fmu, self.fmu = getattr(self, "fmu", None), None
+        self.solver = None
+        if fmu is None:
+            return
+        try:
+            fmu.terminate()
+        except Exception:  # an instance in error may refuse to terminate; free it regardless
+            pass
+        try:
+            fmu.freeInstance()
+        except Exception:
+            pass
+
+    def _logger_message(self, status: int, category: bytes, message: bytes) -> None:
+        labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+        label = labels[status] if 0 <= status < len(labels) else str(status)
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self.log.append(f"[{label}] {text}")
+
+
+# fmpy's logger proxy (it formats the variadic message in C) keeps ONE process-wide Python
+# logger, whichever was registered last: so cosim registers one logger that lives as long as the
+# process and routes each message to its instance by the componentEnvironment the FMU passes back.
+_FMI2_INSTANCES: dict[int, _Instance] = {}
+_FMI2_LOGGER = None
+
+
+def _fmi2_logger(logger_type):
+    global _FMI2_LOGGER
+    if _FMI2_LOGGER is None:
+
+        def route(environment, name, status, category, message):
+            instance = _FMI2_INSTANCES.get(environment or 0)
+            if instance is not None:
+                instance._logger_message(status, category, message)
+
+        _FMI2_LOGGER = logger_type(route)
+    return _FMI2_LOGGER
+
+
+class _Fmi2Instance(_Instance):
+    def get_state(self):
+        return self._call(self.fmu.getFMUstate)
+
+    def set_state(self, state) -> None:
+        self._call(self.fmu.setFMUstate, state)
+
+    def free_state(self, state) -> None:
+        self._call(self.fmu.freeFMUstate, state)
+
+    def discard(self) -> None:
+        super().discard()
+        _FMI2_INSTANCES.pop(getattr(self, "_log_key", None), None)
+
+    def _create(self, directory: Path) -> None:
+        from fmpy.fmi1 import calloc, free
+        from fmpy.fmi2 import (
+            FMU2Model,
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
+        self.provides_directional_derivative = bool(element.providesDirectionalDerivative)
+        cls = FMU2Slave if self.interface == "CoSimulation" else FMU2Model
+        self.fmu = cls(
+            guid=self.md.guid,
+            unzipDirectory=str(directory),
+            modelIdentifier=element.modelIdentifier,
+            instanceName="cosim",
+        )
+        callbacks = fmi2CallbackFunctions()
+        self._log_key = id(self)
+        _FMI2_INSTANCES[self._log_key] = self
+        callbacks.componentEnvironment = self._log_key
+        callbacks.logger = _fmi2_logger(fmi2CallbackLoggerTYPE)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(callbacks))
+        self._callbacks = callbacks
+        self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
+        self.nx = self.md.numberOfContinuousStates
+
+    def _initialize(self, tolerance, stop_time, values: dict[int, float]) -> None:
+        fmu = self.fmu
+        self._call(fmu.setupExperiment, tolerance, 0.0, stop_time)
+        self.set_real(list(values), list(values.values()))
+        self._call(fmu.enterInitializationMode)
+        self._call(fmu.exitInitializationMode)
+
+    def _update_discrete_states(self):
+        return self._call(self.fmu.newDiscreteStates)
+
+    def _get_dx_function(self):
+        return self.fmu.getDerivatives
+
+    def _do_step(self, t: float, h: float) -> None:
+        self._call(self.fmu.doStep, t, h)
+
+    def set_real(self, vrs, values) -> None:
+        if vrs:
+            self._call(self.fmu.setReal, vrs, values)
+
+    def get_real(self, vrs) -> list[float]:
+        return self._call(self.fmu.getReal, vrs) if vrs else []
+
+
+
+def _fmi3_provides_directional_derivatives(directory: Path, interface: str) -> bool:
+    """FMI 3's providesDirectionalDerivatives of the interface element. fmpy (0.3.32) does not
+    keep it (its model description has only FMI 2's providesDirectionalDerivative, which it
+    fills for FMI 2 only), so it is read from modelDescription.xml, already parsed by fmpy."""
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        root = ElementTree.parse(directory / "modelDescription.xml").getroot()
+    except (OSError, ElementTree.ParseError):
+        return False
+    element = root.find(interface)
+    return element is not None and element.get("providesDirectionalDerivatives") in ("true", "1")
+
+
+class _Fmi3Instance(_Instance):
+    def get_state(self):
+        return self._call(self.fmu.getFMUState)
+
+    def set_state(self, state) -> None:
+        self._call(self.fmu.setFMUState, state)
+
+    def free_state(self, state) -> None:
+        self._call(self.fmu.freeFMUState, state)
+
+    def _create(self, directory: Path) -> None:
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+        element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
+        self.provides_directional_derivative = _fmi3_provides_directional_derivatives(
+            directory, self.interface
+        )
+        cls = FMU3Slave if self.interface == "CoSimulation" else FMU3Model
+        self.fmu = cls(
+            guid=self.md.guid,
+            unzipDirectory=str(directory),
+            modelIdentifier=element.modelIdentifier,
+            instanceName="cosim",
+        )
+        self.fmu.instantiate(
+            logMessage=lambda env, status, category, message: self._logger_message(
+                status, category, message
+            )
+        )
+        self.nx = self.fmu.getNumberOfContinuousStates() if self.interface == "ModelExchange" else 0
+
+    def _initialize(self, tolerance, stop_time, values: dict[int, float]) -> None:
+        fmu = self.fmu
+        self.set_real(list(values), list(values.values()))
+        self._call(fmu.enterInitializationMode, tolerance, 0.0, stop_time)
+        self._call(fmu.exitInitializationMode)
+
+    def _update_discrete_states(self):
+        return self._call(self.fmu.updateDiscreteStates)
+
+    def _get_dx_function(self):
+        return self.fmu.getContinuousStateDerivatives
+
+    def _do_step(self, t: float, h: float) -> None:
+        _, terminate, _, _ = self._call(self.fmu.doStep, t, h)
+        if terminate:
+            raise _FmuFailed("the FMU asked to terminate the simulation")
+
+    def set_real(self, vrs, values) -> None:
+        if vrs:
+            self._call(self.fmu.setFloat64, vrs, values)
+
+    def get_real(self, vrs) -> list[float]:
+        return self._call(self.fmu.getFloat64, vrs) if vrs else []
+
+
+
+def _number(value) -> float | None:
+    if value is None:
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None

@@ -1,0 +1,612 @@
+"""Lookup tables over manoeuvres (paper, Sect. 2: "the minimax optimization problem results in
+different solutions for different maneuvers. A lookup table of the solutions of the minimax
+problem as a function of the maneuver can be used for real-time implementation").
+
+A manoeuvre is a final time T and a move distance d = final - initial (the spec's initial
+reference stays). ``design_table`` solves one minimax design (Eq. 18) per manoeuvre of a grid and
+per method; ``lookup`` gives the shaper for a manoeuvre inside the grid; ``write_table`` and
+``read_table`` keep a table in one TOML file. Only these two touch files.
+
+The table file (TOML)::
+
+    [table]
+    spec = "/abs/path/oscillator.toml"   # the spec the table was designed from
+    fmu = "/abs/path/ThreeMassOscillator.fmu"
+    methods = ["modal"]                   # the design methods, each with a full grid
+    final_times = [10.0, 11.0, 12.0]      # the T axis [s], strictly ascending
+    distances = [0.5, 1.0]                # the d axis (final - initial), strictly ascending
+    initial = 0.0                         # the initial reference of every manoeuvre
+    impulses = 6                          # the filter every entry has (cosim.robust.minimax.Filter)
+    amplitude_bounds = [0.0, 1.0]
+    min_spacing = 0.0
+
+    [[entry]]                             # one per (final_time, distance, method)
+    final_time = 10.0
+    distance = 0.5
+    method = "modal"
+    amplitudes = [...]                    # `impulses` numbers summing to 1
+    times = [...]                         # from 0 to final_time, strictly ascending
+    worst_cost = 1.2e-5                   # max_j w_j cost_j over the design samples (and any
+                                          # samples the exchange round added)
+    converged = true                      # the best start's optimizer status
+    residual = 0.004                      # worst peak |y - y_f| after T over the validation
+                                          # samples (optional on reading)
+
+Interpolation rule (``lookup``). A manoeuvre on grid values of both axes (to a relative 1e-9)
+gets that entry, exactly ("exact"). Otherwise its enclosing cell's corner entries (2 along one
+axis, or 4) are interpolated, linearly along each axis (bilinear in (T, d)), in *normalised*
+times tau_i = t_i / T_k and in amplitudes; the result's times are tau * T, so the last impulse
+sits at the requested T, and the amplitudes are divided by their sum (a convex combination of
+sums equal to 1 already is 1, up to rounding); cosim.robust.minimax.Filter.repair then restores the
+minimum spacing. That is done only when the corners share one impulse structure: between any
+two corners every amplitude differs by at most ``AMPLITUDE_TOLERANCE`` (0.05) and every
+impulse's tau_i by at most ``TAU_TOLERANCE`` (0.05, i.e. 5 % of T) -- except impulses below
+``NEGLIGIBLE_AMPLITUDE`` in every corner, which do nothing and whose times the optimizer leaves
+anywhere. Why: within one branch of local minima the minimax solution moves continuously with
+the manoeuvre, and a blend of neighbours lies inside their hull, so it is off each corner by no
+more than the tolerances. Impulse times off by 5 % of T act on the residual vibration roughly
+as natural frequencies off by 5 % do, well inside what a minimax design is made robust over
+(the oscillator's k in [0.6, 1.4] moves its spring modes by up to about 20 %). When the
+winning branch changes between neighbours (an impulse going to zero, impulses merging or
+trading places, another start winning) the solution jumps, by 0.1 to 0.3 in amplitude or tau on
+the bundled oscillator at full settings between T = 8, 9, ... 12 s, and a blend of two
+structures cancels the residual vibration of neither. An interpolated shaper
+has not itself been evaluated; ``how`` says so (``cosim evaluate`` can).
+
+Otherwise the nearest entry is returned unchanged ("nearest"): along T the latest grid time not
+after the requested T (always one inside the range), along d the nearest grid distance (the
+lower one on a tie). Its times are NOT scaled to the requested T: scaling times by T'/T_k is
+exact only for a plant whose dynamics scale with time, which no plant with fixed natural
+frequencies does. An entry designed for T_k <= T ends its last impulse before T, so the move is
+done in time (the later entry T_k+1 > T would end late); from the last impulse on the reference
+is constant, and the residual energy (Eq. 17) of a passive plant does not grow, so the entry
+leaves no more residual vibration at T than the design cost it was found for at T_k says (for
+the modally weighted costs approximately so: the weights can shift as modes exchange energy).
+Near the next grid time this may be worse than that entry would be at its own T_k+1: a finer
+grid in T is the remedy. ``how`` names the entry and the gap. Outside the table's range:
+BadInput naming the range.
+
+What ``design_table`` does, per distance d, in one Session (the spec with final = initial + d)
+sharing ONE executor: the samples' linear models (they are linearized about the equilibrium of
+the final reference, so they are taken per distance), the nominal model for the classic starts,
+then every start of every (T, d, method) goes out at once as one ``start_task`` each, and
+``best_of`` picks each entry's design. The starts are those of ``cosim.study.run.design_starts``
+for the filter at that T, from ``numpy.random.default_rng(spec.seed)`` renewed per manoeuvre
+and drawn method after method as run_study does, so an entry at the spec's own manoeuvre starts
+where ``cosim design`` does, and entries differing only in d start alike. The filter's minimum
+spacing is raised to at least SPACING_FLOOR * T (1e-9 T), see there. Then ``rounds``
+exchange rounds as in cosim.study.run.refine (default 1, 0 to skip): each entry is evaluated on the
+validation samples read at its own T (Session.evaluate reads at the spec's final time, so it is
+not used), and an entry whose validation cost exceeds its worst design cost gets up to
+REFINE_SAMPLES of its worst validation samples added and is solved again from its design, one
+task per entry, all entries at once (one round added about a fifth to the test table's time).
+Nothing else of run_study (no baselines, responses,
+report, validation summary).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import sys
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from cosim.common.files import read_text, shown, write_atomically
+from cosim.common.progress import Phases, Quiet
+from cosim.errors import BadInput
+from cosim.shapers.filter import Shaper
+from cosim.spec import workload
+from cosim.spec.model import METHODS, Spec
+
+# Interpolation is sound only between entries of one impulse structure (module docstring).
+TAU_TOLERANCE = 0.05
+AMPLITUDE_TOLERANCE = 0.05
+# An impulse this small in every corner does nothing; its time is not compared.
+NEGLIGIBLE_AMPLITUDE = 1e-3
+# Impulses kept at least this fraction of T apart in the designs. cosim.robust.minimax.solve_start
+# repairs its end point with Filter.repair, which with a minimum spacing of 0 can leave two
+# merged impulses at one time, which Shaper refuses ("times must be strictly ascending"); seen
+# on the oscillator at T = 8 s. A spacing of 1e-9 T changes no design measurably.
+SPACING_FLOOR = 1e-9
+# A requested value this close (relative) to a grid value is on the grid.
+GRID_TOLERANCE = 1e-9
+# Checks on a table file's entries.
+SUM_TOLERANCE = 1e-6
+END_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class TableEntry:
+    """One manoeuvre's design."""
+
+    final_time: float
+    distance: float
+    method: str
+    shaper: Shaper
+    worst_cost: float
+    converged: bool = True
+    residual: float | None = None  # worst peak |y - y_f| after T over the validation samples
+
+
+@dataclass(frozen=True)
+class LookupTable:
+    """Minimax designs over a grid of manoeuvres: every (final time, distance, method)."""
+
+    spec: str
+    fmu: str
+    methods: tuple[str, ...]
+    final_times: tuple[float, ...]
+    distances: tuple[float, ...]
+    initial: float
+    impulses: int
+    amplitude_bounds: tuple[float, float]
+    min_spacing: float
+    entries: tuple[TableEntry, ...]
+
+    def entry(self, final_time: float, distance: float, method: str) -> TableEntry:
+        """The entry at grid values ``final_time`` and ``distance`` (KeyError if none)."""
+        for e in self.entries:
+            if e.method == method and e.final_time == final_time and e.distance == distance:
+                return e
+        raise KeyError((final_time, distance, method))
+
+
+# -- designing ---------------------------------------------------------------------------------
+
+
+def check_axis(name: str, values: Sequence[float], positive: bool) -> tuple[float, ...]:
+    """``values`` as a strictly ascending tuple; BadInput for an empty, repeated, non-finite,
+    non-positive (final times) or zero (distances) value."""
+    values = [float(v) for v in values]
+    if not values:
+        raise BadInput(f"{name}: give at least one value")
+    for v in values:
+        if not math.isfinite(v):
+            raise BadInput(f"{name}: {v:g} is not a finite number")
+        if positive and not v > 0:
+            raise BadInput(f"{name}: must be positive, not {v:g}")
+        if not positive and v == 0:
+            raise BadInput(f"{name}: a distance of 0 is no move to shape")
+    ordered = sorted(values)
+    for a, b in itertools.pairwise(ordered):
+        if a == b:
+            raise BadInput(f"{name}: {a:g} is given twice")
+    if not positive and ordered[0] < 0 < ordered[-1]:
+        raise BadInput(f"{name}: distances must all have one sign (a table cannot interpolate "
+                       "across a move of 0)")
+    return tuple(ordered)
+
+
+def design_table(spec: Spec, final_times: Sequence[float],
+                 distances: Sequence[float] | None = None,
+                 methods: Sequence[str] | None = None, workers: int | None = None,
+                 scheduler: str | None = None,
+                 progress: Phases | None = None, rounds: int = 1) -> LookupTable:
+    """One minimax design per manoeuvre (T in ``final_times``, d in ``distances``, default the
+    spec's own move) and per method (default the spec's), all starts over one executor at
+    once, then ``rounds`` exchange rounds (see the module docstring). ``progress`` (a
+    cosim.common.progress.Phases) is given each phase with its total known as it begins: designing
+    (every start, and one start per design and exchange round it may need), then the
+    residuals after T (one step per distance)."""
+    from cosim.robust.costs import MODAL_METHODS
+    from cosim.robust.minimax import Filter, Problem, best_of, start_task
+    from cosim.robust.sampling import design_samples, nominal_samples, validation_samples
+    from cosim.runtime.executors import make_executor
+    from cosim.study.run import REFINE_SAMPLES, REFINE_TOLERANCE, design_starts, design_windows
+    from cosim.study.session import Session
+
+    final_times = check_axis("final times", final_times, positive=True)
+    distances = check_axis("distances", [spec.final - spec.initial] if distances is None
+                           else distances, positive=False)
+    methods = tuple(spec.methods if methods is None else methods)
+    if not methods:
+        raise BadInput("name at least one method")
+    for method in methods:
+        if method not in METHODS:
+            raise BadInput(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+    if len(set(methods)) != len(methods):
+        raise BadInput("a method is named twice")
+    n = spec.impulses
+    for T in final_times:
+        if spec.min_spacing * (n - 1) > T:
+            raise BadInput(f"final time {T:g} s: {n} impulses {spec.min_spacing:g} s apart do "
+                           f"not fit (at least {spec.min_spacing * (n - 1):g} s)")
+    if rounds < 0:
+        raise BadInput("rounds must not be negative")
+    design_points = workload.points(spec.sampling, spec.samples, len(spec.uncertain))
+    work = workload.design_work(design_points, spec.starts,
+                                len(final_times) * len(distances) * len(methods), n)
+    if work > spec.max_work:
+        raise BadInput(f"the table's work, {len(final_times)} final times x {len(distances)} "
+                       f"distances x {len(methods)} methods x {design_points:,} samples x "
+                       f"{spec.starts} starts x {n} impulses = {workload.largest(work)}, exceeds "
+                       f"[execution] max_work = {spec.max_work:,} of {shown(spec.path)}; give "
+                       "fewer final times or distances, or raise max_work there")
+    base = dataclasses.replace(spec, methods=methods)
+    need_modes = any(m in MODAL_METHODS for m in methods)
+    requested = workers or spec.workers
+    if not scheduler:  # no more processes than the starts that go out at once, or the CPUs
+        requested = workload.useful_workers(requested, len(final_times) * len(distances)
+                                            * len(methods) * spec.starts)
+    executor, capacity = make_executor(requested, scheduler)
+    progress = progress or Quiet()
+    sessions: dict[float, Session] = {}
+    try:
+        for d in distances:
+            moved = dataclasses.replace(base, final=spec.initial + d)
+            sessions[d] = Session(moved, need_modes=need_modes, executor=(executor, capacity))
+        samples = design_samples(spec)
+        design_models = {d: s.models(samples) for d, s in sessions.items()}
+        design_window = {d: s.windows(samples) for d, s in sessions.items()}
+        nominal = {d: (s.models(nominal_samples(spec))[0] if need_modes else None)
+                   for d, s in sessions.items()}
+        problems, starts = {}, {}
+        for T in final_times:
+            filt = Filter(n, T, spec.amplitude_bounds, max(spec.min_spacing, SPACING_FLOOR * T))
+            for d in distances:
+                rng = np.random.default_rng(spec.seed)
+                for method in methods:
+                    key = (T, d, method)
+                    problems[key] = Problem(method, filt, tuple(samples), samples.weights,
+                                            _tuple(design_models[d]), stop_time=T,
+                                            max_iterations=spec.max_iterations,
+                                            tolerance=spec.optimizer_tolerance,
+                                            windows=design_windows(method, design_window[d],
+                                                                   sessions[d].route))
+                    starts[key] = design_starts(spec, filt, nominal[d], rng)
+        # the total up front: an exchange round sends at most one start per design
+        progress.phase("designing", sum(len(s) for s in starts.values()) + rounds * len(problems),
+                       unit="start")
+        designs = _solve(sessions, problems, starts, progress, start_task, best_of)
+        if rounds:
+            validation = validation_samples(spec)
+            validation_models = {d: s.models(validation) for d, s in sessions.items()}
+            validation_windows = {d: s.windows(validation) for d, s in sessions.items()}
+            for _ in range(rounds):
+                again, again_starts, added = {}, {}, {}
+                for d, session in sessions.items():
+                    keys = [k for k in designs if k[1] == d]
+                    shapers = [designs[k].shaper for k in keys]
+                    values = session.evaluator.final_values(shapers, list(validation),
+                                                            [k[0] for k in keys],
+                                                            validation_windows[d])
+                    model = session.cost_model(validation_models[d])
+                    for c, key in enumerate(keys):
+                        costs = model.costs(values[c:c + 1], key[2])[0]
+                        weighted = validation.weights * costs
+                        worst = designs[key].worst
+                        over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
+                                if weighted[j] > worst * (1 + REFINE_TOLERANCE)]
+                        if not over:
+                            continue
+                        problem = problems[key]
+                        models = None if problem.models is None else problem.models + tuple(
+                            validation_models[d][j] for j in over)
+                        windows = None if problem.windows is None else problem.windows + tuple(
+                            validation_windows[d][j] for j in over)
+                        again[key] = dataclasses.replace(
+                            problem,
+                            samples=problem.samples + tuple(validation.parameters(j)
+                                                            for j in over),
+                            weights=np.concatenate([problem.weights, validation.weights[over]]),
+                            models=models, windows=windows)
+                        again_starts[key] = [("refined", designs[key].shaper)]
+                        added[key] = [validation.parameters(j) for j in over]
+                if not again:
+                    break
+                problems.update(again)
+                for key, result in _solve(sessions, again, again_starts, progress, start_task,
+                                          best_of).items():
+                    designs[key] = result.after(designs[key], added[key])
+        progress.finish("no more exchange rounds needed")
+        progress.phase("residuals after T", len(distances), unit="distance")
+        residual = _residuals(sessions, designs, validation_samples(spec), progress)
+        progress.close()
+    finally:
+        for session in sessions.values():
+            session.close()
+        executor.shutdown(wait=True, cancel_futures=True)
+    entries = tuple(
+        TableEntry(T, d, method, designs[(T, d, method)].shaper, designs[(T, d, method)].worst,
+                   designs[(T, d, method)].success, residual[(T, d, method)])
+        for method in methods for d in distances for T in final_times)
+    return LookupTable(str(Path(spec.path).resolve()), str(spec.fmu), methods, final_times,
+                       distances, spec.initial, n, tuple(spec.amplitude_bounds),
+                       spec.min_spacing, entries)
+
+
+def _residuals(sessions, designs, validation, progress) -> dict[tuple, float]:
+    """Each entry's worst residual after its own T over the validation samples, co-simulated
+    over each sample's settle window (cosim.run.settle)."""
+    from cosim.run.settle import RESIDUAL
+
+    found = {}
+    for d, session in sessions.items():
+        keys = [k for k in designs if k[1] == d]
+        values = session.evaluator.final_values([designs[k].shaper for k in keys],
+                                                list(validation), [k[0] for k in keys],
+                                                session.windows(validation))
+        peaks = np.max(values[..., session.evaluator.index(RESIDUAL)], axis=1)
+        found.update((k, float(p)) for k, p in zip(keys, peaks))
+        progress.step(f"d={d:g}")
+    return found
+
+
+def _solve(sessions, problems, starts, progress, start_task, best_of):
+    """Every start of every problem, one task each, all at once over the one executor; the best
+    start per problem (best_of: the earlier start on a tie, whatever order they finish in)."""
+    order = [(key, label, shaper) for key in problems for label, shaper in starts[key]]
+    calls = [(start_task, (sessions[key[1]].setup, problems[key], label, shaper))
+             for key, label, shaper in order]
+
+    def done(i, _):
+        T, d, method = order[i][0]
+        progress.step(f"{method} T={T:g} d={d:g}")
+
+    executor = next(iter(sessions.values())).executor
+    results = _run_tasks(executor, calls, done)
+    return {key: best_of(key[2], [r for (k, _, _), r in zip(order, results) if k == key])
+            for key in problems}
+
+
+def _run_tasks(executor, calls, on_done) -> list:
+    """``executor.run_tasks`` (cosim.runtime.executors: crashed workers replaced, runs retried), or plain
+    futures for an executor without it."""
+    if hasattr(executor, "run_tasks"):
+        return executor.run_tasks(calls, on_done)
+    futures = [executor.submit(fn, *args) for fn, args in calls]
+    results = []
+    for i, future in enumerate(futures):
+        results.append(future.result())
+        on_done(i, results[-1])
+    return results
+
+
+def _tuple(models):
+    return None if models is None else tuple(models)
+
+
+# -- looking up --------------------------------------------------------------------------------
+
+
+def _on_grid(value: float, axis: tuple[float, ...]) -> float | None:
+    for v in axis:
+        if abs(value - v) <= GRID_TOLERANCE * max(1.0, abs(v)):
+            return v
+    return None
+
+
+def _bracket(value: float, axis: tuple[float, ...], name: str, unit: str):
+    """(grid value,) on the grid, or the (lower, upper) neighbours and the weight of upper."""
+    low, high = axis[0], axis[-1]
+    exact = _on_grid(value, axis)
+    if exact is not None:
+        return (exact,), 0.0
+    if not low <= value <= high:
+        span = f"{low:g}{unit}" if low == high else f"{low:g} to {high:g}{unit}"
+        raise BadInput(f"{name} {value:g}{unit} lies outside the table's range ({span})")
+    i = int(np.searchsorted(axis, value)) - 1
+    a, b = axis[i], axis[i + 1]
+    return (a, b), (value - a) / (b - a)
+
+
+def lookup(table: LookupTable, final_time: float, distance: float | None = None,
+           method: str | None = None) -> tuple[Shaper, str]:
+    """The shaper for the manoeuvre (``final_time``, ``distance``) and how it was found:
+    "exact: ...", "interpolated: ..." or "nearest: ..." (rule: the module docstring).
+    ``distance`` may be left out for a table of one distance, ``method`` for one method."""
+    final_time = float(final_time)
+    if not math.isfinite(final_time) or not final_time > 0:
+        raise BadInput(f"final time must be a positive number, not {final_time:g}")
+    if method is None:
+        if len(table.methods) != 1:
+            raise BadInput(f"the table holds several methods ({', '.join(table.methods)}): "
+                           "name one")
+        method = table.methods[0]
+    elif method not in table.methods:
+        raise BadInput(f"the table holds no method {method!r} (it has "
+                       f"{', '.join(table.methods)})")
+    if distance is None:
+        if len(table.distances) != 1:
+            raise BadInput(f"the table holds several distances ({_axis_text(table.distances)}): "
+                           "give one")
+        distance = table.distances[0]
+    distance = float(distance)
+    if not math.isfinite(distance) or distance == 0:
+        raise BadInput(f"distance must be a nonzero number, not {distance:g}")
+    ts, wt = _bracket(final_time, table.final_times, "final time", " s")
+    ds, wd = _bracket(distance, table.distances, "distance", "")
+    if len(ts) == 1 and len(ds) == 1:
+        e = table.entry(ts[0], ds[0], method)
+        residual = "" if e.residual is None else f", worst residual after T {e.residual:.6g}"
+        return e.shaper, (f"exact: the entry designed for T = {e.final_time:g} s, "
+                          f"d = {e.distance:g} (worst cost {e.worst_cost:.6g}{residual})")
+    corners = [(table.entry(t, d, method), a * b)
+               for t, a in zip(ts, _linear_weights(ts, wt))
+               for d, b in zip(ds, _linear_weights(ds, wd))]
+    taus = np.array([np.asarray(e.shaper.times) / e.final_time for e, _ in corners])
+    amps = np.array([np.asarray(e.shaper.amplitudes) for e, _ in corners])
+    names = " and ".join(f"(T = {e.final_time:g} s, d = {e.distance:g})" for e, _ in corners)
+    weighty = np.max(amps, axis=0) > NEGLIGIBLE_AMPLITUDE
+    tau_spread = float(np.max(np.ptp(taus[:, weighty], axis=0), initial=0.0))
+    amp_spread = float(np.max(np.ptp(amps, axis=0)))
+    if tau_spread <= TAU_TOLERANCE and amp_spread <= AMPLITUDE_TOLERANCE:
+        weights = np.array([w for _, w in corners])
+        tau = weights @ taus
+        a = weights @ amps
+        a = a / a.sum()
+        from cosim.robust.minimax import Filter
+
+        filt = Filter(table.impulses, final_time, table.amplitude_bounds,
+                      max(table.min_spacing, SPACING_FLOOR * final_time))
+        x = filt.repair(np.concatenate([a, tau[1:-1] * final_time]))
+        shaper = Shaper(filt.amplitudes(x), filt.times(x), method)
+        return shaper, (f"interpolated: between the entries {names} (same impulse structure: "
+                        f"normalised times within {tau_spread:.3g}, amplitudes within "
+                        f"{amp_spread:.3g}); not itself evaluated")
+    t_near = ts[0]  # the latest grid time not after final_time
+    d_near = ds[0] if len(ds) == 1 or wd <= 0.5 else ds[1]
+    e = table.entry(t_near, d_near, method)
+    why = (f"normalised times differ by up to {tau_spread:.3g} (> {TAU_TOLERANCE:g})"
+           if tau_spread > TAU_TOLERANCE else
+           f"amplitudes differ by up to {amp_spread:.3g} (> {AMPLITUDE_TOLERANCE:g})")
+    gap = final_time - t_near
+    when = (f"it ends {gap:.6g} s before the requested T = {final_time:g} s, times not scaled"
+            if gap > 0 else f"designed for this T = {final_time:g} s")
+    return e.shaper, (f"nearest: the entry designed for T = {e.final_time:g} s, "
+                      f"d = {e.distance:g} ({when}); not interpolated since the neighbours "
+                      f"{names} differ in structure: {why}")
+
+
+def _linear_weights(values: tuple[float, ...], upper: float) -> list[float]:
+    return [1.0] if len(values) == 1 else [1.0 - upper, upper]
+
+
+def _axis_text(axis) -> str:
+    return ", ".join(f"{v:g}" for v in axis)
+
+
+# -- the file ----------------------------------------------------------------------------------
+
+
+def table_document(table: LookupTable) -> dict:
+    return {
+        "table": {
+            "spec": table.spec,
+            "fmu": table.fmu,
+            "methods": list(table.methods),
+            "final_times": list(table.final_times),
+            "distances": list(table.distances),
+            "initial": table.initial,
+            "impulses": table.impulses,
+            "amplitude_bounds": list(table.amplitude_bounds),
+            "min_spacing": table.min_spacing,
+        },
+        "entry": [
+            {"final_time": e.final_time, "distance": e.distance, "method": e.method,
+             "amplitudes": list(e.shaper.amplitudes), "times": list(e.shaper.times),
+             "worst_cost": e.worst_cost, "converged": e.converged,
+             **({} if e.residual is None else {"residual": e.residual})}
+            for e in table.entries
+        ],
+    }
+
+
+def write_table(table: LookupTable, path) -> None:
+    """Write ``table`` as one TOML file (format: the module docstring), whole or not at all."""
+    write_atomically(path, tomli_w.dumps(table_document(table)))
+
+
+def _number(value) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and abs(value) <= sys.float_info.max)
+
+
+def _numbers(value) -> bool:
+    return isinstance(value, list) and all(_number(v) for v in value)
+
+
+def read_table(path) -> LookupTable:
+    """Read and check a table file; BadInput naming the file and what is wrong."""
+    path = Path(path)
+    text = read_text(path, "table")
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
+
+    def fail(message):
+        raise BadInput(f"{shown(path)}: {message}")
+
+    header = document.get("table")
+    if not isinstance(header, dict):
+        fail("no [table] header (is this a lookup table from 'cosim table'?)")
+    for key in ("spec", "fmu"):
+        if not isinstance(header.get(key), str):
+            fail(f"[table] {key} must be a string")
+    methods = header.get("methods")
+    if not isinstance(methods, list) or not methods or not all(m in METHODS for m in methods):
+        fail(f"[table] methods must be a list of methods among {', '.join(METHODS)}")
+    if len(set(methods)) != len(methods):
+        fail("[table] methods names a method twice")
+    axes = {}
+    for key, positive in (("final_times", True), ("distances", False)):
+        values = header.get(key)
+        if not _numbers(values) or not values:
+            fail(f"[table] {key} must be a non-empty list of numbers")
+        try:
+            axes[key] = check_axis(key, values, positive)
+        except BadInput as error:
+            fail(f"[table] {error}")
+        if list(axes[key]) != [float(v) for v in values]:
+            fail(f"[table] {key} must be strictly ascending")
+    if not _number(header.get("initial")) or not math.isfinite(header["initial"]):
+        fail("[table] initial must be a finite number")
+    impulses = header.get("impulses")
+    if not isinstance(impulses, int) or isinstance(impulses, bool) or impulses < 2:
+        fail("[table] impulses must be an integer of at least 2")
+    bounds = header.get("amplitude_bounds")
+    if not _numbers(bounds) or len(bounds) != 2 or not bounds[0] < bounds[1]:
+        fail("[table] amplitude_bounds must be [low, high], low < high")
+    spacing = header.get("min_spacing")
+    if not _number(spacing) or spacing < 0:
+        fail("[table] min_spacing must be a number of at least 0")
+
+    raw = document.get("entry")
+    if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
+        fail("no [[entry]] tables")
+    entries, seen = [], set()
+    for number, item in enumerate(raw, start=1):
+        where = f"[[entry]] {number}"
+        for key in ("final_time", "distance", "worst_cost"):
+            if not _number(item.get(key)):
+                fail(f"{where}: {key} must be a number")
+        method = item.get("method")
+        if method not in methods:
+            fail(f"{where}: method {method!r} is not among [table] methods")
+        T, d = float(item["final_time"]), float(item["distance"])
+        if T not in axes["final_times"] or d not in axes["distances"]:
+            fail(f"{where}: (final_time {T:g}, distance {d:g}) is not a point of the grid")
+        key = (T, d, method)
+        if key in seen:
+            fail(f"{where}: a second entry for final_time {T:g}, distance {d:g}, {method}")
+        seen.add(key)
+        for name in ("amplitudes", "times"):
+            if not _numbers(item.get(name)):
+                fail(f"{where}: {name} must be a list of numbers")
+        try:
+            shaper = Shaper(item["amplitudes"], item["times"], method)
+        except BadInput as error:
+            fail(f"{where}: {error}")
+        if len(shaper.times) != impulses:
+            fail(f"{where}: {len(shaper.times)} impulses, not the table's {impulses}")
+        if shaper.times[0] != 0 or abs(shaper.final_time - T) > END_TOLERANCE * T:
+            fail(f"{where}: times must run from 0 to its final_time {T:g}")
+        if abs(shaper.gain - 1.0) > SUM_TOLERANCE:
+            fail(f"{where}: amplitudes sum to {shaper.gain:.9g}, not 1")
+        worst = float(item["worst_cost"])
+        if math.isnan(worst) or worst < 0:
+            fail(f"{where}: worst_cost must not be negative, not {worst:g}")
+        converged = item.get("converged", True)
+        if not isinstance(converged, bool):
+            fail(f"{where}: converged must be true or false")
+        residual = item.get("residual")
+        if residual is not None and (not _number(residual) or not residual >= 0):
+            fail(f"{where}: residual must be a number of at least 0")
+        entries.append(TableEntry(T, d, method, shaper, worst, converged,
+                                  None if residual is None else float(residual)))
+    missing = [(T, d, m) for m in methods for d in axes["distances"] for T in axes["final_times"]
+               if (T, d, m) not in seen]
+    if missing:
+        T, d, m = missing[0]
+        fail(f"no entry for final_time {T:g}, distance {d:g}, {m} ({len(missing)} missing)")
+    return LookupTable(header["spec"], header["fmu"], tuple(methods), axes["final_times"],
+                       axes["distances"], float(header["initial"]), impulses,
+                       (float(bounds[0]), float(bounds[1])), float(spacing), tuple(entries))

@@ -1,0 +1,86 @@
+"""Design costs of a final state, one per method, at one uncertainty sample.
+
+- ``energy``: the residual energy of Eq. 17 (all modes weighted alike, Eq. 20);
+- ``modal``: Eq. 28, each mode's residual energy weighted by alpha_i of Eq. 27; without an
+  energy output (no M), the same quantity from each mode's residual amplitude in the output
+  (cosim.modes.output_modes);
+- ``observability``: Eq. 31, weighted by gamma_i^2 of Eq. 30;
+- ``direct``: the residual vibration after T itself, the peak of |y - y_f| over the sample's
+  settle window (cosim.run.settle). Not the performance index at T: a shaper can make that small at
+  the one instant while the modes go on ringing, and an index that is 0 for a machine at rest
+  is satisfied by not moving at all; the residual after T is neither.
+
+The modal quantities of every sample come from that sample's own linearization about the
+equilibrium of the final reference (cosim.modes.linearize, cosim.modes.modal), computed once per sample.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.common.expression import REFERENCE, parse_expression
+from cosim.errors import BadInput
+from cosim.modes.model import SampleModel
+from cosim.run.settle import MODAL_COST, RESIDUAL
+from cosim.spec.model import (
+    MASS_METHODS,  # they need M; the modal method has a route without it
+    MODAL_METHODS,
+)
+
+
+class CostModel:
+    """Turns final values (as cosim.evaluation.runner.Evaluator returns them) into design costs.
+
+    ``performance``, the spec's index (a variable or an expression over the values' names and
+    ``r``, the reference at the final time ``reference``), is what `performance_values` reads."""
+
+    def __init__(self, names: list[str], samples: list[SampleModel] | None = None,
+                 performance: str | None = None, reference: float = 1.0):
+        self.names = names
+        self.index = {name: i for i, name in enumerate(names)}
+        self.residual = names.index(RESIDUAL)
+        self.performance = None if performance is None else parse_expression(performance)
+        self.reference = float(reference)
+        self.samples = samples or []
+        if self.samples:
+            first = self.samples[0]
+            if first.modes is not None:
+                self._positions = [self.index[p] for p in first.modes.positions]
+                self._rates = [self.index[r] for r in first.rates]
+            self._states = [self.index[s] for s in first.states]
+            self._fitted = self.index.get(MODAL_COST)
+
+    def performance_values(self, values: np.ndarray) -> np.ndarray:
+        """The performance index of ``values[..., q]`` (the last axis over `names`)."""
+        def look(name):
+            return self.reference if name == REFERENCE else values[..., self.index[name]]
+        return np.broadcast_to(self.performance.evaluate(look), values.shape[:-1])
+
+    def costs(self, values: np.ndarray, method: str) -> np.ndarray:
+        """``values[..., j, q]`` -> cost of ``method`` at each sample j (trailing axes kept)."""
+        if method == "direct":
+            return values[..., self.residual]
+        if method not in MODAL_METHODS:
+            raise BadInput(f"unknown method {method!r}")
+        if not self.samples:
+            raise BadInput(f"the {method} method needs each sample's modes")
+        out = np.empty(values.shape[:-1])
+        for j, sample in enumerate(self.samples):
+            modes = sample.modes
+            if modes is None:
+                if method in MASS_METHODS:
+                    raise BadInput(f"the {method} method needs M, from an energy output")
+                if sample.equilibrium is None:  # identified: fitted to the output after T
+                    out[..., j] = values[..., j, self._fitted]
+                    continue
+                error = values[..., j, self._states] - sample.equilibrium
+                out[..., j] = sample.output_modes.residual_cost(error)
+                continue
+            q = values[..., j, self._positions]
+            v = values[..., j, self._rates]
+            projection = modes.shapes.T @ modes.mass
+            y = (q - sample.target) @ projection.T
+            ydot = v @ projection.T
+            energies = 0.5 * (ydot**2 + modes.frequencies**2 * y**2)
+            out[..., j] = energies @ modes.weights[method]
+        return out

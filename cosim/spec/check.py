@@ -1,0 +1,102 @@
+"""A spec checked against the FMU it names: every name exists with the right causality, the
+methods asked for have what they need (an energy output for M, Model Exchange or identified
+modes), and the route each sample's modes take.
+"""
+
+from __future__ import annotations
+
+import difflib
+
+from cosim.common.expression import parse_expression
+from cosim.errors import BadInput
+from cosim.spec.model import MASS_METHODS, MODAL_METHODS, Spec
+from cosim.spec.reader import Reader
+
+
+def modes_route(spec: Spec, plant) -> str:
+    """Where the samples' modes come from: the spec's ``modes``, else "linearized" for an FMU
+    with Model Exchange and "identified" for a Co-Simulation-only one."""
+    if spec.modes is not None:
+        return spec.modes
+    return "linearized" if "ModelExchange" in plant.kinds else "identified"
+
+
+def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> None:
+    """Check the spec's names and ranges against the plant it names (a cosim.fmi.plant.Plant, or the
+    cosim.control.loop.ClosedLoop around it where the spec has a controller), and that the plant
+    gives what ``methods`` (default: the spec's) need."""
+    methods = spec.methods if methods is None else methods
+    reader = Reader(spec.path, spec.extra.get("text", ""))
+    if spec.controller is not None and not getattr(plant, "closed_loop", False):
+        from cosim.control.loop import ClosedLoop, ControllerError
+
+        try:
+            plant = ClosedLoop(plant, spec.controller, spec.energy)
+        except ControllerError as error:
+            reader.fail("controller", error.key, str(error))
+
+    def known(table, key, name, causality):
+        try:
+            plant.variable(name, causality)
+        except BadInput as error:
+            reader.fail(table, key, str(error))
+
+    if spec.input is not None:
+        known("plant", "input", spec.input, "input")
+    else:
+        try:
+            _ = plant.input  # the FMU's one real input, or a BadInput saying why not
+        except BadInput as error:
+            reader.fail("plant", None, f"{error}; name it with 'input'")
+    readable = [*plant.states, *(v.name for v in plant.outputs)]
+    for key, text in (("output", spec.output), ("performance", spec.performance)):
+        try:
+            expression = parse_expression(text)
+            for name in expression.plant_names:
+                if name in plant.variables and name not in readable:
+                    raise BadInput(f"{name!r} in {plant.name} is a "
+                                   f"{plant.variables[name].causality} variable, not output or state")
+            expression.check_names(readable, f"{plant.name}'s outputs and states")
+        except BadInput as error:
+            reader.fail("plant", key, str(error))
+    outputs = [v.name for v in plant.outputs]
+    if spec.energy is not None and spec.energy not in outputs:
+        close = difflib.get_close_matches(spec.energy, outputs, n=1)
+        hint = f"did you mean {close[0]!r}?" if close else "leave 'energy' out if there is none"
+        reader.fail("plant", "energy", f"{plant.name} has no output {spec.energy!r}; {hint}")
+    modal = [m for m in methods if m in MODAL_METHODS]
+    route = modes_route(spec, plant)
+    if modal and route == "linearized" and "ModelExchange" not in plant.kinds:
+        reader.fail("plant", "modes", f"linearized modes need Model Exchange, and {plant.name} "
+                    "offers Co-Simulation only: use modes = \"identified\" (the default for it)")
+    needs_mass = [m for m in methods if m in MASS_METHODS]
+    verb = "methods need" if len(needs_mass) > 1 else "method needs"
+    if needs_mass and route == "identified":
+        reader.fail("design", "methods", f"the {' and '.join(needs_mass)} {verb} M, which "
+                    "identified modes (seen from the output alone) do not give: use modal or "
+                    "direct, or modes = \"linearized\" with an energy output and Model Exchange")
+    if spec.energy is None and needs_mass:
+        reader.fail("design", "methods", f"the {' and '.join(needs_mass)} {verb} M, which comes "
+                    "from an energy output, and [plant] names none: name the closed loop's "
+                    "energy output with 'energy', or use modal or direct, which do without it")
+    for name, value in spec.parameters.items():
+        known("parameters", name, name, ("parameter",))
+        try:
+            plant.set_parameters({name: value})
+        except BadInput as error:
+            reader.fail("parameters", name, str(error))
+    for parameter in spec.uncertain:
+        table = f"uncertainty.parameters.{parameter.name}"
+        try:
+            variable = plant.variable(parameter.name, "parameter")
+        except BadInput as error:
+            reader.fail("uncertainty.parameters", parameter.name, str(error))
+        for bound in (parameter.low, parameter.high):
+            if (variable.min is not None and bound < variable.min) or (
+                variable.max is not None and bound > variable.max
+            ):
+                low = "-inf" if variable.min is None else f"{variable.min:g}"
+                high = "inf" if variable.max is None else f"{variable.max:g}"
+                reader.fail(table, "range", f"[{parameter.low:g}, {parameter.high:g}] reaches "
+                            f"outside {parameter.name}'s declared range [{low}, {high}] in "
+                            f"{plant.path.name}")

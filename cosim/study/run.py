@@ -1,0 +1,361 @@
+"""A whole study of one spec: the samples and their linear models, the minimax design of every
+method the spec asks for, and the evaluation of every shaper (designed ones and baselines) on
+the design samples and on the finer validation set. The command line and the report are shells
+over this; it writes nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from cosim.common.progress import Phases, Quiet
+from cosim.errors import BadInput, SimulationFailed
+from cosim.evaluation.runner import (
+    LINEARITY_TOLERANCE,
+    linearity_task,
+)
+from cosim.modes.model import SampleModel
+from cosim.robust import demand
+from cosim.robust.costs import MODAL_METHODS
+from cosim.robust.minimax import DesignResult, Filter, Problem, best_of
+from cosim.robust.sampling import Samples, design_samples, nominal_samples, validation_samples
+from cosim.run.settle import Window
+from cosim.shapers import classic
+from cosim.shapers.filter import Shaper, read_shaper
+from cosim.spec.model import Spec
+from cosim.study.checkpoint import Checkpoint
+from cosim.study.results import SampleSet, StudyResult
+from cosim.study.session import Session
+
+# Exchange rounds: at most this many, adding at most this many validation samples each, where
+# the validation cost exceeds the design's worst by more than this fraction.
+REFINE_ROUNDS = 2
+REFINE_SAMPLES = 3
+REFINE_TOLERANCE = 1e-6
+
+
+
+
+def baselines(spec: Spec, nominal: SampleModel | None) -> list[tuple[str, str, Shaper]]:
+    """The unshaped step, classic shapers for the nominal plant's two lowest flexible modes
+    (convolved, Singer & Seering's multi-mode construction), and the spec's baseline files."""
+    out = [("step", "baseline", Shaper.step())]
+    if nominal is not None:
+        pairs = _flexible_modes(nominal)[:2]
+        for name in ("zv", "zvd", "ei"):
+            shaper = classic.multi_mode(name, pairs)
+            out.append((name, "baseline", Shaper(shaper.amplitudes, shaper.times, name)))
+    for path in spec.baselines:
+        shaper = read_shaper(path)
+        out.append((path.stem, "given", shaper))
+    return out
+
+
+def _flexible_modes(nominal: SampleModel) -> list[tuple[float, float]]:
+    """(frequency [Hz], damping) of the nominal plant's flexible modes, lowest first."""
+    return nominal.flexible_modes()
+
+
+def classic_starts(filt: Filter, nominal: SampleModel) -> list[tuple[str, Shaper]]:
+    """Convolutions of ZV and ZVD shapers over the nominal modes that fit the filter as they are
+    (no more impulses, no longer than T): the structure a minimax design often refines, such as
+    ZVD on the second mode convolved with ZV on the first. Those covering the lowest modes come
+    first, then those with more ZVD factors."""
+    modes = _flexible_modes(nominal)[:3]
+    found = []
+    for mask in range(1, 3 ** len(modes)):
+        kinds = [(mask // 3**i) % 3 for i in range(len(modes))]  # 0: skip, 1: zv, 2: zvd
+        shaper, names = Shaper.step(), []
+        for (frequency, damping), kind in zip(modes, kinds):
+            if kind:
+                factor = classic.zv(frequency, damping) if kind == 1 else classic.zvd(frequency, damping)
+                shaper = classic.convolve(shaper, factor)
+                names.append(f"{'zv' if kind == 1 else 'zvd'}{modes.index((frequency, damping)) + 1}")
+        if len(shaper.times) <= filt.impulses and shaper.final_time <= filt.final_time:
+            coverage = sum(1.0 / (i + 1) for i, k in enumerate(kinds) if k)  # low modes first
+            rank = (-coverage, -kinds.count(2), shaper.final_time)
+            found.append((rank, "*".join(names), shaper))
+    found.sort(key=lambda item: item[0])
+    return [(name, filt.admissible(shaper)) for _, name, shaper in found]
+
+
+def design_starts(spec: Spec, filt: Filter, nominal: SampleModel | None,
+                  rng: np.random.Generator) -> list[tuple[str, Shaper]]:
+    """The optimizer's starts: up to half of ``spec.starts`` classic shapers of the nominal modes
+    that fit the filter, the rest seeded random ones."""
+    starts = classic_starts(filt, nominal)[: spec.starts // 2] if nominal is not None else []
+    while len(starts) < spec.starts:
+        starts.append((f"random {len(starts) + 1}", filt.shaper(filt.random_start(rng))))
+    return starts
+
+
+def check_direct(spec: Spec, windows: list[Window]) -> None:
+    """Refuse ``direct`` where the residual it minimises cannot be measured: without the final
+    equilibrium's output y_f (a plant without Model Exchange, whose equilibrium cosim cannot
+    solve for, and no identified modes to give it)."""
+    if "direct" in spec.methods and any(w.target is None for w in windows):
+        raise BadInput(f"{spec.path}: [design] methods: direct minimises the residual after T, "
+                       "which needs the output's value at the final equilibrium; this FMU has "
+                       "no Model Exchange interface to find it by")
+
+
+def design_windows(method: str, windows: list[Window] | None,
+                   route: str = "linearized") -> tuple[Window, ...] | None:
+    """The settle windows a method's design runs over: direct minimises the residual in them,
+    and the modal method on identified modes fits its cost to the output there; the other
+    costs are read at T, so their candidates' runs end there."""
+    fitted = method == "modal" and route == "identified"
+    return tuple(windows) if (method == "direct" or fitted) and windows is not None else None
+
+
+def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = None,
+              scheduler: str | None = None, checkpoint: Checkpoint | None = None,
+              skip_failed_samples: bool = False) -> StudyResult:
+    """Design every method of ``spec`` and evaluate all shapers. ``progress`` (a
+    cosim.common.progress.Phases) is given each phase with its total once the spec has passed its
+    checks: linearizing samples, designing (every start and exchange round), validating."""
+    started = time.perf_counter()
+    need_modes = any(m in MODAL_METHODS for m in spec.methods)
+    progress = progress or Quiet()
+    with Session(spec, workers, need_modes, scheduler) as session:
+        notes = list(session.notes)
+        design_points, validation_points = design_samples(spec), validation_samples(spec)
+        nominal_points = nominal_samples(spec)
+        session.progress = progress
+        progress.phase("linearizing samples", 2 * skip_failed_samples + session.linearizations(
+            design_points, validation_points, nominal_points,
+            windows=(design_points, validation_points)) + 1)
+        if skip_failed_samples:
+            design_points, dropped = _drop_failed(session, design_points, "design")
+            progress.step("probing design samples")
+            validation_points, more = _drop_failed(session, validation_points, "validation")
+            progress.step("probing validation samples")
+            notes += dropped + more
+        design = session.sample_set("design", design_points)
+        validation = session.sample_set("validation", validation_points)
+        check_direct(spec, design.windows)
+        nominal = session.models(nominal_points)[0] if need_modes else None
+        if nominal is not None:
+            notes.append(modes_note(session.route, nominal, spec.energy))
+        filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
+        superpose, note = linearity(session, design.samples, filt, nominal)
+        progress.finish("linearity check")
+        notes.append(note)
+        rng = np.random.default_rng(spec.seed)
+        problems, starts = {}, {}
+        for method in spec.methods:
+            problems[method] = Problem(method, filt, tuple(design.samples),
+                                       design.samples.weights, _tuple(design.models),
+                                       stop_time=spec.final_time,
+                                       max_iterations=spec.max_iterations,
+                                       tolerance=spec.optimizer_tolerance,
+                                       superposition=superpose,
+                                       windows=design_windows(method, design.windows,
+                                                              session.route))
+            starts[method] = design_starts(spec, filt, nominal, rng)
+        progress.phase("designing", sum(len(s) for s in starts.values())
+                       + len(seed_starts(spec.methods)) + REFINE_ROUNDS * (1 + len(problems)),
+                       unit="start")
+        designs = session.design(problems, starts, progress, checkpoint)
+        designs = seed_direct(session, problems, designs, progress, checkpoint)
+        designs = refine(session, problems, designs, validation, progress, checkpoint)
+        progress.finish("no more exchange rounds needed")
+        designs = {m: dataclasses.replace(d, shaper=d.shaper.without_negligible())
+                   for m, d in designs.items()}
+        labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
+        labelled += baselines(spec, nominal)
+        progress.phase("validating", 4 + (spec.cycle_time is not None)
+                       + (spec.controller is not None), unit="set")
+        evaluations = {}
+        for sample_set in (design, validation):
+            evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
+            progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
+        [nominal_window] = session.windows(nominal_points)
+        responses = session.responses(labelled, spec.nominal, nominal_window)
+        progress.step("nominal responses")
+        after = session.after_T(labelled, spec.nominal, nominal_window,
+                                evaluations["validation"], validation)
+        progress.step("settle windows at the nominal and worst samples")
+        at_cycle = at_cycle_time(session, designs, validation)
+        actuator, coupling = {}, None
+        if spec.controller is not None:
+            actuator, coupling = demand.measure_demands(session, labelled, evaluations["validation"],
+                                                validation.samples)
+            notes += [demand.short_note(label, d) for label, d in actuator.items()
+                      if d.short_of_reference]
+            progress.step("actuator demand")
+        progress.finish(f"at the cycle time {spec.cycle_time:g} s" if at_cycle else None)
+        progress.close()
+        study = StudyResult(spec, {"design": design, "validation": validation}, designs,
+                      evaluations, responses, nominal,
+                      output_names=[v.name for v in session.plant.outputs],
+                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
+                      actuator=actuator, coupling=coupling, after=after)
+        study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
+    study.elapsed = time.perf_counter() - started
+    return study
+
+
+def at_cycle_time(session: Session, designs: dict[str, DesignResult],
+                  validation: SampleSet) -> dict[str, tuple]:
+    """Each design rounded to the spec's controller cycle (cosim.shapers.export.round_to_cycles) and
+    evaluated on the validation samples: what the machine gets when it runs the filter."""
+    cycle_time = session.spec.cycle_time
+    if cycle_time is None:
+        return {}
+    from cosim.shapers.export import round_to_cycles
+
+    rounded = {m: round_to_cycles(d.shaper, cycle_time) for m, d in designs.items()}
+    labelled = [(m, "rounded", r.shaper) for m, r in rounded.items()]
+    evaluations = session.evaluate(labelled, validation, ())
+    return {m: (rounded[m], evaluations[m]) for m in rounded}
+
+
+def seed_starts(methods) -> list[str]:
+    """The methods whose designs ``direct`` starts from once more (seed_direct)."""
+    return [m for m in methods if m != "direct"] if "direct" in methods else []
+
+
+def seed_direct(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
+                progress=None, checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
+    """``direct`` solved once more from each of the other methods' designs, the best start
+    kept. Its minimax of the residual after T has many local minima (the lobes of several
+    modes at several samples trade against each other), and a design that keeps every mode's
+    residual energy low at T, such as the modal one, is often in a better basin than the
+    classic and random starts."""
+    others = [(f"from {m}", designs[m].shaper) for m in seed_starts(list(designs))]
+    if not others:
+        return designs
+    seeded = session.design({"direct": problems["direct"]}, {"direct": others}, progress,
+                            checkpoint, "seeded")["direct"]
+    first = designs["direct"]
+    best = best_of("direct", first.starts + seeded.starts)
+    return {**designs, "direct": best}
+
+
+def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
+           validation: SampleSet, progress=None,
+           checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
+    """Exchange rounds (after Remez): where a design's cost on the finer validation set exceeds
+    its worst cost on the design samples, the worst of those validation samples join the design
+    samples and the design is solved again from where it ended. The minimax over a few samples
+    otherwise tends to leave its worst case between them."""
+    weights = validation.samples.weights
+    for round_ in range(REFINE_ROUNDS):
+        labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
+        costs = session.evaluate(labelled, validation, tuple(designs))
+        if progress:
+            progress(f"exchange {round_ + 1}: validation costs")
+        again, starts, added = {}, {}, {}
+        for method, design in designs.items():
+            weighted = weights * costs[method].costs[method]
+            over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
+                    if weighted[j] > design.worst * (1 + REFINE_TOLERANCE)]
+            if not over:
+                if progress:
+                    progress(f"exchange {round_ + 1}: {method} holds")
+                continue
+            problem = problems[method]
+            models = None if problem.models is None else problem.models + tuple(
+                validation.models[j] for j in over)
+            windows = None if problem.windows is None else problem.windows + tuple(
+                validation.windows[j] for j in over)
+            again[method] = dataclasses.replace(
+                problem,
+                samples=problem.samples + tuple(validation.samples.parameters(j) for j in over),
+                weights=np.concatenate([problem.weights, weights[over]]),
+                models=models,
+                windows=windows,
+            )
+            starts[method] = [("refined", design.shaper)]
+            added[method] = [validation.samples.parameters(j) for j in over]
+        if not again:
+            break
+        problems = {**problems, **again}
+        redone = session.design(again, starts, progress, checkpoint, f"exchange {round_ + 1}")
+        for method, result in redone.items():
+            designs[method] = result.after(designs[method], added[method])
+    return designs
+
+
+def linearity(session: Session, samples: Samples, filt: Filter,
+              nominal: SampleModel | None) -> tuple[bool, str]:
+    """Whether the design may judge candidates by superposition, and a note saying what the
+    linearity check found: co-simulated and superposed final states of a few seeded random
+    shapers (and the classic starts) at the first, middle and last design sample."""
+    spec = session.spec
+    if spec.superposition == "off":
+        return False, "candidates co-simulated (superposition is off in the spec)"
+    if session.route == "identified":
+        return False, ("candidates co-simulated: with identified modes the modal cost is fitted "
+                       "to each run's output after T")
+    if "ModelExchange" not in session.plant.kinds:
+        return False, ("candidates co-simulated (superposition needs Model Exchange to read the "
+                       "outputs at a superposed state)")
+    rng = np.random.default_rng(12345)
+    shapers = [filt.shaper(filt.random_start(rng)) for _ in range(4)]
+    if nominal is not None:
+        shapers += [s for _, s in classic_starts(filt, nominal)[:2]]
+    points = tuple(samples.parameters(j) for j in sorted({0, len(samples) // 2, len(samples) - 1}))
+    [discrepancy] = session.executor.run_tasks(
+        [(linearity_task, (session.setup, points, shapers, spec.final_time))])
+    if discrepancy <= LINEARITY_TOLERANCE:
+        return True, (f"candidates judged by superposition of each sample's co-simulated step "
+                      f"response: the linearity check passed (co-simulated and superposed final "
+                      f"states agree to {discrepancy:.1e} of the step's largest change over "
+                      f"{len(shapers)} shapers at {len(points)} samples); every design and "
+                      "evaluation shown here was co-simulated in full")
+    return False, (f"candidates co-simulated: the plant is not linear enough for superposition "
+                   f"(co-simulated and superposed final states differ by {discrepancy:.2g} of "
+                   f"the step's largest change, more than {LINEARITY_TOLERANCE:g})")
+
+
+def modes_note(route: str, nominal: SampleModel, energy: str | None) -> str:
+    """Which route gave the samples' modes, and at the nominal sample the identified frequencies
+    against the linearized ones where both exist."""
+    if route == "identified":
+        modes = nominal.output_modes
+        text = ("modes identified at each sample from co-simulated steps about the final "
+                "reference's equilibrium (python-control's eigensys_realization); the modal "
+                "cost is fitted to each run's output after T (Eq. 28 from each mode's residual "
+                "amplitude)")
+        shown = ", ".join(f"{w:.6g}" for w in modes.frequencies)
+        text += f"; nominal frequencies identified [rad/s]: {shown}"
+        if nominal.linearized is not None:
+            linear = nominal.linearized.frequencies
+            text += f"; linearized: {', '.join(f'{w:.6g}' for w in linear)}"
+            if len(linear) == len(modes.frequencies):
+                gap = float(np.max(np.abs(modes.frequencies - linear) / linear))
+                text += f" (largest relative difference {gap:.1e})"
+        return text
+    if nominal.modes is not None:
+        return (f"modes from each sample's linearization, mass-normalised with M and K from the "
+                f"energy output {energy} (Eqs. 19-22)")
+    return ("modes from each sample's linearization's A and C (no energy output): the modal "
+            "cost from each mode's residual amplitude in the output (Eq. 28 without M)")
+
+
+def _drop_failed(session: Session, samples: Samples, name: str) -> tuple[Samples, list[str]]:
+    """``samples`` without those where the FMU fails, and a note for each dropped one."""
+    failed = session.probe(samples)
+    if session.route == "identified":
+        failed.update(session.identification_failures(samples, skip=set(failed)))
+    if len(failed) == len(samples):
+        raise SimulationFailed(f"the FMU fails at every {name} sample, e.g. "
+                               f"{next(iter(failed.values()))}")
+    keep = [j for j in range(len(samples)) if j not in failed]
+    kept = Samples(samples.names, samples.values[keep], samples.weights[keep])
+    notes = [f"dropped {name} sample {_assignments(samples.parameters(j))}: {failed[j]}"
+             for j in sorted(failed)]
+    return kept, notes
+
+
+def _assignments(parameters: dict[str, float]) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in parameters.items())
+
+
+def _tuple(models):
+    return None if models is None else tuple(models)
