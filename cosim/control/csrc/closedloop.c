@@ -1,7 +1,7 @@
 /* The closed loop of a bare plant FMU (FMI 2.0) and cosim's PD/PID controller, run in compiled
  * code: the integration loop, the control law and every per-step FMI call, through the FMU
- * binary's own function pointers (handed over by cosim.closedloop, which loads this file with
- * ctypes after cosim.native has compiled it).
+ * binary's own function pointers (handed over by cosim.control.runs, which loads this file with
+ * ctypes after cosim.control.native has compiled it).
  *
  * Model Exchange (cosim_me_run): the plant's states and the controller's states are one ODE,
  * integrated by an embedded Dormand-Prince 5(4) pair with error control (Hairer, Norsett &
