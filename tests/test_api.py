@@ -3,6 +3,7 @@ with no main guard, the same shapers and performance as the command line, and it
 
 from __future__ import annotations
 
+import importlib
 import json
 import re
 import shutil
@@ -43,7 +44,7 @@ def test_the_public_names_are_declared_and_importable():
     for name in cosim.__all__:
         assert getattr(cosim, name) is not None, name
     assert {"load_spec", "design", "evaluate", "Shaper", "Plant", "Study"} <= set(cosim.__all__)
-    assert cosim.Shaper is __import__("cosim.shapers.filter").shaper.Shaper
+    assert cosim.Shaper is importlib.import_module("cosim.shapers.filter").Shaper
     with pytest.raises(AttributeError):
         cosim.run_study  # noqa: B018  internals stay internal
     # no submodule shadows an API name once the machinery has loaded

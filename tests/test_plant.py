@@ -10,7 +10,7 @@ import pytest
 from closed_form import oscillator_matrices, shaped_response
 
 from cosim.errors import BadInput, SimulationFailed
-from cosim.fmi import plant as plant_module
+from cosim.fmi.instance import FmuFailed
 from cosim.fmi.plant import Plant
 from cosim.shapers.filter import Shaper
 
@@ -89,13 +89,13 @@ def test_shaped_run_matches_closed_form(interface, k):
 def test_communication_points_only_at_switching_times(oscillator, monkeypatch):
     calls = []
     instance_class = type(oscillator._ready_instance())
-    original = instance_class._do_step
+    original = instance_class.do_step
 
     def counting(self, t, h):
         calls.append((t, h))
         return original(self, t, h)
 
-    monkeypatch.setattr(instance_class, "_do_step", counting)
+    monkeypatch.setattr(instance_class, "do_step", counting)
     oscillator.run(TABLE1_MODAL)
     starts = [t for t, _ in calls]
     ends = [t + h for t, h in calls]
@@ -271,14 +271,14 @@ def test_fmu_error_mid_run_is_a_simulation_failure(monkeypatch):
 
         def failing(self, t, h):
             if t > 5:
-                raise plant_module._FmuFailed("fmi2DoStep failed with status 3 (error)")
+                raise FmuFailed("fmi2DoStep failed with status 3 (error)")
             return original(self, t, h)
 
-        original = instance_class._do_step
-        monkeypatch.setattr(instance_class, "_do_step", failing)
+        original = instance_class.do_step
+        monkeypatch.setattr(instance_class, "do_step", failing)
         with pytest.raises(SimulationFailed, match=r"failed \(fmi2DoStep failed"):
             plant.run(TABLE1_MODAL)
-        monkeypatch.setattr(instance_class, "_do_step", original)
+        monkeypatch.setattr(instance_class, "do_step", original)
         assert plant.run(TABLE1_MODAL).time == 12.0
 
 

@@ -6,11 +6,29 @@ its state derivatives and outputs.
 
 from cosim.common.lazy import lazy_exports
 
-__all__ = ["LOG_FILE", "Limits", "LoopInstance", "ModelFunctions", "Plant", "Variable",
-           "build_binary", "build_fmu", "cache_folder", "unpack"]
+__all__ = [
+    "Fmi2Instance",
+    "Fmi3Instance",
+    "FmuFailed",
+    "Instance",
+    "LOG_FILE",
+    "Limits",
+    "LoopInstance",
+    "ModelFunctions",
+    "Plant",
+    "Variable",
+    "build_binary",
+    "build_fmu",
+    "cache_folder",
+    "unpack",
+]
 
-__getattr__, __dir__ = lazy_exports(__name__, {
-    "archive": ("LOG_FILE", "Limits", "cache_folder", "unpack"),
-    "build": ("build_binary", "build_fmu"),
-    "plant": ("LoopInstance", "ModelFunctions", "Plant", "Variable"),
-})
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "archive": ("LOG_FILE", "Limits", "cache_folder", "unpack"),
+        "build": ("build_binary", "build_fmu"),
+        "instance": ("Fmi2Instance", "Fmi3Instance", "FmuFailed", "Instance"),
+        "plant": ("LoopInstance", "ModelFunctions", "Plant", "Variable"),
+    },
+)

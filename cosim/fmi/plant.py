@@ -12,11 +12,10 @@ integrated with fmpy's CVode.
 from __future__ import annotations
 
 import difflib
-import functools
 import math
 import warnings
 import weakref
-from ctypes import byref, c_double
+from ctypes import c_double
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,15 +24,12 @@ import numpy as np
 from cosim.common.expression import REFERENCE, parse_expression
 from cosim.errors import BadInput, SimulationFailed
 from cosim.fmi.archive import Limits, locked, unpack
+from cosim.fmi.instance import Fmi2Instance, Fmi3Instance, FmuFailed, Instance
 from cosim.run.schedule import MERGE_INTERVAL, RunResult, restart_point, run_schedule, switch_points
 from cosim.run.settle import Residual, Window, measure_residual
 from cosim.shapers.filter import Shaper
 
 DEFAULT_TOLERANCE = 1e-8
-# CVode's BDF method keeps the local error per step within its tolerance; over a manoeuvre the
-# global error grows to about 100 times that (measured on the oscillator against the closed
-# form), so the Model Exchange path asks CVode for 1/100 of the tolerance to match Co-Simulation.
-CVODE_TOLERANCE_FACTOR = 0.01
 
 
 @dataclass(frozen=True)
@@ -125,7 +121,7 @@ class Plant:
         experiment_tolerance = self.default_experiment.get("tolerance")
         self.tolerance = tolerance or experiment_tolerance or DEFAULT_TOLERANCE
         self._parameters: dict[str, float] = {}
-        self._instance: _Instance | None = None
+        self._instance: Instance | None = None
         self._warned_reset = False
         self._log: list[str] = []  # the FMU's log lines since the current run started
 
@@ -347,7 +343,7 @@ class Plant:
             result.trajectory = np.array(rows, dtype=[(n, float) for n in names])
         return result
 
-    def _settle(self, instance: _Instance, window: Window, t: float,
+    def _settle(self, instance: Instance, window: Window, t: float,
                 result: RunResult) -> Residual:
         """Continue a run from its end ``t`` (its ``result``) over ``window`` with the input held
         at its last value: the output at every fine point of the window, from the co-simulated
@@ -381,7 +377,7 @@ class Plant:
                     readings = instance.get_real(state_vrs + output_vrs)
                     x = np.array(readings[:len(state_vrs)])
                     y = output(readings[len(state_vrs):])
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             message = self._failure_message(failure)
             self._drop_instance()
             raise SimulationFailed(f"{message} (in the settle window after T)") from None
@@ -436,7 +432,7 @@ class Plant:
                                    first=(restart == 0.0))
                 results.append(self._ended(instance, stop_time, t, r, window))
             return results
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             message = self._failure_message(failure)
             self._drop_instance()
             raise SimulationFailed(message) from None
@@ -445,7 +441,7 @@ class Plant:
                 for state, _ in saved.values():
                     self._instance.free_state(state)
 
-    def _ended(self, instance: _Instance, stop_time: float, t: float, r: float,
+    def _ended(self, instance: Instance, stop_time: float, t: float, r: float,
                window: Window | None) -> RunResult:
         result = self._result(instance, stop_time, t, r)
         if window is not None:
@@ -457,19 +453,19 @@ class Plant:
         return (self.interface == "CoSimulation" and element is not None
                 and bool(element.canGetAndSetFMUstate))
 
-    def _begin(self, stop_time: float, initial: float) -> _Instance:
+    def _begin(self, stop_time: float, initial: float) -> Instance:
         """An instance initialized for a run to ``stop_time`` with the input at ``initial``."""
         instance = self._ready_instance()
         self._log.clear()
         try:
             instance.start(self.tolerance, stop_time, self._start_values(initial))
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             message = self._failure_message(failure, "refused to initialize")
             self._drop_instance()
             raise BadInput(message) from None
         return instance
 
-    def _drive(self, instance: _Instance, shaper: Shaper, t: float, points: list[float],
+    def _drive(self, instance: Instance, shaper: Shaper, t: float, points: list[float],
                initial: float, final: float, sample=None, save_state=None,
                first: bool = True) -> tuple[float, float]:
         """Hold the input at the staircase's value from ``t`` to each of ``points`` in turn and
@@ -494,23 +490,23 @@ class Plant:
                 instance.set_real([input_vr], [r])
                 if sample:
                     sample(point, r)
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             message = self._failure_message(failure)
             self._drop_instance()
             raise SimulationFailed(message) from None
         return t, r
 
-    def _states_now(self, instance: _Instance) -> list[float]:
+    def _states_now(self, instance: Instance) -> list[float]:
         return instance.get_real([self.variables[n].value_reference for n in self.states])
 
-    def _outputs_now(self, instance: _Instance) -> list[float]:
+    def _outputs_now(self, instance: Instance) -> list[float]:
         return instance.get_real([v.value_reference for v in self.outputs])
 
-    def _result(self, instance: _Instance, stop_time: float, t: float, r: float) -> RunResult:
+    def _result(self, instance: Instance, stop_time: float, t: float, r: float) -> RunResult:
         try:
             states = dict(zip(self.states, self._states_now(instance)))
             outputs = dict(zip((v.name for v in self.outputs), self._outputs_now(instance)))
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             message = self._failure_message(failure)
             self._drop_instance()
             raise SimulationFailed(message) from None
@@ -527,7 +523,7 @@ class Plant:
         values[self.input.value_reference] = float(initial)
         return values
 
-    def _ready_instance(self) -> _Instance:
+    def _ready_instance(self) -> Instance:
         if self._instance is not None:
             if self._instance.reset():
                 return self._instance
@@ -542,11 +538,11 @@ class Plant:
         self._instance = self._new_instance(self.interface)
         return self._instance
 
-    def _new_instance(self, interface: str) -> _Instance:
-        cls = _Fmi2Instance if self.fmi_version == "2.0" else _Fmi3Instance
+    def _new_instance(self, interface: str) -> Instance:
+        cls = Fmi2Instance if self.fmi_version == "2.0" else Fmi3Instance
         try:
             return cls(self.model_description, self._directory, interface, self._log)
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             raise BadInput(f"{self.path}: cannot instantiate the FMU: {failure}") from None
 
     def describe_parameters(self) -> str:
@@ -559,7 +555,7 @@ class Plant:
             self._instance.discard()
             self._instance = None
 
-    def _failure_message(self, failure: _FmuFailed, what: str = "failed") -> str:
+    def _failure_message(self, failure: FmuFailed, what: str = "failed") -> str:
         errors = [line for line in self._log if line.startswith(("[Error]", "[Fatal]"))]
         said = errors or self._log
         said = f"; the FMU said: {said[0]}" if said else ""
@@ -586,7 +582,7 @@ class Plant:
             for name in inputs or [self.input.name]:
                 values.setdefault(self.variables[name].value_reference, 0.0)
             instance.start(self.tolerance, None, values, continuous=True)
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             message = self._failure_message(failure, "refused to initialize")
             instance.discard()
             raise BadInput(message) from None
@@ -604,7 +600,7 @@ class Plant:
         values.update({self.variables[n].value_reference: float(v) for n, v in inputs.items()})
         try:
             instance.start(self.tolerance, stop_time, values, continuous=True)
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             message = self._failure_message(failure, "refused to initialize")
             self._drop_instance()
             raise BadInput(message) from None
@@ -630,7 +626,7 @@ class ModelFunctions:
     """States -> derivatives and outputs of a Model Exchange instance (as
     cosim.modes.linearize.ModelFunctions wants them)."""
 
-    def __init__(self, plant: Plant, instance: _Instance, energy_output: str | None,
+    def __init__(self, plant: Plant, instance: Instance, energy_output: str | None,
                  inputs: list[str] | None = None):
         self._plant = plant
         self._instance = instance
@@ -701,7 +697,7 @@ class LoopInstance:
     and for FMI 2.0 the component and function addresses a compiled loop calls directly. Every
     failure is a SimulationFailed carrying the FMU's message; the instance is then dropped."""
 
-    def __init__(self, plant: Plant, instance: _Instance):
+    def __init__(self, plant: Plant, instance: Instance):
         self._plant = plant
         self._instance = instance
         self.interface = instance.interface
@@ -710,12 +706,12 @@ class LoopInstance:
     def _do(self, function, *args):
         try:
             return function(*args)
-        except _FmuFailed as failure:
+        except FmuFailed as failure:
             raise self.failure(str(failure)) from None
 
     def failure(self, what: str) -> SimulationFailed:
         """The SimulationFailed for ``what`` went wrong, with the FMU's log; drops the instance."""
-        message = self._plant._failure_message(_FmuFailed(what))
+        message = self._plant._failure_message(FmuFailed(what))
         self._plant._drop_instance()
         return SimulationFailed(message)
 
@@ -723,7 +719,7 @@ class LoopInstance:
         """(component, {function name: address}) of an FMI 2.0 instance, None for FMI 3."""
         from ctypes import c_void_p, cast
 
-        if not isinstance(self._instance, _Fmi2Instance):
+        if not isinstance(self._instance, Fmi2Instance):
             return None
         fmu = self._instance.fmu
         cache = self._instance.__dict__.setdefault("_addresses", {})  # the same every run
@@ -741,7 +737,7 @@ class LoopInstance:
 
     def continuous_states(self) -> np.ndarray:
         values = (c_double * self.nx)()
-        self._do(self._instance._call, self._instance.fmu.getContinuousStates, values, self.nx)
+        self._do(self._instance.call, self._instance.fmu.getContinuousStates, values, self.nx)
         return np.array(values[:])
 
     def set_continuous_states(self, x) -> None:
@@ -751,17 +747,17 @@ class LoopInstance:
         return self._do(self._instance.derivatives, self.nx)
 
     def set_time(self, t: float) -> None:
-        self._do(self._instance._call, self._instance.fmu.setTime, t)
+        self._do(self._instance.call, self._instance.fmu.setTime, t)
 
     def completed_step(self) -> bool:
         """The FMU's completedIntegratorStep: True where it asks for an event."""
-        return self._do(self._instance._completed_step)
+        return self._do(self._instance.completed_step)
 
     def handle_event(self) -> None:
-        self._do(self._instance._handle_event)
+        self._do(self._instance.handle_event)
 
     def do_step(self, t: float, h: float) -> None:
-        self._do(self._instance._do_step, t, h)
+        self._do(self._instance.do_step, t, h)
 
     @property
     def can_restore(self) -> bool:
@@ -781,319 +777,23 @@ class LoopInstance:
 # -- the FMI layer proper ---------------------------------------------------------------------
 
 
-@functools.cache
-def _fmi_call_exception():
-    from fmpy.fmi1 import FMICallException
-
-    return FMICallException
-
-
-class _FmuFailed(Exception):
-    """An FMI call returned an error status, or the integrator failed."""
-
-
-class _NoInput:
-    """fmpy's CVode wrapper asks an input object to apply itself; cosim sets inputs itself."""
-
-    def apply(self, time, continuous=True, discrete=True, after_event=False):
-        return None
-
-
-class _Instance:
-    """One FMU instance, either interface, with the handful of operations cosim needs."""
-
-    provides_directional_derivative = False
-
-    def __init__(self, md, directory: Path, interface: str, log: list[str]):
-        self.md = md
-        self.interface = interface
-        self.log = log
-        self.solver = None
-        self.nx = md.numberOfContinuousStates if hasattr(md, "numberOfContinuousStates") else 0
-        self.nz = md.numberOfEventIndicators or 0
-        try:
-            self._create(directory)
-        except _FmuFailed:
-            raise
-        except Exception as error:
-            raise _FmuFailed(str(error)) from None
-
-    def _call(self, function, *args):
-        try:
-            return function(*args)
-        except (_fmi_call_exception(), RuntimeError) as error:  # an FMI status, or CVode
-            raise _FmuFailed(str(error)) from None
-
-    def start(self, tolerance, stop_time, values: dict[int, float], continuous: bool = False):
-        """Initialize with start ``values`` (value reference -> value); Model Exchange instances
-        then enter continuous-time mode, with CVode ready unless ``continuous`` (no runs)."""
-        self.tolerance = tolerance
-        self._initialize(tolerance, stop_time, values)
-        if self.interface == "ModelExchange":
-            self._handle_event(entered=True)
-            if not continuous:
-                self._make_solver()
-
-    def _handle_event(self, entered: bool = False) -> None:
-        if not entered:
-            self._call(self.fmu.enterEventMode)
-        while True:
-            needed, terminate, *_ = self._update_discrete_states()
-            if terminate:
-                raise _FmuFailed("the FMU asked to terminate the simulation")
-            if not needed:
-                break
-        self._call(self.fmu.enterContinuousTimeMode)
-
-    def _completed_step(self) -> bool:
-        event, terminate = self._call(self.fmu.completedIntegratorStep)
-        if terminate:
-            raise _FmuFailed("the FMU asked to terminate the simulation")
-        return bool(event)
-
-    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
-        return self._call(self.fmu.getDirectionalDerivative, unknowns, knowns, seed)
-
-    def reset(self) -> bool:
-        try:
-            self.fmu.reset()
-        except Exception:  # any failure of the FMU's reset means: use a fresh instance
-            return False
-        self.solver = None
-        return True
-
-    def advance(self, t: float, h: float) -> None:
-        if self.interface == "CoSimulation":
-            self._do_step(t, h)
-        else:
-            self._integrate(t, t + h)
-
-    def _integrate(self, t0: float, t1: float) -> None:
-        # the input may have jumped at t0: restart the multistep integrator there
-        self._call(self.solver.reset, t0)
-        t = t0
-        while t < t1:
-            state_event, _, t = self._call(self.solver.step, t, t1)
-            self._call(self.fmu.setTime, t)
-            step_event = self._completed_step()
-            if state_event or step_event:
-                self._handle_event()
-                self._call(self.solver.reset, t)
-
-    def _make_solver(self) -> None:
-        from fmpy.sundials import CVodeSolver
-
-        fmu = self.fmu
-        self.solver = CVodeSolver(
-            nx=self.nx,
-            nz=self.nz,
-            get_x=fmu.getContinuousStates,
-            set_x=fmu.setContinuousStates,
-            get_dx=self._get_dx_function(),
-            get_z=fmu.getEventIndicators,
-            get_nominals=fmu.getNominalsOfContinuousStates,
-            set_time=fmu.setTime,
-            input=_NoInput(),
-            startTime=0.0,
-            relativeTolerance=self.tolerance * CVODE_TOLERANCE_FACTOR,
-            maxNumSteps=1_000_000,
-        )
-
-    def nominals(self, n: int) -> np.ndarray:
-        values = (c_double * n)()
-        self._call(self.fmu.getNominalsOfContinuousStates, values, n)
-        return np.array(values[:])
-
-    def derivatives(self, n: int) -> np.ndarray:
-        values = (c_double * n)()
-        self._call(self._get_dx_function(), values, n)
-        return np.array(values[:])
-
-    def set_continuous_states(self, x: np.ndarray) -> None:
-        values = (c_double * len(x))(*x)
-        self._call(self.fmu.setContinuousStates, values, len(x))
-
-    def discard(self) -> None:
-        fmu, self.fmu = getattr(self, "fmu", None), None
-        self.solver = None
-        if fmu is None:
-            return
-        try:
-            fmu.terminate()
-        except Exception:  # an instance in error may refuse to terminate; free it regardless
-            pass
-        try:
-            fmu.freeInstance()
-        except Exception:
-            pass
-
-    def _logger_message(self, status: int, category: bytes, message: bytes) -> None:
-        labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
-        label = labels[status] if 0 <= status < len(labels) else str(status)
-        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        self.log.append(f"[{label}] {text}")
-
-
-# fmpy's logger proxy (it formats the variadic message in C) keeps ONE process-wide Python
-# logger, whichever was registered last: so cosim registers one logger that lives as long as the
-# process and routes each message to its instance by the componentEnvironment the FMU passes back.
-_FMI2_INSTANCES: dict[int, _Instance] = {}
-_FMI2_LOGGER = None
-
-
-def _fmi2_logger(logger_type):
-    global _FMI2_LOGGER
-    if _FMI2_LOGGER is None:
-
-        def route(environment, name, status, category, message):
-            instance = _FMI2_INSTANCES.get(environment or 0)
-            if instance is not None:
-                instance._logger_message(status, category, message)
-
-        _FMI2_LOGGER = logger_type(route)
-    return _FMI2_LOGGER
-
-
-class _Fmi2Instance(_Instance):
-    def get_state(self):
-        return self._call(self.fmu.getFMUstate)
-
-    def set_state(self, state) -> None:
-        self._call(self.fmu.setFMUstate, state)
-
-    def free_state(self, state) -> None:
-        self._call(self.fmu.freeFMUstate, state)
-
-    def discard(self) -> None:
-        super().discard()
-        _FMI2_INSTANCES.pop(getattr(self, "_log_key", None), None)
-
-    def _create(self, directory: Path) -> None:
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (
-            FMU2Model,
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-        from fmpy.logging import addLoggerProxy
-
-        element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
-        self.provides_directional_derivative = bool(element.providesDirectionalDerivative)
-        cls = FMU2Slave if self.interface == "CoSimulation" else FMU2Model
-        self.fmu = cls(
-            guid=self.md.guid,
-            unzipDirectory=str(directory),
-            modelIdentifier=element.modelIdentifier,
-            instanceName="cosim",
-        )
-        callbacks = fmi2CallbackFunctions()
-        self._log_key = id(self)
-        _FMI2_INSTANCES[self._log_key] = self
-        callbacks.componentEnvironment = self._log_key
-        callbacks.logger = _fmi2_logger(fmi2CallbackLoggerTYPE)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(callbacks))
-        self._callbacks = callbacks
-        self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
-        self.nx = self.md.numberOfContinuousStates
-
-    def _initialize(self, tolerance, stop_time, values: dict[int, float]) -> None:
-        fmu = self.fmu
-        self._call(fmu.setupExperiment, tolerance, 0.0, stop_time)
-        self.set_real(list(values), list(values.values()))
-        self._call(fmu.enterInitializationMode)
-        self._call(fmu.exitInitializationMode)
-
-    def _update_discrete_states(self):
-        return self._call(self.fmu.newDiscreteStates)
-
-    def _get_dx_function(self):
-        return self.fmu.getDerivatives
-
-    def _do_step(self, t: float, h: float) -> None:
-        self._call(self.fmu.doStep, t, h)
-
-    def set_real(self, vrs, values) -> None:
-        if vrs:
-            self._call(self.fmu.setReal, vrs, values)
-
-    def get_real(self, vrs) -> list[float]:
-        return self._call(self.fmu.getReal, vrs) if vrs else []
 
 
 
-def _fmi3_provides_directional_derivatives(directory: Path, interface: str) -> bool:
-    """FMI 3's providesDirectionalDerivatives of the interface element. fmpy (0.3.32) does not
-    keep it (its model description has only FMI 2's providesDirectionalDerivative, which it
-    fills for FMI 2 only), so it is read from modelDescription.xml, already parsed by fmpy."""
-    import xml.etree.ElementTree as ElementTree
-
-    try:
-        root = ElementTree.parse(directory / "modelDescription.xml").getroot()
-    except (OSError, ElementTree.ParseError):
-        return False
-    element = root.find(interface)
-    return element is not None and element.get("providesDirectionalDerivatives") in ("true", "1")
 
 
-class _Fmi3Instance(_Instance):
-    def get_state(self):
-        return self._call(self.fmu.getFMUState)
 
-    def set_state(self, state) -> None:
-        self._call(self.fmu.setFMUState, state)
 
-    def free_state(self, state) -> None:
-        self._call(self.fmu.freeFMUState, state)
 
-    def _create(self, directory: Path) -> None:
-        from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-        element = self.md.coSimulation if self.interface == "CoSimulation" else self.md.modelExchange
-        self.provides_directional_derivative = _fmi3_provides_directional_derivatives(
-            directory, self.interface
-        )
-        cls = FMU3Slave if self.interface == "CoSimulation" else FMU3Model
-        self.fmu = cls(
-            guid=self.md.guid,
-            unzipDirectory=str(directory),
-            modelIdentifier=element.modelIdentifier,
-            instanceName="cosim",
-        )
-        self.fmu.instantiate(
-            logMessage=lambda env, status, category, message: self._logger_message(
-                status, category, message
-            )
-        )
-        self.nx = self.fmu.getNumberOfContinuousStates() if self.interface == "ModelExchange" else 0
 
-    def _initialize(self, tolerance, stop_time, values: dict[int, float]) -> None:
-        fmu = self.fmu
-        self.set_real(list(values), list(values.values()))
-        self._call(fmu.enterInitializationMode, tolerance, 0.0, stop_time)
-        self._call(fmu.exitInitializationMode)
 
-    def _update_discrete_states(self):
-        return self._call(self.fmu.updateDiscreteStates)
 
-    def _get_dx_function(self):
-        return self.fmu.getContinuousStateDerivatives
 
-    def _do_step(self, t: float, h: float) -> None:
-        _, terminate, _, _ = self._call(self.fmu.doStep, t, h)
-        if terminate:
-            raise _FmuFailed("the FMU asked to terminate the simulation")
 
-    def set_real(self, vrs, values) -> None:
-        if vrs:
-            self._call(self.fmu.setFloat64, vrs, values)
 
-    def get_real(self, vrs) -> list[float]:
-        return self._call(self.fmu.getFloat64, vrs) if vrs else []
+
+
 
 
 
