@@ -145,8 +145,8 @@ def test_bad_command_lines(args, words):
 def test_the_readmes_spec_for_a_plant_under_other_names_checks_out(foreign_fmus, tmp_path):
     """The worked spec of "Bringing your own plant" is valid for the pythonfmu Co-Simulation-only
     test FMU it describes (other names, no energy output): modal runs on identified modes."""
-    readme = (ROOT / "README.md").read_text()
-    block = readme.split("## Bringing your own plant", 1)[1].split("```toml", 1)[1].split("```")[0]
+    page = (ROOT / "docs" / "own-plant.md").read_text()
+    block = page.split("## A spec for a foreign FMU", 1)[1].split("```toml", 1)[1].split("```")[0]
     block = block.replace('"cart_chain.fmu"', f'"{foreign_fmus["CartChain"].as_posix()}"')
     path = tmp_path / "spec.toml"
     path.write_text(block)

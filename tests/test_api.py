@@ -1,4 +1,4 @@
-"""The Python API (cosim.api, re-exported by cosim): the README's example run as a plain script
+"""The Python API (cosim.api, re-exported by cosim): the docs' example run as a plain script
 with no main guard, the same shapers and performance as the command line, and its bad input."""
 
 from __future__ import annotations
@@ -22,8 +22,7 @@ OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
 
 
 def readme_example() -> str:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text[text.index("## From Python"):]
+    section = (ROOT / "docs" / "python.md").read_text(encoding="utf-8")
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 

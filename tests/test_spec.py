@@ -155,9 +155,9 @@ def test_design_refuses_a_bad_spec_and_writes_nothing(tmp_path, change, message)
 
 
 def test_the_readme_spec_example_is_a_valid_spec(tmp_path):
-    """The README's spec block is the format as documented: it loads and checks out."""
-    readme = (ROOT / "README.md").read_text()
-    block = readme.split("### The design spec", 1)[1].split("```toml", 1)[1].split("```", 1)[0]
+    """The spec reference's complete spec (docs/spec.md) is the format as documented: it loads and checks out."""
+    page = (ROOT / "docs" / "spec.md").read_text()
+    block = page.split("## A complete spec", 1)[1].split("```toml", 1)[1].split("```", 1)[0]
     block = block.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
     spec = load_spec(write(tmp_path, block))
     assert spec.final_time == 6.0 and spec.methods == ("energy", "modal", "observability")
