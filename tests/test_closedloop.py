@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import cosim.control.loop as closedloop
+import cosim.control.runs as runs
 from cosim.control.controller import Controller
 from cosim.control.loop import STEP_FRACTION, ClosedLoop
 from cosim.fmi.plant import Plant
@@ -375,7 +376,7 @@ def test_an_fmi3_plant_is_closed_by_the_python_loop(foreign_fmus, interface):
     three = ClosedLoop(Plant(foreign_fmus["SpringChain3"], interface=interface),
                        Controller("pd", "target", "pos_first", "vel_first", 2.0, 0.3, step=0.01),
                        "stored_energy", owns=True)
-    closedloop._WARNED.discard("fmi3")
+    runs._WARNED.discard("fmi3")  # warned once per process: make this test see it
     with two, three:
         a = two.run(Shaper.step(), 12.0)
         with pytest.warns(RuntimeWarning, match="FMI 3.0 FMU .* the loop runs in Python"):
