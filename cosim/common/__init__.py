@@ -7,11 +7,12 @@ of the subpackages.
 from cosim.common.lazy import lazy_exports
 
 __all__ = ["Expression", "ExpressionError", "Phases", "Quiet", "REFERENCE", "TEXT_LIMIT",
-           "check_writable_folder", "parse_expression", "read_json", "read_text", "shown",
-           "write_atomically"]
+           "check_writable_folder", "parse_expression", "read_json", "read_text", "read_toml",
+           "shown", "write_atomically"]
 
 __getattr__, __dir__ = lazy_exports(__name__, {
     "expression": ("Expression", "ExpressionError", "REFERENCE", "parse_expression"),
     "files": ("TEXT_LIMIT", "check_writable_folder", "read_json", "read_text", "shown", "write_atomically"),
     "progress": ("Phases", "Quiet"),
+    "toml": ("read_toml",),
 })

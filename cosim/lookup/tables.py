@@ -90,7 +90,6 @@ import dataclasses
 import itertools
 import math
 import sys
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,8 +97,9 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-from cosim.common.files import read_text, shown, write_atomically
+from cosim.common.files import shown, write_atomically
 from cosim.common.progress import Phases, Quiet
+from cosim.common.toml import read_toml
 from cosim.errors import BadInput
 from cosim.shapers.filter import Shaper
 from cosim.spec import workload
@@ -516,11 +516,7 @@ def _numbers(value) -> bool:
 def read_table(path) -> LookupTable:
     """Read and check a table file; BadInput naming the file and what is wrong."""
     path = Path(path)
-    text = read_text(path, "table")
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
+    _, document = read_toml(path, "table")
 
     def fail(message):
         raise BadInput(f"{shown(path)}: {message}")

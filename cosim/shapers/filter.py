@@ -13,14 +13,14 @@ import itertools
 import math
 import os
 import sys
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import tomli_w
 
-from cosim.common.files import read_text, shown, write_atomically
+from cosim.common.files import shown, write_atomically
+from cosim.common.toml import read_toml
 from cosim.errors import BadInput
 
 # Far more than any design or convolution of classic shapers gives; a run switches at each.
@@ -151,11 +151,7 @@ def read_shaper(path: str | os.PathLike) -> Shaper:
     """Read a shaper file (a ``[shaper]`` table with ``method``, ``amplitudes``,
     ``times``); tables other than ``[shaper]`` are kept in ``extra`` and otherwise ignored."""
     path = Path(path)
-    text = read_text(path, "shaper")
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
+    _, document = read_toml(path, "shaper")
     table = document.get("shaper")
     if not isinstance(table, dict):
         raise BadInput(f"{shown(path)}: no [shaper] table")

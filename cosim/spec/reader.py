@@ -11,11 +11,11 @@ from __future__ import annotations
 import difflib
 import math
 import re
-import tomllib
 from pathlib import Path
 
 from cosim.common.expression import parse_expression
-from cosim.common.files import is_utf8, read_text, shown
+from cosim.common.files import is_utf8, shown
+from cosim.common.toml import read_toml
 from cosim.control.controller import GAINS, read_controller
 from cosim.errors import BadInput
 from cosim.shapers.export import MAX_HISTORY
@@ -198,11 +198,7 @@ def load_spec(path: str | Path) -> Spec:
     if not is_utf8(path.resolve()):
         raise BadInput(f"{shown(path.resolve())}: the spec's path is not UTF-8; cosim writes it "
                        "into its results, so rename the folder or the file")
-    text = read_text(path, "spec")
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise BadInput(f"{shown(path)}: not valid TOML: {error}") from None
+    text, document = read_toml(path, "spec")
     reader = Reader(path, text)
     for name in document:
         if name not in _SCHEMA:
