@@ -10,7 +10,7 @@ import difflib
 from cosim.common.expression import parse_expression
 from cosim.errors import BadInput
 from cosim.spec.model import MASS_METHODS, MODAL_METHODS, Spec
-from cosim.spec.reader import Reader
+from cosim.spec.schema import Reader
 
 
 def modes_route(spec: Spec, plant) -> str:
