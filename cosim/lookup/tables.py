@@ -196,12 +196,55 @@ def design_table(spec: Spec, final_times: Sequence[float],
     (every start, and one start per design and exchange round it may need), then the
     residuals after T (one step per distance)."""
     from cosim.robust.costs import MODAL_METHODS
-    from cosim.robust.minimax import Filter, Problem, best_of, start_task
-    from cosim.robust.sampling import design_samples, nominal_samples, validation_samples
+    from cosim.robust.sampling import validation_samples
     from cosim.runtime.executors import make_executor
-    from cosim.study.run import REFINE_SAMPLES, REFINE_TOLERANCE, design_starts, design_windows
     from cosim.study.session import Session
 
+    final_times, distances, methods = _grid(spec, final_times, distances, methods)
+    if rounds < 0:
+        raise BadInput("rounds must not be negative")
+    _check_work(spec, final_times, distances, methods)
+    base = dataclasses.replace(spec, methods=methods)
+    need_modes = any(m in MODAL_METHODS for m in methods)
+    requested = workers or spec.workers
+    if not scheduler:  # no more processes than the starts that go out at once, or the CPUs
+        requested = workload.useful_workers(requested, len(final_times) * len(distances)
+                                            * len(methods) * spec.starts)
+    executor, capacity = make_executor(requested, scheduler)
+    progress = progress or Quiet()
+    sessions: dict[float, Session] = {}
+    try:
+        for d in distances:
+            moved = dataclasses.replace(base, final=spec.initial + d)
+            sessions[d] = Session(moved, need_modes=need_modes, executor=(executor, capacity))
+        problems, starts = _problems(spec, sessions, final_times, methods, need_modes)
+        # the total up front: an exchange round sends at most one start per design
+        progress.phase("designing", sum(len(s) for s in starts.values()) + rounds * len(problems),
+                       unit="start")
+        designs = _solve(sessions, problems, starts, progress)
+        if rounds:
+            _exchange(sessions, problems, designs, validation_samples(spec), rounds, progress)
+        progress.finish("no more exchange rounds needed")
+        progress.phase("residuals after T", len(distances), unit="distance")
+        residual = _residuals(sessions, designs, validation_samples(spec), progress)
+        progress.close()
+    finally:
+        for session in sessions.values():
+            session.close()
+        executor.shutdown(wait=True, cancel_futures=True)
+    entries = tuple(
+        TableEntry(T, d, method, designs[(T, d, method)].shaper, designs[(T, d, method)].worst,
+                   designs[(T, d, method)].success, residual[(T, d, method)])
+        for method in methods for d in distances for T in final_times)
+    return LookupTable(str(Path(spec.path).resolve()), str(spec.fmu), methods, final_times,
+                       distances, spec.initial, spec.impulses, tuple(spec.amplitude_bounds),
+                       spec.min_spacing, entries)
+
+
+def _grid(spec: Spec, final_times, distances, methods) -> tuple[tuple, tuple, tuple[str, ...]]:
+    """The table's final times, distances (default the spec's own move) and methods (default the
+    spec's): axes as check_axis gives them, methods known and none twice, and the spec's
+    filter fitting in every final time."""
     final_times = check_axis("final times", final_times, positive=True)
     distances = check_axis("distances", [spec.final - spec.initial] if distances is None
                            else distances, positive=False)
@@ -218,8 +261,13 @@ def design_table(spec: Spec, final_times: Sequence[float],
         if spec.min_spacing * (n - 1) > T:
             raise BadInput(f"final time {T:g} s: {n} impulses {spec.min_spacing:g} s apart do "
                            f"not fit (at least {spec.min_spacing * (n - 1):g} s)")
-    if rounds < 0:
-        raise BadInput("rounds must not be negative")
+    return final_times, distances, methods
+
+
+def _check_work(spec: Spec, final_times, distances, methods) -> None:
+    """The table's work (cosim.spec.workload.design_work over every manoeuvre and method) within
+    the spec's ``[execution] max_work``."""
+    n = spec.impulses
     design_points = workload.points(spec.sampling, spec.samples, len(spec.uncertain))
     work = workload.design_work(design_points, spec.starts,
                                 len(final_times) * len(distances) * len(methods), n)
@@ -229,97 +277,89 @@ def design_table(spec: Spec, final_times: Sequence[float],
                        f"{spec.starts} starts x {n} impulses = {workload.largest(work)}, exceeds "
                        f"[execution] max_work = {spec.max_work:,} of {shown(spec.path)}; give "
                        "fewer final times or distances, or raise max_work there")
-    base = dataclasses.replace(spec, methods=methods)
-    need_modes = any(m in MODAL_METHODS for m in methods)
-    requested = workers or spec.workers
-    if not scheduler:  # no more processes than the starts that go out at once, or the CPUs
-        requested = workload.useful_workers(requested, len(final_times) * len(distances)
-                                            * len(methods) * spec.starts)
-    executor, capacity = make_executor(requested, scheduler)
-    progress = progress or Quiet()
-    sessions: dict[float, Session] = {}
-    try:
-        for d in distances:
-            moved = dataclasses.replace(base, final=spec.initial + d)
-            sessions[d] = Session(moved, need_modes=need_modes, executor=(executor, capacity))
-        samples = design_samples(spec)
-        design_models = {d: s.models(samples) for d, s in sessions.items()}
-        design_window = {d: s.windows(samples) for d, s in sessions.items()}
-        nominal = {d: (s.models(nominal_samples(spec))[0] if need_modes else None)
-                   for d, s in sessions.items()}
-        problems, starts = {}, {}
-        for T in final_times:
-            filt = Filter(n, T, spec.amplitude_bounds, max(spec.min_spacing, SPACING_FLOOR * T))
-            for d in distances:
-                rng = np.random.default_rng(spec.seed)
-                for method in methods:
-                    key = (T, d, method)
-                    problems[key] = Problem(method, filt, tuple(samples), samples.weights,
-                                            _tuple(design_models[d]), stop_time=T,
-                                            max_iterations=spec.max_iterations,
-                                            tolerance=spec.optimizer_tolerance,
-                                            windows=design_windows(method, design_window[d],
-                                                                   sessions[d].route))
-                    starts[key] = design_starts(spec, filt, nominal[d], rng)
-        # the total up front: an exchange round sends at most one start per design
-        progress.phase("designing", sum(len(s) for s in starts.values()) + rounds * len(problems),
-                       unit="start")
-        designs = _solve(sessions, problems, starts, progress, start_task, best_of)
-        if rounds:
-            validation = validation_samples(spec)
-            validation_models = {d: s.models(validation) for d, s in sessions.items()}
-            validation_windows = {d: s.windows(validation) for d, s in sessions.items()}
-            for _ in range(rounds):
-                again, again_starts, added = {}, {}, {}
-                for d, session in sessions.items():
-                    keys = [k for k in designs if k[1] == d]
-                    shapers = [designs[k].shaper for k in keys]
-                    values = session.evaluator.final_values(shapers, list(validation),
-                                                            [k[0] for k in keys],
-                                                            validation_windows[d])
-                    model = session.cost_model(validation_models[d])
-                    for c, key in enumerate(keys):
-                        costs = model.costs(values[c:c + 1], key[2])[0]
-                        weighted = validation.weights * costs
-                        worst = designs[key].worst
-                        over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
-                                if weighted[j] > worst * (1 + REFINE_TOLERANCE)]
-                        if not over:
-                            continue
-                        problem = problems[key]
-                        models = None if problem.models is None else problem.models + tuple(
-                            validation_models[d][j] for j in over)
-                        windows = None if problem.windows is None else problem.windows + tuple(
-                            validation_windows[d][j] for j in over)
-                        again[key] = dataclasses.replace(
-                            problem,
-                            samples=problem.samples + tuple(validation.parameters(j)
-                                                            for j in over),
-                            weights=np.concatenate([problem.weights, validation.weights[over]]),
-                            models=models, windows=windows)
-                        again_starts[key] = [("refined", designs[key].shaper)]
-                        added[key] = [validation.parameters(j) for j in over]
-                if not again:
-                    break
-                problems.update(again)
-                for key, result in _solve(sessions, again, again_starts, progress, start_task,
-                                          best_of).items():
-                    designs[key] = result.after(designs[key], added[key])
-        progress.finish("no more exchange rounds needed")
-        progress.phase("residuals after T", len(distances), unit="distance")
-        residual = _residuals(sessions, designs, validation_samples(spec), progress)
-        progress.close()
-    finally:
-        for session in sessions.values():
-            session.close()
-        executor.shutdown(wait=True, cancel_futures=True)
-    entries = tuple(
-        TableEntry(T, d, method, designs[(T, d, method)].shaper, designs[(T, d, method)].worst,
-                   designs[(T, d, method)].success, residual[(T, d, method)])
-        for method in methods for d in distances for T in final_times)
-    return LookupTable(str(Path(spec.path).resolve()), str(spec.fmu), methods, final_times,
-                       distances, spec.initial, n, tuple(spec.amplitude_bounds),
-                       spec.min_spacing, entries)
+
+
+def _problems(spec: Spec, sessions, final_times, methods, need_modes: bool):
+    """The minimax problem (Eq. 18) of every (T, d, method), T outermost, over the design
+    samples of the session of distance d, and each problem's starts (cosim.study.run.design_starts,
+    from a generator seeded anew per manoeuvre and drawn method after method)."""
+    from cosim.robust.minimax import Filter, Problem
+    from cosim.robust.sampling import design_samples, nominal_samples
+    from cosim.study.run import design_starts, design_windows
+
+    samples = design_samples(spec)
+    design_models = {d: s.models(samples) for d, s in sessions.items()}
+    design_window = {d: s.windows(samples) for d, s in sessions.items()}
+    nominal = {d: (s.models(nominal_samples(spec))[0] if need_modes else None)
+               for d, s in sessions.items()}
+    problems, starts = {}, {}
+    for T in final_times:
+        filt = Filter(spec.impulses, T, spec.amplitude_bounds,
+                      max(spec.min_spacing, SPACING_FLOOR * T))
+        for d, session in sessions.items():
+            rng = np.random.default_rng(spec.seed)
+            for method in methods:
+                key = (T, d, method)
+                problems[key] = Problem(method, filt, tuple(samples), samples.weights,
+                                        _tuple(design_models[d]), stop_time=T,
+                                        max_iterations=spec.max_iterations,
+                                        tolerance=spec.optimizer_tolerance,
+                                        windows=design_windows(method, design_window[d],
+                                                               session.route))
+                starts[key] = design_starts(spec, filt, nominal[d], rng)
+    return problems, starts
+
+
+def _exchange(sessions, problems, designs, validation, rounds: int, progress) -> None:
+    """Up to ``rounds`` exchange rounds on the ``validation`` samples (as cosim.study.run.refine):
+    each design whose validation cost exceeds its worst design cost is solved again from where
+    it ended with its worst validation samples added; ``problems`` and ``designs`` are updated."""
+    models = {d: s.models(validation) for d, s in sessions.items()}
+    windows = {d: s.windows(validation) for d, s in sessions.items()}
+    for _ in range(rounds):
+        again, added = {}, {}
+        for d, session in sessions.items():
+            keys = [k for k in designs if k[1] == d]
+            for key, over in _worst_over(session, keys, designs, validation, models[d],
+                                         windows[d]).items():
+                again[key] = _with_samples(problems[key], validation, models[d], windows[d], over)
+                added[key] = [validation.parameters(j) for j in over]
+        if not again:
+            break
+        problems.update(again)
+        starts = {key: [("refined", designs[key].shaper)] for key in again}
+        for key, result in _solve(sessions, again, starts, progress).items():
+            designs[key] = result.after(designs[key], added[key])
+
+
+def _worst_over(session, keys, designs, validation, models, windows) -> dict[tuple, list]:
+    """For each design at ``keys`` (one distance, one ``session``), up to REFINE_SAMPLES of the
+    validation samples whose weighted cost exceeds its worst design cost, worst first; designs
+    that hold on every sample are left out."""
+    from cosim.study.run import REFINE_SAMPLES, REFINE_TOLERANCE
+
+    values = session.evaluator.final_values([designs[k].shaper for k in keys], list(validation),
+                                            [k[0] for k in keys], windows)
+    model = session.cost_model(models)
+    found = {}
+    for c, key in enumerate(keys):
+        weighted = validation.weights * model.costs(values[c:c + 1], key[2])[0]
+        over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
+                if weighted[j] > designs[key].worst * (1 + REFINE_TOLERANCE)]
+        if over:
+            found[key] = over
+    return found
+
+
+def _with_samples(problem, validation, models, windows, over):
+    """``problem`` with the validation samples ``over`` added to its samples, with their weights,
+    models and settle windows."""
+    return dataclasses.replace(
+        problem,
+        samples=problem.samples + tuple(validation.parameters(j) for j in over),
+        weights=np.concatenate([problem.weights, validation.weights[over]]),
+        models=None if problem.models is None else problem.models + tuple(models[j] for j in over),
+        windows=None if problem.windows is None else problem.windows + tuple(windows[j] for j in over))
 
 
 def _residuals(sessions, designs, validation, progress) -> dict[tuple, float]:
@@ -339,9 +379,11 @@ def _residuals(sessions, designs, validation, progress) -> dict[tuple, float]:
     return found
 
 
-def _solve(sessions, problems, starts, progress, start_task, best_of):
+def _solve(sessions, problems, starts, progress):
     """Every start of every problem, one task each, all at once over the one executor; the best
     start per problem (best_of: the earlier start on a tie, whatever order they finish in)."""
+    from cosim.robust.minimax import best_of, start_task
+
     order = [(key, label, shaper) for key in problems for label, shaper in starts[key]]
     calls = [(start_task, (sessions[key[1]].setup, problems[key], label, shaper))
              for key, label, shaper in order]
@@ -517,92 +559,124 @@ def read_table(path) -> LookupTable:
     """Read and check a table file; BadInput naming the file and what is wrong."""
     path = Path(path)
     _, document = read_toml(path, "table")
+    try:
+        header = _read_header(document.get("table"))
+        return dataclasses.replace(header, entries=_read_entries(document.get("entry"), header))
+    except BadInput as error:
+        raise BadInput(f"{shown(path)}: {error}") from None
 
-    def fail(message):
-        raise BadInput(f"{shown(path)}: {message}")
 
-    header = document.get("table")
+def _read_header(header) -> LookupTable:
+    """The ``[table]`` header: the table without its entries."""
     if not isinstance(header, dict):
-        fail("no [table] header (is this a lookup table from 'cosim table'?)")
+        raise BadInput("no [table] header (is this a lookup table from 'cosim table'?)")
     for key in ("spec", "fmu"):
         if not isinstance(header.get(key), str):
-            fail(f"[table] {key} must be a string")
+            raise BadInput(f"[table] {key} must be a string")
     methods = header.get("methods")
     if not isinstance(methods, list) or not methods or not all(m in METHODS for m in methods):
-        fail(f"[table] methods must be a list of methods among {', '.join(METHODS)}")
+        raise BadInput(f"[table] methods must be a list of methods among {', '.join(METHODS)}")
     if len(set(methods)) != len(methods):
-        fail("[table] methods names a method twice")
-    axes = {}
-    for key, positive in (("final_times", True), ("distances", False)):
-        values = header.get(key)
-        if not _numbers(values) or not values:
-            fail(f"[table] {key} must be a non-empty list of numbers")
-        try:
-            axes[key] = check_axis(key, values, positive)
-        except BadInput as error:
-            fail(f"[table] {error}")
-        if list(axes[key]) != [float(v) for v in values]:
-            fail(f"[table] {key} must be strictly ascending")
+        raise BadInput("[table] methods names a method twice")
+    final_times = _read_axis(header, "final_times", positive=True)
+    distances = _read_axis(header, "distances", positive=False)
     if not _number(header.get("initial")) or not math.isfinite(header["initial"]):
-        fail("[table] initial must be a finite number")
+        raise BadInput("[table] initial must be a finite number")
     impulses = header.get("impulses")
     if not isinstance(impulses, int) or isinstance(impulses, bool) or impulses < 2:
-        fail("[table] impulses must be an integer of at least 2")
+        raise BadInput("[table] impulses must be an integer of at least 2")
     bounds = header.get("amplitude_bounds")
     if not _numbers(bounds) or len(bounds) != 2 or not bounds[0] < bounds[1]:
-        fail("[table] amplitude_bounds must be [low, high], low < high")
+        raise BadInput("[table] amplitude_bounds must be [low, high], low < high")
     spacing = header.get("min_spacing")
     if not _number(spacing) or spacing < 0:
-        fail("[table] min_spacing must be a number of at least 0")
+        raise BadInput("[table] min_spacing must be a number of at least 0")
+    return LookupTable(header["spec"], header["fmu"], tuple(methods), final_times, distances,
+                       float(header["initial"]), impulses, (float(bounds[0]), float(bounds[1])),
+                       float(spacing), ())
 
-    raw = document.get("entry")
+
+def _read_axis(header: dict, key: str, positive: bool) -> tuple[float, ...]:
+    """The header's axis ``key`` as check_axis takes it, given in strictly ascending order."""
+    values = header.get(key)
+    if not _numbers(values) or not values:
+        raise BadInput(f"[table] {key} must be a non-empty list of numbers")
+    try:
+        axis = check_axis(key, values, positive)
+    except BadInput as error:
+        raise BadInput(f"[table] {error}") from None
+    if list(axis) != [float(v) for v in values]:
+        raise BadInput(f"[table] {key} must be strictly ascending")
+    return axis
+
+
+def _read_entries(raw, table: LookupTable) -> tuple[TableEntry, ...]:
+    """The ``[[entry]]`` tables: one per point of the grid and method of ``table``, no more."""
     if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
-        fail("no [[entry]] tables")
+        raise BadInput("no [[entry]] tables")
     entries, seen = [], set()
     for number, item in enumerate(raw, start=1):
         where = f"[[entry]] {number}"
-        for key in ("final_time", "distance", "worst_cost"):
-            if not _number(item.get(key)):
-                fail(f"{where}: {key} must be a number")
-        method = item.get("method")
-        if method not in methods:
-            fail(f"{where}: method {method!r} is not among [table] methods")
-        T, d = float(item["final_time"]), float(item["distance"])
-        if T not in axes["final_times"] or d not in axes["distances"]:
-            fail(f"{where}: (final_time {T:g}, distance {d:g}) is not a point of the grid")
-        key = (T, d, method)
+        key = _entry_point(where, item, table)
         if key in seen:
-            fail(f"{where}: a second entry for final_time {T:g}, distance {d:g}, {method}")
+            T, d, method = key
+            raise BadInput(f"{where}: a second entry for final_time {T:g}, distance {d:g}, {method}")
         seen.add(key)
-        for name in ("amplitudes", "times"):
-            if not _numbers(item.get(name)):
-                fail(f"{where}: {name} must be a list of numbers")
-        try:
-            shaper = Shaper(item["amplitudes"], item["times"], method)
-        except BadInput as error:
-            fail(f"{where}: {error}")
-        if len(shaper.times) != impulses:
-            fail(f"{where}: {len(shaper.times)} impulses, not the table's {impulses}")
-        if shaper.times[0] != 0 or abs(shaper.final_time - T) > END_TOLERANCE * T:
-            fail(f"{where}: times must run from 0 to its final_time {T:g}")
-        if abs(shaper.gain - 1.0) > SUM_TOLERANCE:
-            fail(f"{where}: amplitudes sum to {shaper.gain:.9g}, not 1")
-        worst = float(item["worst_cost"])
-        if math.isnan(worst) or worst < 0:
-            fail(f"{where}: worst_cost must not be negative, not {worst:g}")
-        converged = item.get("converged", True)
-        if not isinstance(converged, bool):
-            fail(f"{where}: converged must be true or false")
-        residual = item.get("residual")
-        if residual is not None and (not _number(residual) or not residual >= 0):
-            fail(f"{where}: residual must be a number of at least 0")
-        entries.append(TableEntry(T, d, method, shaper, worst, converged,
-                                  None if residual is None else float(residual)))
-    missing = [(T, d, m) for m in methods for d in axes["distances"] for T in axes["final_times"]
-               if (T, d, m) not in seen]
+        entries.append(_read_entry(where, item, key, table.impulses))
+    missing = [(T, d, m) for m in table.methods for d in table.distances
+               for T in table.final_times if (T, d, m) not in seen]
     if missing:
         T, d, m = missing[0]
-        fail(f"no entry for final_time {T:g}, distance {d:g}, {m} ({len(missing)} missing)")
-    return LookupTable(header["spec"], header["fmu"], tuple(methods), axes["final_times"],
-                       axes["distances"], float(header["initial"]), impulses,
-                       (float(bounds[0]), float(bounds[1])), float(spacing), tuple(entries))
+        raise BadInput(f"no entry for final_time {T:g}, distance {d:g}, {m} ({len(missing)} missing)")
+    return tuple(entries)
+
+
+def _entry_point(where: str, item: dict, table: LookupTable) -> tuple[float, float, str]:
+    """The entry's (final_time, distance, method): a point of the table's grid and one of its
+    methods (and a number for its worst_cost)."""
+    for key in ("final_time", "distance", "worst_cost"):
+        if not _number(item.get(key)):
+            raise BadInput(f"{where}: {key} must be a number")
+    method = item.get("method")
+    if method not in table.methods:
+        raise BadInput(f"{where}: method {method!r} is not among [table] methods")
+    T, d = float(item["final_time"]), float(item["distance"])
+    if T not in table.final_times or d not in table.distances:
+        raise BadInput(f"{where}: (final_time {T:g}, distance {d:g}) is not a point of the grid")
+    return T, d, method
+
+
+def _read_entry(where: str, item: dict, key: tuple[float, float, str], impulses: int) -> TableEntry:
+    """The entry at ``key``: its shaper and the design's worst cost, status and residual."""
+    T, d, method = key
+    shaper = _entry_shaper(where, item, T, method, impulses)
+    worst = float(item["worst_cost"])
+    if math.isnan(worst) or worst < 0:
+        raise BadInput(f"{where}: worst_cost must not be negative, not {worst:g}")
+    converged = item.get("converged", True)
+    if not isinstance(converged, bool):
+        raise BadInput(f"{where}: converged must be true or false")
+    residual = item.get("residual")
+    if residual is not None and (not _number(residual) or not residual >= 0):
+        raise BadInput(f"{where}: residual must be a number of at least 0")
+    return TableEntry(T, d, method, shaper, worst, converged,
+                      None if residual is None else float(residual))
+
+
+def _entry_shaper(where: str, item: dict, T: float, method: str, impulses: int) -> Shaper:
+    """The entry's shaper: the table's number of impulses, from 0 to its final time T, with
+    amplitudes summing to 1 (Eq. 16, rest to rest)."""
+    for name in ("amplitudes", "times"):
+        if not _numbers(item.get(name)):
+            raise BadInput(f"{where}: {name} must be a list of numbers")
+    try:
+        shaper = Shaper(item["amplitudes"], item["times"], method)
+    except BadInput as error:
+        raise BadInput(f"{where}: {error}") from None
+    if len(shaper.times) != impulses:
+        raise BadInput(f"{where}: {len(shaper.times)} impulses, not the table's {impulses}")
+    if shaper.times[0] != 0 or abs(shaper.final_time - T) > END_TOLERANCE * T:
+        raise BadInput(f"{where}: times must run from 0 to its final_time {T:g}")
+    if abs(shaper.gain - 1.0) > SUM_TOLERANCE:
+        raise BadInput(f"{where}: amplitudes sum to {shaper.gain:.9g}, not 1")
+    return shaper
