@@ -34,15 +34,24 @@ def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> 
             plant = ClosedLoop(plant, spec.controller, spec.energy)
         except ControllerError as error:
             reader.fail("controller", error.key, str(error))
+    _check_plant_names(reader, spec, plant)
+    _check_methods(reader, spec, plant, methods)
+    _check_parameters(reader, spec, plant)
 
-    def known(table, key, name, causality):
-        try:
-            plant.variable(name, causality)
-        except BadInput as error:
-            reader.fail(table, key, str(error))
 
+def _known(reader: Reader, plant, table: str, key: str, name: str, causality) -> None:
+    """Refuse ``name`` (the value of ``table.key``) where the plant has no such variable."""
+    try:
+        plant.variable(name, causality)
+    except BadInput as error:
+        reader.fail(table, key, str(error))
+
+
+def _check_plant_names(reader: Reader, spec: Spec, plant) -> None:
+    """``[plant]``'s names: the input (or the plant's one real input), the output and
+    performance expressions over outputs and states, and the energy output."""
     if spec.input is not None:
-        known("plant", "input", spec.input, "input")
+        _known(reader, plant, "plant", "input", spec.input, "input")
     else:
         try:
             _ = plant.input  # the FMU's one real input, or a BadInput saying why not
@@ -64,6 +73,11 @@ def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> 
         close = difflib.get_close_matches(spec.energy, outputs, n=1)
         hint = f"did you mean {close[0]!r}?" if close else "leave 'energy' out if there is none"
         reader.fail("plant", "energy", f"{plant.name} has no output {spec.energy!r}; {hint}")
+
+
+def _check_methods(reader: Reader, spec: Spec, plant, methods: tuple[str, ...]) -> None:
+    """The modes route the modal methods take is open to the plant, and the methods that need
+    M (Eqs. 17, 31) have it: linearized modes and an energy output."""
     modal = [m for m in methods if m in MODAL_METHODS]
     route = modes_route(spec, plant)
     if modal and route == "linearized" and "ModelExchange" not in plant.kinds:
@@ -79,14 +93,18 @@ def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> 
         reader.fail("design", "methods", f"the {' and '.join(needs_mass)} {verb} M, which comes "
                     "from an energy output, and [plant] names none: name the closed loop's "
                     "energy output with 'energy', or use modal or direct, which do without it")
+
+
+def _check_parameters(reader: Reader, spec: Spec, plant) -> None:
+    """The fixed parameters are the plant's and take their values; the uncertain ones are its
+    parameters and their ranges stay inside the min and max it declares."""
     for name, value in spec.parameters.items():
-        known("parameters", name, name, ("parameter",))
+        _known(reader, plant, "parameters", name, name, ("parameter",))
         try:
             plant.set_parameters({name: value})
         except BadInput as error:
             reader.fail("parameters", name, str(error))
     for parameter in spec.uncertain:
-        table = f"uncertainty.parameters.{parameter.name}"
         try:
             variable = plant.variable(parameter.name, "parameter")
         except BadInput as error:
@@ -97,6 +115,7 @@ def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> 
             ):
                 low = "-inf" if variable.min is None else f"{variable.min:g}"
                 high = "inf" if variable.max is None else f"{variable.max:g}"
-                reader.fail(table, "range", f"[{parameter.low:g}, {parameter.high:g}] reaches "
-                            f"outside {parameter.name}'s declared range [{low}, {high}] in "
+                reader.fail(f"uncertainty.parameters.{parameter.name}", "range",
+                            f"[{parameter.low:g}, {parameter.high:g}] reaches outside "
+                            f"{parameter.name}'s declared range [{low}, {high}] in "
                             f"{plant.path.name}")
