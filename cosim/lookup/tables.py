@@ -447,22 +447,8 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
     final_time = float(final_time)
     if not math.isfinite(final_time) or not final_time > 0:
         raise BadInput(f"final time must be a positive number, not {final_time:g}")
-    if method is None:
-        if len(table.methods) != 1:
-            raise BadInput(f"the table holds several methods ({', '.join(table.methods)}): "
-                           "name one")
-        method = table.methods[0]
-    elif method not in table.methods:
-        raise BadInput(f"the table holds no method {method!r} (it has "
-                       f"{', '.join(table.methods)})")
-    if distance is None:
-        if len(table.distances) != 1:
-            raise BadInput(f"the table holds several distances ({_axis_text(table.distances)}): "
-                           "give one")
-        distance = table.distances[0]
-    distance = float(distance)
-    if not math.isfinite(distance) or distance == 0:
-        raise BadInput(f"distance must be a nonzero number, not {distance:g}")
+    method = _method_of(table, method)
+    distance = _distance_of(table, distance)
     ts, wt = _bracket(final_time, table.final_times, "final time", " s")
     ds, wd = _bracket(distance, table.distances, "distance", "")
     if len(ts) == 1 and len(ds) == 1:
@@ -481,15 +467,7 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
     amp_spread = float(np.max(np.ptp(amps, axis=0)))
     if tau_spread <= TAU_TOLERANCE and amp_spread <= AMPLITUDE_TOLERANCE:
         weights = np.array([w for _, w in corners])
-        tau = weights @ taus
-        a = weights @ amps
-        a = a / a.sum()
-        from cosim.robust.minimax import Filter
-
-        filt = Filter(table.impulses, final_time, table.amplitude_bounds,
-                      max(table.min_spacing, SPACING_FLOOR * final_time))
-        x = filt.repair(np.concatenate([a, tau[1:-1] * final_time]))
-        shaper = Shaper(filt.amplitudes(x), filt.times(x), method)
+        shaper = _blend(table, weights @ taus, weights @ amps, final_time, method)
         return shaper, (f"interpolated: between the entries {names} (same impulse structure: "
                         f"normalised times within {tau_spread:.3g}, amplitudes within "
                         f"{amp_spread:.3g}); not itself evaluated")
@@ -505,6 +483,45 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
     return e.shaper, (f"nearest: the entry designed for T = {e.final_time:g} s, "
                       f"d = {e.distance:g} ({when}); not interpolated since the neighbours "
                       f"{names} differ in structure: {why}")
+
+
+def _method_of(table: LookupTable, method: str | None) -> str:
+    """``method``, one of the table's; by default its only one."""
+    if method is None:
+        if len(table.methods) != 1:
+            raise BadInput(f"the table holds several methods ({', '.join(table.methods)}): "
+                           "name one")
+        return table.methods[0]
+    if method not in table.methods:
+        raise BadInput(f"the table holds no method {method!r} (it has "
+                       f"{', '.join(table.methods)})")
+    return method
+
+
+def _distance_of(table: LookupTable, distance: float | None) -> float:
+    """``distance`` as a nonzero float; by default the table's only distance."""
+    if distance is None:
+        if len(table.distances) != 1:
+            raise BadInput(f"the table holds several distances ({_axis_text(table.distances)}): "
+                           "give one")
+        distance = table.distances[0]
+    distance = float(distance)
+    if not math.isfinite(distance) or distance == 0:
+        raise BadInput(f"distance must be a nonzero number, not {distance:g}")
+    return distance
+
+
+def _blend(table: LookupTable, tau, a, final_time: float, method: str) -> Shaper:
+    """The shaper of the blended normalised times ``tau`` and amplitudes ``a`` at ``final_time``:
+    the amplitudes divided by their sum, the times tau * T, the table's minimum spacing restored
+    (cosim.robust.minimax.Filter.repair)."""
+    from cosim.robust.minimax import Filter
+
+    a = a / a.sum()
+    filt = Filter(table.impulses, final_time, table.amplitude_bounds,
+                  max(table.min_spacing, SPACING_FLOOR * final_time))
+    x = filt.repair(np.concatenate([a, tau[1:-1] * final_time]))
+    return Shaper(filt.amplitudes(x), filt.times(x), method)
 
 
 def _linear_weights(values: tuple[float, ...], upper: float) -> list[float]:
