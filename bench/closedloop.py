@@ -1,5 +1,5 @@
 """The cost of a loop cosim closes around a bare plant, side by side with the loop compiled into
-an FMU (issue 13, item 6).
+an FMU.
 
 For each bundled bare plant with the paper's gains and the paper's modal shaper (Table 1 on the
 oscillator at k = 1, Table 3 on the crane at ratio = 5), this times one run to T of

@@ -1,5 +1,5 @@
 """`cosim design` end to end on both bundled specs: wall time, peak memory, co-simulations
-(issue 5, item 5, and its targets: each under 120 s wall on 2 cores, peak memory under 500 MB).
+(targets: each under 120 s wall on 2 cores, peak memory under 500 MB).
 
 Each design runs as a subprocess into a temporary folder with the spec's default settings. Peak
 memory is measured two ways:

@@ -1,4 +1,4 @@
-"""Endurance (issue 6, item 4): many consecutive runs on ONE Plant of each bundled FMU with the
+"""Endurance: many consecutive runs on ONE Plant of each bundled FMU with the
 resident memory growing by less than 50 MB, and no temporary folder of cosim's left behind.
 
   1. 10,000 shaped runs (the paper's modal shaper, and perturbed copies, over the spec's

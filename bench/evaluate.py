@@ -1,4 +1,4 @@
-"""Per-sample evaluation cost, side by side on the same FMU and shaper (issue 5, item 5).
+"""Per-sample evaluation cost, side by side on the same FMU and shaper.
 
 For each bundled plant (the paper's Table 1 modal shaper on the oscillator, k over 9 samples in
 [0.6, 1.4]; Table 3's modal shaper on the crane, ratio over 9 samples in [2, 8]) this times

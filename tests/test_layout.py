@@ -166,9 +166,13 @@ def test_no_private_name_is_used_outside_its_module():
     assert private_names_used_elsewhere(PACKAGE) == []
 
 
-def test_no_module_points_at_an_issue_tracker():
-    cited = [f"{name}: {m.group(0)!r}" for name, path in modules(PACKAGE).items()
-             for m in re.finditer(r"\bissues? \d+", path.read_text(), re.I)]
+def test_nothing_points_at_an_issue_tracker():
+    """The code, its tests, benchmarks and docs explain themselves, not by a tracker's numbers."""
+    root = PACKAGE.parent
+    paths = [*PACKAGE.rglob("*.py"), *(root / "tests").glob("*.py"), *(root / "bench").iterdir(),
+             *(root / "docs").rglob("*.md"), root / "README.md"]
+    cited = [f"{path.relative_to(root)}: {m.group(0)!r}" for path in paths if path.is_file()
+             for m in re.finditer(r"\bissues? #?\d+", path.read_text(encoding="utf-8"), re.I)]
     assert cited == []
 
 
