@@ -197,7 +197,8 @@ class Evaluation:
     performance : numpy.ndarray
         The spec's performance index at the final time (the paper's F) at each sample.
     costs : dict of str to numpy.ndarray
-        Each design method's cost at each sample (only with ``costs=True``).
+        Each design method's cost the plant can give at each sample (only with
+        ``costs=True``).
     stop_time : float
         When the performance was read: the final time T, or the shaper's end if later.
     residual : numpy.ndarray
@@ -241,7 +242,8 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
         ``--samples N``). A list of ``{name: value}`` dicts: exactly those parameter points.
     costs : bool
         Also compute each design method's cost at every sample (Eqs. 17, 28, 31 of [1]_;
-        this linearizes every sample).
+        this linearizes every sample): modal and direct always, energy and observability where
+        the plant gives M (an energy output and linearized modes), as ``cosim evaluate --costs``.
     cycle_time : float, optional
         Evaluate each shaper as a controller of this cycle time [s] runs it: its impulse times
         rounded to whole cycles (``cosim.shapers.export.round_to_cycles``, as ``cosim export`` writes
@@ -259,26 +261,14 @@ def evaluate(spec: Spec | str | os.PathLike, shapers, samples=None, *, costs: bo
     .. [1] A. Kumar and T. Singh, "Robust time-delay filter design using modal costs",
        Automatica, 2010.
     """
-    from cosim.robust.costs import MODAL_METHODS
-    from cosim.study.session import Session
+    from cosim.study.evaluate import evaluate_shapers
 
-    spec = _spec(spec)
-    labelled = _labelled(shapers)
-    if cycle_time is not None:
-        from cosim.shapers.export import round_to_cycles
-
-        labelled = [(label, round_to_cycles(s, cycle_time).shaper) for label, s in labelled]
-    methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    with Session(spec, workers, need_modes=costs, scheduler=scheduler) as session:
-        points = _samples(spec, samples)
-        sample_set = session.sample_set("evaluate", points)
-        # two shapers may carry the same label; evaluate them one by one, in order
-        found = [session.evaluate([(label, "given", shaper)], sample_set, methods)[label]
-                 for label, shaper in labelled]
-    rows = list(points)
+    found = evaluate_shapers(_spec(spec), _labelled(shapers), samples, costs=costs,
+                             cycle_time=cycle_time, workers=workers, scheduler=scheduler)
+    rows = list(found.samples)
     return [Evaluation(e.shaper, label, rows, e.performance, e.stop_time, e.costs, e.residual,
                        e.settling_time)
-            for (label, _), e in zip(labelled, found)]
+            for label, e in zip(found.labels, found.evaluations)]
 
 
 def _spec(spec) -> Spec:
@@ -308,22 +298,3 @@ def _shaper(item) -> Shaper:
     if isinstance(item, (str, os.PathLike)):
         return Shaper.read(item)
     raise BadInput(f"shapers: expected Shaper objects or shaper file paths, not {item!r}")
-
-
-def _samples(spec: Spec, samples):
-    from cosim.robust.sampling import Samples, design_samples, validation_samples
-
-    if samples is None:
-        return design_samples(spec)
-    if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
-        least = 2 if spec.sampling == "grid" else 1
-        if samples < least:
-            raise BadInput(f"samples must be at least {least}")
-        return validation_samples(spec, int(samples))
-    names = tuple(p.name for p in spec.uncertain)
-    points = list(samples)
-    if not points or not all(isinstance(p, Mapping) and set(p) == set(names) for p in points):
-        raise BadInput(f"samples: give a count, or a list of dicts with exactly the uncertain "
-                       f"parameters {', '.join(names)}")
-    values = np.array([[float(p[n]) for n in names] for p in points])
-    return Samples(names, values, np.ones(len(points)))

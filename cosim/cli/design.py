@@ -11,7 +11,6 @@ from cosim.common.files import check_writable_folder, read_json, shown
 from cosim.common.progress import Phases
 from cosim.errors import BadInput
 from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
-from cosim.spec import workload
 
 CHECKPOINT_FILE = "checkpoint.json"
 
@@ -193,33 +192,16 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
                      scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
     from cosim.cli.common import parse_number
-    from cosim.robust.costs import MODAL_METHODS
-    from cosim.robust.sampling import check_count, design_samples, validation_samples
-    from cosim.shapers.export import round_to_cycles
     from cosim.shapers.filter import read_shaper
     from cosim.spec.reader import load_spec
-    from cosim.study.session import Session
+    from cosim.study.evaluate import evaluate_shapers
 
     spec = load_spec(spec_file)
-    shapers = [read_shaper(path) for path in shaper_files]
-    rounded = []
-    if cycle_time is not None:
-        rounded = [round_to_cycles(s, parse_number(cycle_time, "--cycle-time")) for s in shapers]
-        shapers = [r.shaper for r in rounded]
-    if count is not None and count < (2 if spec.sampling == "grid" else 1):
-        raise BadInput(f"--samples must be at least {2 if spec.sampling == 'grid' else 1}")
-    points = (workload.points(spec.sampling, spec.samples, len(spec.uncertain)) if count is None
-              else check_count(spec, count, "--samples"))
-    methods = tuple(dict.fromkeys(MODAL_METHODS + ("direct",))) if costs else ()
-    with Session(spec, workers, need_modes=costs, scheduler=scheduler, samples=points,
-                 shapers=len(shapers),
-                 methods=("modal", "direct") if costs else ("direct",)) as session:
-        methods = session.available(methods)
-        samples = design_samples(spec) if count is None else validation_samples(spec, count)
-        sample_set = session.sample_set("evaluate", samples)
-        labelled = [(path, "given", shaper) for path, shaper in zip(shaper_files, shapers)]
-        # two files may hold the same label; evaluate them in order regardless
-        evaluations = [session.evaluate([item], sample_set, methods)[item[0]] for item in labelled]
+    labelled = [(path, read_shaper(path)) for path in shaper_files]
+    seconds = None if cycle_time is None else parse_number(cycle_time, "--cycle-time")
+    found = evaluate_shapers(spec, labelled, count, costs=costs, cycle_time=seconds,
+                             workers=workers, scheduler=scheduler, samples_option="--samples")
+    evaluations, rounded, samples = found.evaluations, found.rounded, found.samples
     document = {"shapers": []}
     for path, evaluation in zip(shaper_files, evaluations):
         document["shapers"].append({
@@ -229,7 +211,7 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             "performance_mean": float(evaluation.performance.mean()),
             "residual_max": float(evaluation.residual.max()),
             "residual_mean": float(evaluation.residual.mean()),
-            "samples": sample_rows(evaluation, sample_set, costs),
+            "samples": sample_rows(evaluation, found.sample_set, costs),
         })
     for entry, r in zip(document["shapers"], rounded):
         entry.update(cycle_time=r.cycle_time, largest_shift=r.largest_shift,
