@@ -24,7 +24,7 @@ from cosim.common.expression import REFERENCE, parse_expression
 from cosim.control.controller import Controller
 from cosim.errors import SimulationFailed
 from cosim.run.schedule import MERGE_INTERVAL, RunResult
-from cosim.run.settle import Residual, Window, measure_residual
+from cosim.run.settle import Window, continue_over
 
 # The Model Exchange loop integrates at the plant's own tolerance with the Dormand-Prince pair and
 # step control of the bundled FMUs' Co-Simulation, so a bare plant closed here and the same loop
@@ -115,7 +115,7 @@ class LoopRun:
         """Continue the run from its end over ``window`` with r held at its final value, and put
         what the output did there in ``result.residual`` (as cosim.fmi.plant.Plant's runs do): the
         output at each communication point of the window, and between them the window's
-        linear increments from the closed loop's state there."""
+        linear increments from the closed loop's state there (cosim.run.settle.continue_over)."""
         if window is None:
             return result
         # the output may be an expression over the loop's outputs, states and r (held)
@@ -129,28 +129,15 @@ class LoopRun:
                                                  zip(expression.plant_names, indices)},
                                               REFERENCE: r}))
 
-        target = 0.0 if window.target is None else window.target
-        y = output([result[name] for name in columns])
+        def step(t: float) -> tuple[float, np.ndarray]:
+            self.advance([t], [r])
+            values = self.row(t, r)[2:]
+            return output(values), np.array(values[n:])
+
         x = np.array([result.states[name] for name in self.state_names])
-        blocks = []
-        for point in window.communication_points:
-            if window.increments is None:
-                blocks.append([y - target])
-            else:
-                blocks.append(y - target + window.increments @ (x - window.equilibrium))
-            self.advance([result.time + point], [r])
-            values = self.row(result.time + point, r)[2:]
-            y, x = output(values), np.array(values[n:])
-        if not math.isfinite(y) or not np.all(np.isfinite(x)):
-            raise SimulationFailed(f"{self.plant.name} returned non-finite values in the settle "
-                                   f"window after T with {self.plant.describe_parameters()}")
-        blocks.append([y - target])
-        values = np.concatenate(blocks)
-        times = window.step * np.arange(len(values))
-        if window.target is None:  # y_f unknown: the values are y itself, for a fit of y_f
-            result.residual = Residual(math.nan, math.nan, times, values)
-        else:
-            result.residual = measure_residual(times, values, window.band)
+        result.residual = continue_over(window, result.time,
+                                        output([result[name] for name in columns]), x, step,
+                                        self.plant)
         return result
 
     def row(self, t: float, r: float) -> list[float]:

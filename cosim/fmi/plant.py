@@ -26,7 +26,7 @@ from cosim.common.expression import REFERENCE, parse_expression
 from cosim.errors import BadInput, SimulationFailed
 from cosim.fmi.archive import Limits, locked, unpack
 from cosim.run.schedule import MERGE_INTERVAL, RunResult, restart_point, run_schedule, switch_points
-from cosim.run.settle import Residual, Window, measure_residual
+from cosim.run.settle import Residual, Window, continue_over
 from cosim.shapers.filter import Shaper
 
 DEFAULT_TOLERANCE = 1e-8
@@ -351,7 +351,8 @@ class Plant:
                 result: RunResult) -> Residual:
         """Continue a run from its end ``t`` (its ``result``) over ``window`` with the input held
         at its last value: the output at every fine point of the window, from the co-simulated
-        state at each communication point and the window's linear increments between them."""
+        state at each communication point and the window's linear increments between them
+        (cosim.run.settle.continue_over)."""
         # the output may be an expression over outputs, states and r (held at its final value)
         expression = parse_expression(window.output)
         names = expression.plant_names
@@ -362,38 +363,24 @@ class Plant:
                                               REFERENCE: result.reference}))
 
         state_vrs = [self.variables[n].value_reference for n in self.states]
-        target = 0.0 if window.target is None else window.target
-        y = output([result[n] for n in names])
         x = np.array([result.states[n] for n in self.states])
-        blocks = []
+
+        def step(end: float) -> tuple[float, np.ndarray]:
+            nonlocal t
+            instance.advance(t, end - t)
+            t = end
+            if window.increments is None:  # the output alone: no increments to start from x
+                return output(instance.get_real(output_vrs)), x
+            readings = instance.get_real(state_vrs + output_vrs)
+            return output(readings[len(state_vrs):]), np.array(readings[:len(state_vrs)])
+
         try:
-            for point in window.communication_points:
-                if window.increments is None:
-                    blocks.append([y - target])
-                else:
-                    blocks.append(y - target + window.increments @ (x - window.equilibrium))
-                end = result.time + point
-                instance.advance(t, end - t)
-                t = end
-                if window.increments is None:
-                    y = output(instance.get_real(output_vrs))
-                else:
-                    readings = instance.get_real(state_vrs + output_vrs)
-                    x = np.array(readings[:len(state_vrs)])
-                    y = output(readings[len(state_vrs):])
+            return continue_over(window, result.time, output([result[n] for n in names]), x,
+                                 step, self)
         except _FmuFailed as failure:
             message = self._failure_message(failure)
             self._drop_instance()
             raise SimulationFailed(f"{message} (in the settle window after T)") from None
-        if not math.isfinite(y) or not np.all(np.isfinite(x)):
-            raise SimulationFailed(f"{self.name} returned non-finite values in the settle window "
-                                   f"after T with {self.describe_parameters()}")
-        blocks.append([y - target])
-        values = np.concatenate(blocks)
-        times = window.step * np.arange(len(values))
-        if window.target is None:  # y_f unknown: the values are y itself, for a fit of y_f
-            return Residual(math.nan, math.nan, times, values)
-        return measure_residual(times, values, window.band)
 
     def run_family(self, base: Shaper, variants: list[Shaper], stop_time: float,
                    initial: float = 0.0, final: float = 1.0,

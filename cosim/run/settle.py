@@ -30,11 +30,12 @@ Where there is no linearization (no Model Exchange), the window is co-simulated 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.errors import BadInput
+from cosim.errors import BadInput, SimulationFailed
 
 WINDOW_PERIODS = 3  # the default window: this many periods of the slowest flexible mode
 DEFAULT_BAND = 0.02  # the default settle band, a fraction of the move
@@ -190,6 +191,34 @@ def measure_residual(times: np.ndarray, values: np.ndarray, band: float) -> Resi
         a, b = magnitude[i], magnitude[i + 1]
         settling = float(times[i] + (times[i + 1] - times[i]) * (a - band) / (a - b))
     return Residual(peak, settling, times, values)
+
+
+def continue_over(window: Window, start: float, y: float, x: np.ndarray,
+                  step: Callable[[float], tuple[float, np.ndarray]], plant) -> Residual:
+    """A run's continuation from its end (time ``start``, output ``y``, states ``x``) over
+    ``window`` with the input held: ``step(t)`` advances the run to time ``t`` and returns the
+    output and states there. At each communication point the output is y there, and between
+    points y_k + c (expm(A tau) - I)(x_k - x_eq) from the window's increments (every point
+    co-simulated where the window has none); the residual is measured on y - y_f (``values``
+    being y itself, with a nan peak and settling time, where y_f is unknown). ``plant`` (its
+    ``name`` and ``describe_parameters()``) is named where the values turn non-finite."""
+    target = 0.0 if window.target is None else window.target
+    blocks = []
+    for point in window.communication_points:
+        if window.increments is None:
+            blocks.append([y - target])
+        else:
+            blocks.append(y - target + window.increments @ (x - window.equilibrium))
+        y, x = step(start + point)
+    if not math.isfinite(y) or not np.all(np.isfinite(x)):
+        raise SimulationFailed(f"{plant.name} returned non-finite values in the settle window "
+                               f"after T with {plant.describe_parameters()}")
+    blocks.append([y - target])
+    values = np.concatenate(blocks)
+    times = window.step * np.arange(len(values))
+    if window.target is None:  # y_f unknown: the values are y itself, for a fit of y_f
+        return Residual(math.nan, math.nan, times, values)
+    return measure_residual(times, values, window.band)
 
 
 # a sampled lobe top lies below the true one by at most 1 - cos(pi / N) of it at N points per
