@@ -109,45 +109,38 @@ class WorkerPool(Executor):
     def _attempt(self, calls, indices, results, on_done) -> list[int]:
         """Run ``indices``; return those lost to a broken pool."""
         futures = {self._pool.submit(calls[i][0], *calls[i][1]): i for i in indices}
-        lost = []
         try:
-            for future in concurrent.futures.as_completed(futures):
-                i = futures[future]
-                try:
-                    results[i] = future.result()
-                except BrokenProcessPool:
-                    lost.append(i)
-                    continue
-                if on_done:
-                    on_done(i, results[i])
+            return _collect(concurrent.futures.as_completed(futures), futures.__getitem__,
+                            BrokenProcessPool, results, on_done)
         except BaseException:
             for future in futures:
                 future.cancel()
             raise
-        return sorted(lost)
 
     def _diagnose(self, calls, indices, results, on_done) -> None:
         """The tasks that crashed twice, one at a time in one fresh worker: the first crash
         names its run from the worker's status file."""
-        for i in indices:
-            self._replace(1)
-            future = self._pool.submit(calls[i][0], *calls[i][1])
-            try:
-                results[i] = future.result()
-            except BrokenProcessPool:
-                self._fail_if_hung()
-                statuses = _statuses(self._status)
-                if not statuses:
-                    raise SimulationFailed(_NEVER_STARTED) from None
-                running = [s for s in statuses if s.get("state") == "running"]
-                what = running[0]["what"] if running else "in a run it did not report"
-                raise SimulationFailed(
-                    f"the FMU crashed its worker process {what} (twice; the worker was "
-                    "replaced and the run retried, and it crashed again)"
-                ) from None
-            if on_done:
-                on_done(i, results[i])
+        _each_alone(indices, lambda i: self._alone(calls[i]), results, on_done)
         self._replace(self.workers)
+
+    def _alone(self, call):
+        """``call``'s result, run alone in one fresh worker; SimulationFailed naming the run
+        from the worker's status file where it crashes the worker."""
+        self._replace(1)
+        future = self._pool.submit(call[0], *call[1])
+        try:
+            return future.result()
+        except BrokenProcessPool:
+            self._fail_if_hung()
+            statuses = _statuses(self._status)
+            if not statuses:
+                raise SimulationFailed(_NEVER_STARTED) from None
+            running = [s for s in statuses if s.get("state") == "running"]
+            what = running[0]["what"] if running else "in a run it did not report"
+            raise SimulationFailed(
+                f"the FMU crashed its worker process {what} (twice; the worker was "
+                "replaced and the run retried, and it crashed again)"
+            ) from None
 
     def _fail_if_hung(self) -> None:
         for status in _statuses(self._status):
@@ -228,7 +221,7 @@ class DaskExecutor(Executor):
         """As ``WorkerPool.run_tasks``: results in order, a crash or a hang named by its run."""
         import uuid
 
-        from distributed import Variable, wait
+        from distributed import Variable
         from distributed.scheduler import KilledWorker
 
         channel = f"cosim-status-{uuid.uuid4().hex}"
@@ -236,31 +229,11 @@ class DaskExecutor(Executor):
         status.set({"state": "idle"})
         futures = [self._submit(fn, args, channel=channel) for fn, args in calls]
         index = {future.key: i for i, future in enumerate(futures)}
-        results, lost = {}, []
-        looked = time.monotonic()
+        results = {}
         try:
-            pending = set(futures)
-            while pending:
-                try:
-                    done, pending = wait(pending, timeout=DASK_POLL, return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    done = ()
-                for future in done:
-                    i = index[future.key]
-                    try:
-                        results[i] = future.result()
-                    except KilledWorker:
-                        lost.append(i)
-                        continue
-                    if on_done:
-                        on_done(i, results[i])
-                if time.monotonic() - looked >= DASK_POLL:
-                    _fail_if_hung(status.get(), "Dask worker")
-                    looked = time.monotonic()
-            for i in sorted(lost):
-                results[i] = self._diagnose(calls[i], status)
-                if on_done:
-                    on_done(i, results[i])
+            lost = _collect(_dask_completed(futures, status), lambda f: index[f.key],
+                            KilledWorker, results, on_done)
+            _each_alone(lost, lambda i: self._diagnose(calls[i], status), results, on_done)
         except BaseException:
             self.client.cancel(futures)
             raise
@@ -289,6 +262,51 @@ class DaskExecutor(Executor):
 
     def shutdown(self, wait=True, *, cancel_futures=False):
         self.client.close()
+
+
+def _collect(finished, index, lost_to: type[BaseException], results: dict,
+             on_done) -> list[int]:
+    """Each of the ``finished`` futures' results (as they finish) into ``results[index(f)]``,
+    ``on_done(i, result)`` as each is taken; the indices, in order, of the futures lost to
+    ``lost_to`` (their worker died)."""
+    lost = []
+    for future in finished:
+        i = index(future)
+        try:
+            results[i] = future.result()
+        except lost_to:
+            lost.append(i)
+            continue
+        if on_done:
+            on_done(i, results[i])
+    return sorted(lost)
+
+
+def _each_alone(indices, run_alone, results: dict, on_done) -> None:
+    """The tasks ``indices`` one at a time, ``run_alone(i)`` each, into ``results`` (the first
+    that fails raises, naming its run)."""
+    for i in indices:
+        results[i] = run_alone(i)
+        if on_done:
+            on_done(i, results[i])
+
+
+def _dask_completed(futures, status):
+    """The Dask ``futures`` as they finish, with a look every DASK_POLL seconds at the run
+    reports ``status`` for a hung run (SimulationFailed naming it)."""
+    from distributed import wait
+
+    pending = set(futures)
+    looked = time.monotonic()
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=DASK_POLL, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = ()
+        yield from done
+        if time.monotonic() - looked >= DASK_POLL:
+            _fail_if_hung(status.get(), "Dask worker")
+            looked = time.monotonic()
 
 
 def _on_dask_worker(fn, args, kwargs, channel=None, every_run=False):
