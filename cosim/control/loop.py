@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -62,13 +63,17 @@ def loop_interface(fmu, interface: str | None) -> str | None:
         return "ModelExchange" if "ModelExchange" in plant.kinds else None
 
 
-def open_plant(fmu, controller: Controller | None = None, energy: str | None = "E", **options):
+def open_plant(fmu, controller: Controller | None = None, energy: str | None = "E",
+               check: Callable[[Plant], None] | None = None, **options):
     """The plant a run drives: the FMU's ``Plant`` (``options`` are its keyword arguments), closed
-    by ``controller`` into a ``ClosedLoop`` that owns it where one is given."""
+    by ``controller`` into a ``ClosedLoop`` that owns it where one is given. ``check`` is first
+    called with the bare plant (and may refuse it); the plant is closed if anything fails."""
     plant = Plant(fmu, **options)
-    if controller is None:
-        return plant
     try:
+        if check is not None:
+            check(plant)
+        if controller is None:
+            return plant
         return ClosedLoop(plant, controller, energy, owns=True)
     except BaseException:
         plant.close()

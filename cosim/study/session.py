@@ -10,7 +10,7 @@ from concurrent.futures import Executor
 import numpy as np
 
 from cosim.common.files import shown
-from cosim.control.loop import ClosedLoop, loop_interface
+from cosim.control.loop import loop_interface, open_plant
 from cosim.errors import BadInput
 from cosim.evaluation.runner import (
     Evaluator,
@@ -26,7 +26,6 @@ from cosim.evaluation.tasks import (
     sample_model_task,
     settle_model_task,
 )
-from cosim.fmi.plant import Plant
 from cosim.modes.identify import window_for_modes
 from cosim.modes.model import SampleModel
 from cosim.robust.costs import CostModel
@@ -62,8 +61,13 @@ class Session:
         modes are needed, else direct alone)."""
         self.spec = spec
         interface = loop_interface(spec.fmu, spec.interface) if spec.controller else spec.interface
-        self.plant = Plant(spec.fmu, interface=interface, tolerance=spec.tolerance,
-                           input=spec.input)
+        if methods is None:
+            methods = spec.methods if need_modes else ("direct",)
+        # the spec is checked against the bare plant (a controller that does not fit it is
+        # refused naming the spec's line), which the spec's controller then closes
+        self.plant = open_plant(spec.fmu, spec.controller, spec.energy,
+                                check=lambda plant: check_against(spec, plant, methods),
+                                interface=interface, tolerance=spec.tolerance, input=spec.input)
         # what this process computes (costs, exchange rounds) on one BLAS thread, as the
         # workers do (cosim.runtime.threads); restored on close
         self._threads = one_thread()
@@ -71,12 +75,7 @@ class Session:
         self._owns_executor = executor is None
         self.notes: list[str] = []
         try:
-            if methods is None:
-                methods = spec.methods if need_modes else ("direct",)
-            check_against(spec, self.plant, methods)
             self.route = modes_route(spec, self.plant)
-            if spec.controller is not None:
-                self.plant = ClosedLoop(self.plant, spec.controller, spec.energy, owns=True)
             self.need_modes = need_modes
             self._check_memory(samples, shapers)
             if executor is None and not scheduler:
