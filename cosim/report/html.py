@@ -10,6 +10,7 @@ import base64
 import html
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -223,74 +224,122 @@ def _settling_text(value: float) -> str:
     return "not settled" if not math.isfinite(value) else f"{value:.3g}"
 
 
-def _summary(study) -> str:
-    spec = study.spec
-    F, T = spec.performance, spec.final_time
+@dataclass
+class _Standing:
+    """How the shapers stand on the validation samples: each one's worst and mean residual
+    after T, worst F at T and worst settling time; those that end after T (``late``, not
+    ranked) and the others (``fair``, ranked by residual and by F, ``best`` by residual)."""
+
+    residual: dict[str, float]
+    residual_mean: dict[str, float]
+    worst: dict[str, float]
+    settling: dict[str, float]
+    late: list[str]
+    fair: list[str]
+    by_residual: dict[str, int]
+    by_F: dict[str, int]
+    best: str
+    designed: list[str]
+
+
+def _standing(study) -> _Standing:
     validation = study.evaluations["validation"]
-    design = study.evaluations["design"]
-    styles = figures.shaper_styles(study)
     residual = {label: float(np.max(e.residual)) for label, e in validation.items()}
-    residual_mean = {label: float(np.mean(e.residual)) for label, e in validation.items()}
     worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
-    settling = {label: float(np.max(e.settling_time)) for label, e in validation.items()}
     late = [label for label, e in validation.items() if _ends_after_T(study, e)]
     fair = [label for label in validation if label not in late] or list(validation)
-    by_residual = _ranks(residual, fair)
-    by_F = _ranks(worst, fair)
-    best = min(fair, key=residual.get)
-    designed = [label for label, e in validation.items() if e.role == "designed"]
+    return _Standing(
+        residual=residual,
+        residual_mean={label: float(np.mean(e.residual)) for label, e in validation.items()},
+        worst=worst,
+        settling={label: float(np.max(e.settling_time)) for label, e in validation.items()},
+        late=late, fair=fair, by_residual=_ranks(residual, fair), by_F=_ranks(worst, fair),
+        best=min(fair, key=residual.get),
+        designed=[label for label, e in validation.items() if e.role == "designed"])
+
+
+def _summary(study) -> str:
+    """What was designed and how it does: a paragraph, the findings, the ranked table."""
+    standing = _standing(study)
+    return "\n".join([*_summary_intro(study, standing), *_summary_findings(study, standing),
+                      *_summary_table(study, standing)])
+
+
+def _summary_intro(study, standing: _Standing) -> list[str]:
+    """The heading and the paragraph saying what was designed, for what, and how it is judged."""
+    spec = study.spec
+    designed = standing.designed
     parameters = "; ".join(f"{p.name} in [{p.low:g}, {p.high:g}] (nominal {p.nominal:g})"
                            for p in spec.uncertain)
-    band = f"{100 * spec.settle_band:g}% of the move"
-    lines = [
+    return [
         "<h2>What was designed and why it is better</h2>",
         (f"<p>{len(designed)} minimax time-delay filter{'s' if len(designed) != 1 else ''} "
          f"({_e(', '.join(designed))}) of {spec.impulses} impulses for a move of "
-         f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g} in T = {T:g} s, "
+         f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g} in T = "
+         f"{spec.final_time:g} s, "
          "each minimising its method's worst cost over the design samples (Eq. 18), robust "
          f"over {_e(parameters)}. Every shaper is judged by what the machine does after the "
          f"move: the residual, the peak of |{_e(spec.output)} - y_f| over a settle window after "
          "T with the input held (by default three periods of the slowest mode at each sample), "
          f"on a validation set of {len(study.sets['validation'].samples)} samples "
          f"({spec.validation_factor} times finer than the {len(study.sets['design'].samples)} "
-         f"design samples); the performance index {_e(F)} read at the single instant T is "
-         "shown beside it.</p>"),
-        '<ul class="summary">',
+         f"design samples); the performance index {_e(spec.performance)} read at the single "
+         "instant T is shown beside it.</p>"),
     ]
+
+
+def _summary_findings(study, standing: _Standing) -> list[str]:
+    """The list of findings: each designed shaper's residual against the energy shaper's and
+    the step's, the best, those F at T misjudges, the late ones and those that start late."""
+    F = study.spec.performance
+    s = standing
+    residual, worst, fair = s.residual, s.worst, s.fair
+    lines = ['<ul class="summary">']
     references = [(name, residual[name]) for name in ("energy", "step")
                   if name in residual and residual[name] > 0]
-    for label in designed:
+    for label in s.designed:
         what = {"energy": "the energy shaper's", "step": "the unshaped step's"}
         comparisons = [times_text(ref, residual[label], what[name])
                        for name, ref in references if name != label]
         comparisons = [c for c in comparisons if c]
         lines.append(
             f"<li><b>{_e(label)}</b>: worst-case residual {_number(residual[label])}, mean "
-            f"{_number(residual_mean[label])}" +
+            f"{_number(s.residual_mean[label])}" +
             (f"; worst case {_e(', '.join(comparisons))}" if comparisons else "") +
             f"; worst-case {_e(F)} at T {_number(worst[label])}.</li>")
-    lines.append(f"<li>Lowest worst-case residual among shapers that end by T: <b>{_e(best)}</b> "
-                 f"({_number(residual[best])}).</li>")
+    lines.append(f"<li>Lowest worst-case residual among shapers that end by T: "
+                 f"<b>{_e(s.best)}</b> ({_number(residual[s.best])}).</li>")
     for label in misjudged({k: worst[k] for k in fair}, {k: residual[k] for k in fair}):
         lines.append(
             f"<li><b>{_e(label)}</b> has one of the lowest worst-case {_e(F)} at T (rank "
-            f"{by_F[label]} of {len(fair)}) but one of the highest residuals after T (rank "
-            f"{by_residual[label]} of {len(fair)}, {_number(residual[label])}): {_e(F)} at "
+            f"{s.by_F[label]} of {len(fair)}) but one of the highest residuals after T (rank "
+            f"{s.by_residual[label]} of {len(fair)}, {_number(residual[label])}): {_e(F)} at "
             "the single instant T misses the vibration that follows; judge it by the "
             "residual.</li>")
-    if late:
-        lines.append(f"<li>{_e(', '.join(late))} end{'s' if len(late) == 1 else ''} after T "
-                     "(classic shapers take as long as their modes need) and are read at their "
-                     "own last impulse, marked &dagger; below; they are not ranked.</li>")
-    for label, evaluation in validation.items():
+    if s.late:
+        lines.append(f"<li>{_e(', '.join(s.late))} end{'s' if len(s.late) == 1 else ''} after "
+                     "T (classic shapers take as long as their modes need) and are read at "
+                     "their own last impulse, marked &dagger; below; they are not ranked.</li>")
+    for label, evaluation in study.evaluations["validation"].items():
         start = evaluation.shaper.times[0]
         if start > 0:
             lines.append(f"<li><b>{_e(label)}</b> starts the move late, at {start:.4g} s: its "
                          "first impulses were negligible (below 1e-9 of the move) and were "
                          "dropped.</li>")
     lines.append("</ul>")
+    return lines
 
-    lines.append(
+
+def _summary_table(study, standing: _Standing) -> list[str]:
+    """The shapers ranked by worst residual on the validation set, the late ones last."""
+    spec = study.spec
+    F = spec.performance
+    s = standing
+    validation = study.evaluations["validation"]
+    design = study.evaluations["design"]
+    styles = figures.shaper_styles(study)
+    band = f"{100 * spec.settle_band:g}% of the move"
+    lines = [
         "<p>Ranked by the worst-case residual after T on the validation set; the settling "
         f"time is the longest over the samples until |{_e(spec.output)} - y_f| stays within "
         f"{_e(band)}.</p>"
@@ -302,34 +351,35 @@ def _summary(study) -> str:
         f"<th>worst {_e(F)} at T<br>validation</th><th>rank<br>by {_e(F)}</th>"
         f"<th>worst {_e(F)}<br>design samples</th>"
         '<th class="name">worst residual vs energy</th>'
-        '<th class="name">worst residual vs step</th></tr>')
-    order = sorted(fair, key=residual.get) + [label for label in validation if label in late]
-    best_F = min(fair, key=worst.get)
+        '<th class="name">worst residual vs step</th></tr>']
+    order = sorted(s.fair, key=s.residual.get) + [label for label in validation
+                                                  if label in s.late]
+    best_F = min(s.fair, key=s.worst.get)
     for label in order:
         evaluation = validation[label]
         colour = figures.css_colour(styles[label]["color"])
-        dagger = " &dagger;" if label in late else ""
+        dagger = " &dagger;" if label in s.late else ""
         ratios = []
         for name in ("energy", "step"):
             text = ""
-            if evaluation.role == "designed" and name in residual and label != name:
-                text = times_text(residual[name], residual[label])
+            if evaluation.role == "designed" and name in s.residual and label != name:
+                text = times_text(s.residual[name], s.residual[label])
             ratios.append(f'<td class="name">{_e(text) or "&ndash;"}</td>')
         lines.append(
-            f"<tr><td>{by_residual.get(label, '&ndash;')}</td>"
+            f"<tr><td>{s.by_residual.get(label, '&ndash;')}</td>"
             f'<td class="name"><span class="swatch" style="background:{colour}"></span>'
             f"{_e(label)}{dagger}</td><td>{_e(evaluation.role)}</td>"
             f"<td>{len(evaluation.shaper.times)}</td>"
             f"<td>{evaluation.shaper.final_time:.3f}</td>"
-            f"<td{_best(label == best)}>{_number(residual[label])}</td>"
-            f"<td>{_number(residual_mean[label])}</td>"
-            f"<td>{_settling_text(settling[label])}</td>"
-            f"<td{_best(label == best_F)}>{_number(worst[label])}</td>"
-            f"<td>{by_F.get(label, '&ndash;')}</td>"
+            f"<td{_best(label == s.best)}>{_number(s.residual[label])}</td>"
+            f"<td>{_number(s.residual_mean[label])}</td>"
+            f"<td>{_settling_text(s.settling[label])}</td>"
+            f"<td{_best(label == best_F)}>{_number(s.worst[label])}</td>"
+            f"<td>{s.by_F.get(label, '&ndash;')}</td>"
             f"<td>{_number(float(np.max(design[label].performance)))}</td>"
             + "".join(ratios) + "</tr>")
     lines.append("</table></div>")
-    return "\n".join(lines)
+    return lines
 
 
 def _shaper_table(study) -> str:
