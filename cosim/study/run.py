@@ -122,80 +122,121 @@ def run_study(spec: Spec, workers: int | None = None, progress: Phases | None = 
     progress = progress or Quiet()
     with Session(spec, workers, need_modes, scheduler) as session:
         notes = list(session.notes)
-        design_points, validation_points = design_samples(spec), validation_samples(spec)
-        nominal_points = nominal_samples(spec)
         session.progress = progress
-        progress.phase("linearizing samples", 2 * skip_failed_samples + session.linearizations(
-            design_points, validation_points, nominal_points,
-            windows=(design_points, validation_points)) + 1)
-        if skip_failed_samples:
-            design_points, dropped = _drop_failed(session, design_points, "design")
-            progress.step("probing design samples")
-            validation_points, more = _drop_failed(session, validation_points, "validation")
-            progress.step("probing validation samples")
-            notes += dropped + more
-        design = session.sample_set("design", design_points)
-        validation = session.sample_set("validation", validation_points)
-        check_direct(spec, design.windows)
+        sets, nominal_points = _sample_sets(session, progress, skip_failed_samples, notes)
         nominal = session.models(nominal_points)[0] if need_modes else None
         if nominal is not None:
             notes.append(modes_note(session.route, nominal, spec.energy))
-        filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
-        superpose, note = linearity(session, design.samples, filt, nominal)
-        progress.finish("linearity check")
-        notes.append(note)
-        rng = np.random.default_rng(spec.seed)
-        problems, starts = {}, {}
-        for method in spec.methods:
-            problems[method] = Problem(method, filt, tuple(design.samples),
-                                       design.samples.weights, _tuple(design.models),
-                                       stop_time=spec.final_time,
-                                       max_iterations=spec.max_iterations,
-                                       tolerance=spec.optimizer_tolerance,
-                                       superposition=superpose,
-                                       windows=design_windows(method, design.windows,
-                                                              session.route))
-            starts[method] = design_starts(spec, filt, nominal, rng)
-        progress.phase("designing", sum(len(s) for s in starts.values())
-                       + len(seed_starts(spec.methods)) + REFINE_ROUNDS * (1 + len(problems)),
-                       unit="start")
-        designs = session.design(problems, starts, progress, checkpoint)
-        designs = seed_direct(session, problems, designs, progress, checkpoint)
-        designs = refine(session, problems, designs, validation, progress, checkpoint)
-        progress.finish("no more exchange rounds needed")
-        designs = {m: dataclasses.replace(d, shaper=d.shaper.without_negligible())
-                   for m, d in designs.items()}
-        labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
-        labelled += baselines(spec, nominal)
-        progress.phase("validating", 4 + (spec.cycle_time is not None)
-                       + (spec.controller is not None), unit="set")
-        evaluations = {}
-        for sample_set in (design, validation):
-            evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
-            progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
-        [nominal_window] = session.windows(nominal_points)
-        responses = session.responses(labelled, spec.nominal, nominal_window)
-        progress.step("nominal responses")
-        after = session.after_T(labelled, spec.nominal, nominal_window,
-                                evaluations["validation"], validation)
-        progress.step("settle windows at the nominal and worst samples")
-        at_cycle = at_cycle_time(session, designs, validation)
-        actuator, coupling = {}, None
-        if spec.controller is not None:
-            actuator, coupling = demand.measure_demands(session, labelled, evaluations["validation"],
-                                                validation.samples)
-            notes += [demand.short_note(label, d) for label, d in actuator.items()
-                      if d.short_of_reference]
-            progress.step("actuator demand")
-        progress.finish(f"at the cycle time {spec.cycle_time:g} s" if at_cycle else None)
-        progress.close()
-        study = StudyResult(spec, {"design": design, "validation": validation}, designs,
-                      evaluations, responses, nominal,
-                      output_names=[v.name for v in session.plant.outputs],
-                      input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
-                      actuator=actuator, coupling=coupling, after=after)
-        study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
+        problems, starts = _problems(session, sets["design"], nominal, progress, notes)
+        designs = _designs(session, problems, starts, sets["validation"], progress, checkpoint)
+        study = _validated(session, designs, baselines(spec, nominal), sets, nominal,
+                           nominal_points, progress, notes)
     study.elapsed = time.perf_counter() - started
+    return study
+
+
+def _sample_sets(session: Session, progress: Phases, skip_failed_samples: bool,
+                 notes: list[str]) -> tuple[dict[str, SampleSet], Samples]:
+    """The design and validation sample sets (by name) with their models and settle windows
+    (without the samples where the FMU fails, noted, with ``skip_failed_samples``), and the
+    nominal sample; the phase "linearizing samples" begun with its total."""
+    spec = session.spec
+    design_points, validation_points = design_samples(spec), validation_samples(spec)
+    nominal_points = nominal_samples(spec)
+    progress.phase("linearizing samples", 2 * skip_failed_samples + session.linearizations(
+        design_points, validation_points, nominal_points,
+        windows=(design_points, validation_points)) + 1)
+    if skip_failed_samples:
+        design_points, dropped = _drop_failed(session, design_points, "design")
+        progress.step("probing design samples")
+        validation_points, more = _drop_failed(session, validation_points, "validation")
+        progress.step("probing validation samples")
+        notes += dropped + more
+    design = session.sample_set("design", design_points)
+    validation = session.sample_set("validation", validation_points)
+    check_direct(spec, design.windows)
+    return {"design": design, "validation": validation}, nominal_points
+
+
+def _problems(session: Session, design: SampleSet, nominal: SampleModel | None,
+              progress: Phases, notes: list[str]) -> tuple[dict[str, Problem],
+                                                           dict[str, list[tuple[str, Shaper]]]]:
+    """Each method's minimax problem over the design samples (Eq. 18), judged by superposition
+    where the linearity check (which ends the linearizing phase, noted) allows, and its starts."""
+    spec = session.spec
+    filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
+    superpose, note = linearity(session, design.samples, filt, nominal)
+    progress.finish("linearity check")
+    notes.append(note)
+    rng = np.random.default_rng(spec.seed)
+    problems, starts = {}, {}
+    for method in spec.methods:
+        problems[method] = Problem(method, filt, tuple(design.samples),
+                                   design.samples.weights, _tuple(design.models),
+                                   stop_time=spec.final_time,
+                                   max_iterations=spec.max_iterations,
+                                   tolerance=spec.optimizer_tolerance,
+                                   superposition=superpose,
+                                   windows=design_windows(method, design.windows,
+                                                          session.route))
+        starts[method] = design_starts(spec, filt, nominal, rng)
+    return problems, starts
+
+
+def _designs(session: Session, problems: dict[str, Problem],
+             starts: dict[str, list[tuple[str, Shaper]]], validation: SampleSet,
+             progress: Phases, checkpoint: Checkpoint | None) -> dict[str, DesignResult]:
+    """The phase "designing": every start of every method, direct seeded from the others'
+    designs, the exchange rounds on the validation set; each design without its negligible
+    impulses."""
+    progress.phase("designing", sum(len(s) for s in starts.values())
+                   + len(seed_starts(session.spec.methods)) + REFINE_ROUNDS * (1 + len(problems)),
+                   unit="start")
+    designs = session.design(problems, starts, progress, checkpoint)
+    designs = seed_direct(session, problems, designs, progress, checkpoint)
+    designs = refine(session, problems, designs, validation, progress, checkpoint)
+    progress.finish("no more exchange rounds needed")
+    return {m: dataclasses.replace(d, shaper=d.shaper.without_negligible())
+            for m, d in designs.items()}
+
+
+def _validated(session: Session, designs: dict[str, DesignResult],
+               others: list[tuple[str, str, Shaper]], sets: dict[str, SampleSet],
+               nominal: SampleModel | None, nominal_points: Samples, progress: Phases,
+               notes: list[str]) -> StudyResult:
+    """The phase "validating": the designs and the ``others`` (baselines) on both sample sets,
+    their nominal responses and settle windows, the designs at the spec's cycle time and, for a
+    loop cosim closes, the actuator's demand; the study's result."""
+    spec = session.spec
+    labelled = [(m, "designed", d.shaper) for m, d in designs.items()] + others
+    progress.phase("validating", 4 + (spec.cycle_time is not None)
+                   + (spec.controller is not None), unit="set")
+    evaluations = {}
+    for sample_set in sets.values():
+        evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
+        progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
+    validation = sets["validation"]
+    [nominal_window] = session.windows(nominal_points)
+    responses = session.responses(labelled, spec.nominal, nominal_window)
+    progress.step("nominal responses")
+    after = session.after_T(labelled, spec.nominal, nominal_window,
+                            evaluations["validation"], validation)
+    progress.step("settle windows at the nominal and worst samples")
+    at_cycle = at_cycle_time(session, designs, validation)
+    actuator, coupling = {}, None
+    if spec.controller is not None:
+        actuator, coupling = demand.measure_demands(session, labelled, evaluations["validation"],
+                                                    validation.samples)
+        notes += [demand.short_note(label, d) for label, d in actuator.items()
+                  if d.short_of_reference]
+        progress.step("actuator demand")
+    progress.finish(f"at the cycle time {spec.cycle_time:g} s" if at_cycle else None)
+    progress.close()
+    study = StudyResult(spec, sets, designs, evaluations, responses, nominal,
+                        output_names=[v.name for v in session.plant.outputs],
+                        input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
+                        actuator=actuator, coupling=coupling, after=after)
+    study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     return study
 
 
