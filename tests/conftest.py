@@ -1,11 +1,140 @@
-"""Session fixtures shared by test modules."""
+"""What the test modules share: the repository's paths, the command line (in this process, or as
+a user's subprocess), and the session fixtures that build or run something expensive once: the
+foreign test FMUs, and ONE design of each bundled spec with its default settings.
+
+Test modules import the helpers (``from conftest import ROOT, cosim``); pytest puts tests/ on
+the path, and this module is the one pytest loaded (``sys.modules["conftest"]``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import warnings
+from pathlib import Path
 
 import pytest
 from foreign import ForeignFMUs
 
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = ROOT / "specs"
+FMUS = ROOT / "fmus"
+OSCILLATOR = FMUS / "ThreeMassOscillator.fmu"
+CRANE = FMUS / "DoublePendulumCrane.fmu"
+#: the bundled specs (specs/NAME.toml) and their paper's tables (specs/paper/TABLE-METHOD.toml)
+BUNDLED = ("oscillator", "crane")
+PAPER = {"oscillator": "table1", "crane": "table3"}
+
+
+# -- the command line ------------------------------------------------------------------------
+
+def cosim_process(*args, cwd=None, env=None, input=None, timeout=600) -> subprocess.CompletedProcess:
+    """``python -m cosim.cli ARGS`` in a subprocess, as a user runs it: for what is about
+    processes (exit statuses across a real process, signals, the file descriptors, the
+    environment such as TMPDIR, worker processes left behind)."""
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, env=env, input=input,
+                          timeout=timeout)
+
+
+def _show_on_stderr(message, category, filename, lineno, file=None, line=None):
+    sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
+@contextlib.contextmanager
+def _as_a_fresh_process(cwd):
+    """What a new ``cosim`` process would have, for one command in this one: the folder, the
+    interpreter's default warning filters with warnings printed on (the command's) stderr, and
+    the command's own process-wide settings (its SIGTERM handler, numerical libraries on one
+    thread) undone after, so that no other test sees them."""
+    from cosim.runtime import threads
+
+    old = os.getcwd()
+    handler = signal.getsignal(signal.SIGTERM)
+    pin = threads.pin_to_one_thread
+    with warnings.catch_warnings(), threads.one_thread():
+        warnings.resetwarnings()  # Python's defaults (-W default less the ignored categories)
+        warnings.simplefilter("default")
+        for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning,
+                         ResourceWarning):
+            warnings.simplefilter("ignore", category)
+        warnings.showwarning = _show_on_stderr
+        threads.pin_to_one_thread = lambda: None  # held by one_thread() for this command only
+        try:
+            if cwd is not None:
+                os.chdir(cwd)
+            yield
+        finally:
+            os.chdir(old)
+            threads.pin_to_one_thread = pin
+            signal.signal(signal.SIGTERM, handler)
+
+
+def cosim(*args, cwd=None, input=None):
+    """The command line in this process (click's CliRunner on ``cosim.cli.group.main``), for
+    what is not about processes: ``returncode`` (also ``exit_code``), ``stdout`` and ``stderr``
+    apart, as a subprocess gives them. An exception that escapes the command (a subprocess
+    would print its traceback and exit 1) fails the test here."""
+    from click.testing import CliRunner
+
+    from cosim.cli.group import main
+
+    with _as_a_fresh_process(cwd):
+        result = CliRunner().invoke(main, [os.fsdecode(a) if isinstance(a, bytes) else str(a)
+                                           for a in args], input=input,
+                                    prog_name="python -m cosim.cli", catch_exceptions=True)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    result.returncode = result.exit_code
+    return result
+
+
+def one_line_error(result, status, *words):
+    """Exit ``status``, one line on stderr naming every one of ``words``, no traceback; the
+    line."""
+    assert result.returncode == status, (result.returncode, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    for word in words:
+        assert word in lines[0], (word, lines[0])
+    return lines[0]
+
+
+def bundled_spec_text(name: str) -> str:
+    """specs/NAME.toml with its relative paths made absolute, so that it works from any
+    folder."""
+    text = (SPECS / f"{name}.toml").read_text()
+    text = text.replace('"../fmus/', f'"{ROOT}/fmus/')
+    return text.replace('"paper/', f'"{SPECS}/paper/')
+
+
+# -- session fixtures ------------------------------------------------------------------------
 
 @pytest.fixture(scope="session")
 def foreign_fmus(tmp_path_factory):
     """The foreign test FMUs (tests/foreign.py), each built on first use into one session tmp
     folder: ``foreign_fmus["CartChain"]`` is a path."""
     return ForeignFMUs(tmp_path_factory.mktemp("foreign-fmus"))
+
+
+@pytest.fixture(scope="session")
+def bundled_designs(tmp_path_factory):
+    """``cosim design specs/NAME.toml --out FOLDER`` with the spec's default settings, run once
+    per session on first use: ``bundled_designs("crane")`` is the folder. Every test that reads
+    a bundled spec's design reads this one (the tests that share it run in one xdist group,
+    "bundled-designs", so that no second worker designs it again)."""
+    designed: dict[str, Path] = {}
+
+    def design(name: str) -> Path:
+        if name not in designed:
+            out = tmp_path_factory.mktemp(f"design-{name}")
+            result = cosim("design", SPECS / f"{name}.toml", "--out", out)
+            assert result.returncode == 0, result.stderr[-2000:]
+            designed[name] = out
+        return designed[name]
+
+    return design

@@ -3,12 +3,11 @@ for `performance` and `output`, and the command line's --reference, --energy and
 input."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import OSCILLATOR, ROOT, SPECS, cosim
+from conftest import one_line_error as one_line
 from small_spec import small_spec
 
 from cosim.fmi.plant import Plant
@@ -17,23 +16,7 @@ from cosim.shapers.filter import read_shaper
 from cosim.spec.check import check_against, modes_route
 from cosim.spec.reader import load_spec
 
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
-STEP = ROOT / "specs" / "paper" / "table1-modal.toml"
-
-
-def cosim(*args):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
-
-
-def one_line(result, code, *words):
-    assert result.returncode == code, (result.returncode, result.stderr)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
-    return lines[0]
+STEP = SPECS / "paper" / "table1-modal.toml"
 
 
 def spec_file(tmp_path, name="spec.toml", methods=("modal", "direct"), **plant):

@@ -1,30 +1,10 @@
 """The command line: exit statuses, one-line messages, files written whole (README: Commands)."""
 
 import csv
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
-CRANE = ROOT / "fmus" / "DoublePendulumCrane.fmu"
-
-
-def cosim(*args, cwd=None):
-    """Run the installed command line as a user would, in a subprocess."""
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=120)
-
-
-def assert_one_line_error(result, status, pattern):
-    assert result.returncode == status, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert "Traceback" not in result.stderr
-    assert pattern in lines[0], lines[0]
+from conftest import CRANE, OSCILLATOR, ROOT, cosim, cosim_process, one_line_error
 
 
 @pytest.mark.parametrize("fmu", [OSCILLATOR, CRANE])
@@ -96,9 +76,9 @@ def test_simulate_runs_past_the_shaper_and_compares_with_the_step(tmp_path):
     assert shaped < 0.1 and unshaped > 3 * shaped
     assert png_file.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = cosim("simulate", OSCILLATOR, "--plot-var", "x33", "--plot", tmp_path / "x.png")
-    assert_one_line_error(bad, 2, "did you mean 'x3'")
+    one_line_error(bad, 2, "did you mean 'x3'")
     both = cosim("simulate", OSCILLATOR, "--stop-time", "5", "--settle-window", "3")
-    assert_one_line_error(both, 2, "not both")
+    one_line_error(both, 2, "not both")
     assert not (tmp_path / "x.png").exists()
 
 
@@ -119,14 +99,16 @@ def test_simulate_runs_past_the_shaper_and_compares_with_the_step(tmp_path):
     ],
 )
 def test_bad_input_is_status_2_and_one_line(args, status, message, tmp_path):
-    result = cosim(*args, cwd=tmp_path)
-    assert_one_line_error(result, status, message)
+    # the exit status and stderr of a real process, as a user runs the command
+    result = cosim_process(*args, cwd=tmp_path, timeout=120)
+    one_line_error(result, status, message)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_bad_shaper_leaves_no_output(tmp_path):
     shaper = tmp_path / "bad.toml"
     shaper.write_text("[shaper]\namplitudes = [0.5, 0.5]\ntimes = [2.0, 1.0]\n")
-    result = cosim("simulate", OSCILLATOR, "--shaper", shaper, "--csv", tmp_path / "out.csv")
-    assert_one_line_error(result, 2, "strictly ascending")
+    result = cosim_process("simulate", OSCILLATOR, "--shaper", shaper, "--csv",
+                           tmp_path / "out.csv", timeout=120)
+    one_line_error(result, 2, "strictly ascending")
     assert not (tmp_path / "out.csv").exists()

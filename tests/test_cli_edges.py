@@ -6,20 +6,12 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from conftest import CRANE, ROOT, cosim
 
 from cosim.cli.group import BROKEN_PIPE, main
 from cosim.fmi.plant import Variable
-
-ROOT = Path(__file__).resolve().parents[1]
-CRANE = ROOT / "fmus" / "DoublePendulumCrane.fmu"
-
-
-def cosim(*args):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.parametrize("low, high, text", [

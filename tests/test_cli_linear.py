@@ -1,23 +1,12 @@
 """`cosim linearize` and `cosim modes` as a user runs them (README: the linearize --json object)."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from closed_form import oscillator_matrices
+from conftest import CRANE, OSCILLATOR, cosim
 from faulty import faulty_fmu
-
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
-CRANE = ROOT / "fmus" / "DoublePendulumCrane.fmu"
-
-
-def cosim(*args):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
 
 
 def order(values):

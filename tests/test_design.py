@@ -2,27 +2,16 @@
 Figs. 4, 11), through the command line a user runs."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from closed_form import oscillator_matrices, shaped_response
+from conftest import OSCILLATOR, PAPER, SPECS, bundled_spec_text, cosim
 from small_spec import small_spec
 
 from cosim.shapers.filter import read_shaper
 
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
 METHODS = ("energy", "modal", "observability")
-PAPER = {"oscillator": "table1", "crane": "table3"}
-
-
-def cosim(*args, timeout=900):
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                            capture_output=True, text=True, timeout=timeout)
-    return result
 
 
 def evaluate(spec, shapers, *options):
@@ -31,14 +20,15 @@ def evaluate(spec, shapers, *options):
     return json.loads(result.stdout)["shapers"]
 
 
-@pytest.fixture(scope="module", params=["oscillator", "crane"])
-def designed(request, tmp_path_factory):
-    """``cosim design`` on a bundled spec with its default settings, once per module."""
-    name = request.param
-    out = tmp_path_factory.mktemp(name)
-    result = cosim("design", SPECS / f"{name}.toml", "--out", out)
-    assert result.returncode == 0, result.stderr[-2000:]
-    return name, out
+@pytest.fixture(params=[
+    pytest.param("oscillator", marks=pytest.mark.xdist_group("bundled-designs")),
+    # the full crane design and its evaluations on the validation grid: minutes
+    pytest.param("crane", marks=[pytest.mark.slow, pytest.mark.xdist_group("bundled-designs")]),
+])
+def designed(request, bundled_designs):
+    """``cosim design`` on a bundled spec with its default settings (the session's one design
+    of it, tests/conftest.py)."""
+    return request.param, bundled_designs(request.param)
 
 
 def worst(entry, key):
@@ -93,6 +83,7 @@ def test_modal_weights_beat_the_unweighted_energy(designed):
     assert observability <= 0.5 * energy, (observability, energy)
 
 
+@pytest.mark.xdist_group("bundled-designs")
 @pytest.mark.parametrize("designed", ["oscillator"], indirect=True)
 def test_oscillator_direct_design_of_the_residual(designed):
     """Minimising the worst-case residual after T over k in [0.6, 1.4] gets it to 0.11 or
@@ -123,9 +114,8 @@ def test_evaluate_matches_the_closed_form_sample_by_sample():
 
 def test_same_spec_and_seed_give_the_same_shaper_files(tmp_path):
     """Starts are seeded and independent of how many workers run them."""
-    fmu = ROOT / "fmus" / "ThreeMassOscillator.fmu"
     spec = tmp_path / "small.toml"
-    spec.write_text(small_spec(fmu, seed=7))
+    spec.write_text(small_spec(OSCILLATOR, seed=7))
     outputs = []
     for run, workers in enumerate((1, 2, 2)):
         out = tmp_path / f"out{run}"
@@ -141,10 +131,8 @@ def test_a_spec_that_still_pairs_direct_with_the_energy_is_told_it_is_gone(tmp_p
     """`direct` minimises the residual after T, which no shaper satisfies by not moving, so the
     crane's old refusal and its way out, direct_with_energy, are gone: a spec naming the key
     gets one line saying so, and nothing is written."""
-    text = (SPECS / "crane.toml").read_text()
-    text = text.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
-    text = text.replace('methods = ["energy", "modal", "observability"]',
-                        'methods = ["direct"]\ndirect_with_energy = true')
+    text = bundled_spec_text("crane").replace('methods = ["energy", "modal", "observability"]',
+                                              'methods = ["direct"]\ndirect_with_energy = true')
     spec = tmp_path / "crane-direct.toml"
     spec.write_text(text)
     out = tmp_path / "out"
@@ -167,11 +155,10 @@ def test_the_default_out_folder_is_made_where_the_user_runs(tmp_path):
     """As in the README's Quick start: no --out, results in out/<spec name> below the current
     folder, made as needed."""
     spec = tmp_path / "small.toml"
-    spec.write_text(small_spec(ROOT / "fmus" / "ThreeMassOscillator.fmu", starts=1, iterations=3))
+    spec.write_text(small_spec(OSCILLATOR, starts=1, iterations=3))
     work = tmp_path / "work"
     work.mkdir()
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", str(spec)], cwd=work,
-                            capture_output=True, text=True, timeout=300)
+    result = cosim("design", spec, cwd=work)
     assert result.returncode == 0, result.stderr[-2000:]
     assert (work / "out" / "small" / "report.html").is_file()
     assert read_shaper(work / "out" / "small" / "shaper-modal.toml").method == "modal"

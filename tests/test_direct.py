@@ -3,21 +3,10 @@ the settle windows' time points), through the command line a user runs."""
 
 import dataclasses
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from conftest import OSCILLATOR, bundled_spec_text, cosim
 from small_spec import small_spec
-
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
-
-
-def cosim(*args, timeout=1800):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout)
 
 
 def evaluate(spec, shapers, *options):
@@ -51,16 +40,15 @@ def test_direct_has_the_lowest_worst_residual_on_a_small_spec(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_direct_meets_the_residual_target_on_the_crane(tmp_path):
     """specs/crane.toml with direct added (minutes: the crane fails the linearity check, so
     every candidate's settle window is co-simulated), on the validation grid (33 samples): the
     worst-case residual of direct at most the best of the energy, modal and observability
     designs'. (The oscillator's target: test_design.test_oscillator_direct_design_of_the_residual.)"""
     name = "crane"
-    text = (SPECS / f"{name}.toml").read_text()
-    text = text.replace('"../fmus/', f'"{ROOT}/fmus/').replace('"paper/', f'"{SPECS}/paper/')
-    text = text.replace('methods = ["energy", "modal", "observability"]',
-                        'methods = ["energy", "modal", "observability", "direct"]')
+    text = bundled_spec_text(name).replace('methods = ["energy", "modal", "observability"]',
+                                           'methods = ["energy", "modal", "observability", "direct"]')
     spec = tmp_path / f"{name}.toml"
     spec.write_text(text)
     out = tmp_path / "out"
