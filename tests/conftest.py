@@ -104,9 +104,8 @@ def one_line_error(result, status, *words):
     return lines[0]
 
 
-def bundled_spec_text(name: str) -> str:
-    """specs/NAME.toml with its relative paths made absolute, so that it works from any
-    folder."""
+def spec_text(name: str = "oscillator") -> str:
+    """A bundled spec (specs/NAME.toml) whose paths work from any folder."""
     text = (SPECS / f"{name}.toml").read_text()
     text = text.replace('"../fmus/', f'"{ROOT}/fmus/')
     return text.replace('"paper/', f'"{SPECS}/paper/')

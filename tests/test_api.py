@@ -12,13 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import OSCILLATOR, ROOT
+from conftest import cosim as cli
 from small_spec import small_spec
 
 import cosim
 from cosim.errors import BadInput
-
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
 
 
 def readme_example() -> str:
@@ -32,11 +31,6 @@ def run_script(folder: Path, code: str, timeout=600) -> subprocess.CompletedProc
     script.write_text(code, encoding="utf-8")
     return subprocess.run([sys.executable, str(script)], cwd=folder, capture_output=True,
                           text=True, timeout=timeout)
-
-
-def cli(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=600)
 
 
 def test_the_public_names_are_declared_and_importable():
@@ -68,6 +62,10 @@ def test_every_public_name_has_numpy_sections_and_the_examples_run():
     assert tried >= 2 and failures == 0
 
 
+# the README's example designs specs/oscillator.toml in full, with all four methods, in a script
+# of its own (its own worker processes): minutes on a loaded machine
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
 def test_the_readme_example_runs_as_a_plain_script(tmp_path):
     """As written, from a copy of the repository's specs and FMUs, with no main guard: the
     design's workers must not run the script again (each line printed once) and it writes what

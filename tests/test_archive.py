@@ -12,14 +12,13 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from conftest import OSCILLATOR, ROOT, cosim_process
 from small_spec import small_spec
 
 from cosim.errors import BadInput
 from cosim.fmi.archive import LOG_FILE, Limits, cache_folder, unpack
 from cosim.fmi.plant import Plant
 
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
 RESOURCE_MB = 30  # zeros: deflated to about 30 KB
 with zipfile.ZipFile(OSCILLATOR) as _archive:
     BASE_SIZE = sum(entry.file_size for entry in _archive.infolist())
@@ -46,9 +45,9 @@ def bomb(tmp_path_factory):
 
 
 def cosim(*args, tmp, env=None):
+    """The command line in a subprocess: its own TMPDIR (the FMU cache) and environment."""
     environment = {**os.environ, "TMPDIR": str(tmp), **(env or {})}
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=300, env=environment)
+    return cosim_process(*args, env=environment, timeout=300)
 
 
 def one_line(result) -> str:

@@ -4,12 +4,10 @@ refused with one line naming the key and its line, and the control law itself.""
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT, cosim
 
 from cosim.control.controller import FILTER_N, Controller
 from cosim.errors import BadInput
@@ -17,7 +15,6 @@ from cosim.fmi.plant import Plant
 from cosim.spec.check import check_against
 from cosim.spec.reader import load_spec
 
-ROOT = Path(__file__).resolve().parent.parent
 FMU = ROOT / "fmus" / "ThreeMassOscillatorPlant.fmu"
 
 SPEC = """[plant]
@@ -143,8 +140,7 @@ def test_controller_names_are_checked_against_the_fmu(tmp_path, old, new, key, m
 
 def test_the_command_line_refuses_a_bad_controller_with_exit_2_and_one_line(tmp_path):
     path = write(tmp_path, GOOD.replace('actuator = "force"', 'actuator = "y"'))
-    done = subprocess.run([sys.executable, "-m", "cosim.cli", "design", str(path), "--out",
-                           str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    done = cosim("design", path, "--out", tmp_path / "out")
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "controller.actuator (line" in lines[0] and "Traceback" not in done.stderr

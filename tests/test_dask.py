@@ -3,36 +3,29 @@ worker`` processes on loopback) give exactly what local worker processes give.""
 
 import json
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 from cluster import dask_cluster
+from conftest import OSCILLATOR, SPECS
+from conftest import cosim_process as cosim
 from faulty import faulty_fmu
 from small_spec import small_spec
 
 distributed = pytest.importorskip("distributed")
 
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
-
-
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
+    """A Dask cluster of its own processes (tests/cluster.py): the slow tier's, like every test
+    that runs on it (a scheduler and two workers to start, and designs through them)."""
     with dask_cluster(tmp_path_factory.mktemp("dask")) as address:
         yield address
 
 
-def cosim(*args):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=600)
-
-
+@pytest.mark.slow
 def test_design_on_dask_equals_local(tmp_path, cluster):
     spec = tmp_path / "small.toml"
-    spec.write_text(small_spec(ROOT / "fmus" / "ThreeMassOscillator.fmu"))
+    spec.write_text(small_spec(OSCILLATOR))
     local = cosim("design", spec, "--out", tmp_path / "local")
     assert local.returncode == 0, local.stderr[-2000:]
     remote = cosim("design", spec, "--out", tmp_path / "dask", "--scheduler", cluster)
@@ -45,6 +38,7 @@ def test_design_on_dask_equals_local(tmp_path, cluster):
     assert local_results["shapers"] == remote_results["shapers"]
 
 
+@pytest.mark.slow
 def test_evaluate_on_dask_equals_local(cluster):
     shapers = [SPECS / "paper" / f"table3-{m}.toml" for m in ("energy", "modal")]
     local = cosim("evaluate", SPECS / "crane.toml", *shapers, "--costs", "--json")
@@ -62,6 +56,7 @@ def test_an_unreachable_scheduler_is_bad_input(tmp_path):
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, message", [
     ("FaultyCrash", r"the FMU crashed its Dask worker while identifying its modes at k = 1.4 "
                     r"\(Dask ran the task on other "

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 from closed_form import oscillator_matrices, shaped_response
-from conftest import OSCILLATOR, PAPER, SPECS, bundled_spec_text, cosim
+from conftest import OSCILLATOR, PAPER, SPECS, cosim, spec_text
 from small_spec import small_spec
 
 from cosim.shapers.filter import read_shaper
@@ -131,7 +131,7 @@ def test_a_spec_that_still_pairs_direct_with_the_energy_is_told_it_is_gone(tmp_p
     """`direct` minimises the residual after T, which no shaper satisfies by not moving, so the
     crane's old refusal and its way out, direct_with_energy, are gone: a spec naming the key
     gets one line saying so, and nothing is written."""
-    text = bundled_spec_text("crane").replace('methods = ["energy", "modal", "observability"]',
+    text = spec_text("crane").replace('methods = ["energy", "modal", "observability"]',
                                               'methods = ["direct"]\ndirect_with_energy = true')
     spec = tmp_path / "crane-direct.toml"
     spec.write_text(text)

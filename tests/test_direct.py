@@ -5,7 +5,7 @@ import dataclasses
 import json
 
 import pytest
-from conftest import OSCILLATOR, bundled_spec_text, cosim
+from conftest import OSCILLATOR, cosim, spec_text
 from small_spec import small_spec
 
 
@@ -47,7 +47,7 @@ def test_direct_meets_the_residual_target_on_the_crane(tmp_path):
     worst-case residual of direct at most the best of the energy, modal and observability
     designs'. (The oscillator's target: test_design.test_oscillator_direct_design_of_the_residual.)"""
     name = "crane"
-    text = bundled_spec_text(name).replace('methods = ["energy", "modal", "observability"]',
+    text = spec_text(name).replace('methods = ["energy", "modal", "observability"]',
                                            'methods = ["energy", "modal", "observability", "direct"]')
     spec = tmp_path / f"{name}.toml"
     spec.write_text(text)

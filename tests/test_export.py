@@ -10,17 +10,16 @@ import math
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT, SPECS, cosim
 
 from cosim.shapers.export import MAX_HISTORY, c_header, round_to_cycles, structured_text
 from cosim.shapers.filter import Shaper, read_shaper
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER_MODAL = ROOT / "specs" / "paper" / "table1-modal.toml"
+PAPER_MODAL = SPECS / "paper" / "table1-modal.toml"
 AGREEMENT = 1e-12  # what the brief asks; doubles summing six terms of O(1) err ~1e-16
 
 # a designed-looking shaper whose times are not on any cycle
@@ -208,11 +207,6 @@ def test_the_structured_text_block_computes_what_the_c_filter_does(tmp_path):
     st_out = run_structured_text(text, reference)
     print(f"Structured Text vs C: {np.max(np.abs(st_out - c_out)):.3g}")
     assert np.max(np.abs(st_out - c_out)) <= AGREEMENT
-
-
-def cosim(*args, input=None):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=120, input=input)
 
 
 def test_export_writes_each_format(tmp_path):

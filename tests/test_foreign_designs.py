@@ -16,15 +16,13 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import OSCILLATOR, SPECS, cosim
 from foreign import NAMES
 
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR_SPEC = ROOT / "specs" / "oscillator.toml"
+OSCILLATOR_SPEC = SPECS / "oscillator.toml"
 
 #: the [plant] table of each FMU's spec (the bundled one as in specs/oscillator.toml)
 PLANTS = {
@@ -63,8 +61,7 @@ def with_plant(text: str, fmu: Path, plant: str, names: dict[str, str]) -> str:
 
 
 def design(spec: Path, out: Path) -> dict:
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", str(spec), "--out", str(out)],
-                            capture_output=True, text=True, timeout=600)
+    result = cosim("design", spec, "--out", out)
     assert result.returncode == 0, result.stderr[-2000:]
     return json.loads((out / "results.json").read_text())
 
@@ -74,7 +71,7 @@ def bundled(tmp_path_factory):
     d = tmp_path_factory.mktemp("bundled-design")
     text = OSCILLATOR_SPEC.read_text()
     text = text.replace('fmu = "../fmus/ThreeMassOscillator.fmu"',
-                        f'fmu = "{(ROOT / "fmus" / "ThreeMassOscillator.fmu").as_posix()}"')
+                        f'fmu = "{OSCILLATOR.as_posix()}"')
     spec = d / "oscillator.toml"
     spec.write_text(reduced(text))
     return design(spec, d / "out")

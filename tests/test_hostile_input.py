@@ -18,46 +18,23 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
+from conftest import OSCILLATOR, ROOT, SPECS, spec_text
+from conftest import cosim as run
 from small_spec import small_spec
 
-from cosim.cli import main
 from cosim.common.files import TEXT_LIMIT
 from cosim.errors import BadInput
 from cosim.spec import workload
 from cosim.spec.reader import load_spec
 from cosim.study.checkpoint import Checkpoint
 
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
 SHAPER = "[shaper]\nmethod = 'zv'\namplitudes = [0.5, 0.5]\ntimes = [0.0, 2.0]\n"
 NOT_UTF8 = os.fsdecode(b"caf\xe9")  # a Latin-1 name, as the command line passes it to Python
-
-
-def spec_text(name="oscillator"):
-    """A bundled spec whose paths work from any folder."""
-    text = (SPECS / f"{name}.toml").read_text()
-    text = text.replace('"../fmus/', f'"{ROOT}/fmus/')
-    return text.replace('"paper/', f'"{SPECS}/paper/')
 
 
 def swap(text, old, new):
     assert old in text, old
     return text.replace(old, new, 1)
-
-
-def run(*args, cwd=None):
-    """The command line in this process; stderr kept apart from stdout."""
-    runner = CliRunner()
-    if cwd is None:
-        return runner.invoke(main, [str(a) for a in args], catch_exceptions=True)
-    old = os.getcwd()
-    os.chdir(cwd)
-    try:
-        return runner.invoke(main, [str(a) for a in args], catch_exceptions=True)
-    finally:
-        os.chdir(old)
 
 
 def refused(result, *words):

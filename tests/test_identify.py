@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cosim
 
 from cosim.fmi.plant import Plant
 from cosim.modes import identify as identification
@@ -69,8 +70,6 @@ def test_a_fit_that_explains_too_little_names_the_sample(plants, monkeypatch):
 
 def _design(tmp_path, name, plant_lines, methods=("modal",)):
     import json
-    import subprocess
-    import sys
 
     from small_spec import small_spec
 
@@ -79,8 +78,7 @@ def _design(tmp_path, name, plant_lines, methods=("modal",)):
     spec = tmp_path / f"{name}.toml"
     spec.write_text(text)
     out = tmp_path / name
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", spec, "--out", out],
-                            capture_output=True, text=True, timeout=900)
+    result = cosim("design", spec, "--out", out)
     results = json.loads((out / "results.json").read_text()) if result.returncode == 0 else None
     return result, results, out
 
@@ -113,9 +111,6 @@ def test_what_identified_modes_cannot_do_is_refused_in_one_line(tmp_path, lines,
 
 
 def test_linearized_modes_of_a_co_simulation_only_fmu_are_refused(tmp_path):
-    import subprocess
-    import sys
-
     from faulty import faulty_fmu
 
     fmu = faulty_fmu("FaultyError", tmp_path)
@@ -124,8 +119,7 @@ def test_linearized_modes_of_a_co_simulation_only_fmu_are_refused(tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text(small_spec(fmu.as_posix(), methods=("modal",)).replace(
         'energy = "E"\n', 'modes = "linearized"\n'))
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", spec, "--out",
-                             tmp_path / "out"], capture_output=True, text=True, timeout=300)
+    result = cosim("design", spec, "--out", tmp_path / "out")
     assert result.returncode == 2, result.stderr
     assert "plant.modes" in result.stderr and "linearized modes need Model Exchange" in result.stderr
     assert "Co-Simulation only" in result.stderr and 'modes = "identified"' in result.stderr

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import OSCILLATOR, SPECS, cosim_process
 from faulty import faulty_fmu
 from small_spec import small_spec
 
@@ -18,8 +19,6 @@ from cosim.runtime.lifetime import owned_folder, remove_orphaned
 # the processes are looked up in /proc
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc")
 
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
 PATIENCE = 60.0  # seconds a loaded machine may take to start workers, or to end them
 
 
@@ -89,10 +88,8 @@ def test_sigkill_of_a_design_leaves_no_process_and_the_next_run_cleans_up(tmp_pa
     live = owned_folder("cosim-workers-", tmp)
     spec = tmp_path / "small.toml"
     spec.write_text(small_spec(OSCILLATOR))
-    shaper = ROOT / "specs" / "paper" / "table1-modal.toml"
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "evaluate", str(spec),
-                             str(shaper), "--workers", "1"], env=env, capture_output=True,
-                            text=True, timeout=300)
+    shaper = SPECS / "paper" / "table1-modal.toml"
+    result = cosim_process("evaluate", spec, shaper, "--workers", "1", env=env, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     left = {p.name for p in tmp.iterdir() if p.name.startswith("cosim-")}
     assert left == {live.name, *(p.name for p in tmp.glob("cosim-fmus-*"))}

@@ -7,13 +7,12 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
+from conftest import ROOT, cosim_process
 from faulty import faulty_fmu
 from small_spec import small_spec
 
-ROOT = Path(__file__).resolve().parents[1]
 
 def faulty_spec(fmu, limit=60):
     """The faulty FMUs misbehave for k > 1.2: here at the design sample k = 1.4."""
@@ -36,12 +35,12 @@ def spec_for(tmp_path, fmus, name, limit=60):
 
 
 def cosim(*args, tmp=None, timeout=300):
-    """The command line in a subprocess, with a private temporary folder to inspect after."""
+    """The command line in a subprocess (its workers' stderr is the command's, the process's
+    own exit), with a private temporary folder to inspect after."""
     env = dict(os.environ)
     if tmp is not None:
         env["TMPDIR"] = str(tmp)
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, env=env)
+    return cosim_process(*args, env=env, timeout=timeout)
 
 
 def last_line(result):

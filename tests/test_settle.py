@@ -3,13 +3,11 @@ oscillator's closed form, the window's size from the modes, the dense path, bad 
 
 import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from closed_form import oscillator_matrices, shaped_response
+from conftest import CRANE, OSCILLATOR, ROOT, SPECS, cosim
 from scipy.linalg import expm
 from scipy.optimize import minimize_scalar
 
@@ -20,9 +18,6 @@ from cosim.modes.model import SettleModel, settle_model
 from cosim.run.settle import FINE_POINTS, WINDOW_PERIODS, Window, measure_residual, window_for
 from cosim.shapers.filter import Shaper, read_shaper
 
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
-CRANE = ROOT / "fmus" / "DoublePendulumCrane.fmu"
 MODAL = read_shaper(ROOT / "specs" / "paper" / "table1-modal.toml")
 # the spec's design grid over k (specs/oscillator.toml: 9 samples of [0.6, 1.4])
 GRID = np.linspace(0.6, 1.4, 9)
@@ -189,9 +184,7 @@ def test_evaluate_reports_the_residual_of_the_closed_form_at_every_sample():
     slowest mode (3 * 2 pi / min |lambda| of Eq. 8's A) to 1e-6, and `residual_max` and
     `residual_mean` summarise them."""
     files = [ROOT / "specs" / "paper" / f"table1-{m}.toml" for m in ("energy", "modal")]
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "evaluate",
-                             ROOT / "specs" / "oscillator.toml", *files, "--json"],
-                            capture_output=True, text=True, timeout=300)
+    result = cosim("evaluate", SPECS / "oscillator.toml", *files, "--json")
     assert result.returncode == 0, result.stderr
     document = json.loads(result.stdout)["shapers"]
     for path, entry in zip(files, document):

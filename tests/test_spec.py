@@ -1,27 +1,15 @@
 """Design specs: what they say, and every way they can be wrong (file, key and line named)."""
 
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from conftest import ROOT, SPECS, cosim, spec_text
 
 from cosim.errors import BadInput
 from cosim.fmi.plant import Plant
 from cosim.robust.sampling import design_samples, make_samples, validation_samples
 from cosim.spec.check import check_against
 from cosim.spec.reader import load_spec
-
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
-
-
-def spec_text(name="oscillator"):
-    """A bundled spec whose paths work from any folder."""
-    text = (SPECS / f"{name}.toml").read_text()
-    text = text.replace('"../fmus/', f'"{ROOT}/fmus/')
-    return text.replace('"paper/', f'"{SPECS}/paper/')
 
 
 def write(tmp_path, text, name="spec.toml"):
@@ -146,8 +134,7 @@ def test_specs_are_checked_against_their_fmu(tmp_path, change, message):
 def test_design_refuses_a_bad_spec_and_writes_nothing(tmp_path, change, message):
     path = write(tmp_path, mutate(spec_text(), change))
     out = tmp_path / "out"
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", str(path), "--out", str(out)],
-                            capture_output=True, text=True, timeout=120)
+    result = cosim("design", path, "--out", out)
     assert result.returncode == 2, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
     assert re.search(message, result.stderr)

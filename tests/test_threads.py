@@ -3,10 +3,8 @@ libraries on one thread (cosim.runtime.threads), so a design under OPENBLAS_NUM_
 the machine's default give the same files, byte for byte."""
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
+from conftest import OSCILLATOR, cosim_process
 from small_spec import small_spec
 from threadpoolctl import threadpool_info
 
@@ -14,8 +12,6 @@ from cosim.runtime.executors import WorkerPool
 from cosim.spec.reader import load_spec
 from cosim.study.session import Session
 
-ROOT = Path(__file__).resolve().parents[1]
-OSCILLATOR = ROOT / "fmus" / "ThreeMassOscillator.fmu"
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -27,8 +23,8 @@ def design(spec, out, threads: int | None):
     env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
     if threads is not None:
         env["OPENBLAS_NUM_THREADS"] = str(threads)
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "design", str(spec), "--out",
-                             str(out)], capture_output=True, text=True, timeout=600, env=env)
+    # a process of its own: BLAS reads its thread variables when it loads
+    result = cosim_process("design", spec, "--out", out, env=env)
     assert result.returncode == 0, result.stderr[-2000:]
 
 
