@@ -125,7 +125,7 @@ def bundled_designs(tmp_path_factory):
     """``cosim design specs/NAME.toml --out FOLDER`` with the spec's default settings, run once
     per session on first use: ``bundled_designs("crane")`` is the folder. Every test that reads
     a bundled spec's design reads this one (the tests that share it run in one xdist group,
-    "bundled-designs", so that no second worker designs it again)."""
+    "design-NAME", so that no second worker designs it again)."""
     designed: dict[str, Path] = {}
 
     def design(name: str) -> Path:

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 from closed_form import oscillator_matrices, shaped_response
-from conftest import OSCILLATOR, PAPER, SPECS, cosim, spec_text
+from conftest import BUNDLED, OSCILLATOR, PAPER, SPECS, cosim, spec_text
 from small_spec import small_spec
 
 from cosim.shapers.filter import read_shaper
@@ -20,10 +20,11 @@ def evaluate(spec, shapers, *options):
     return json.loads(result.stdout)["shapers"]
 
 
+# the full-size designs of the bundled specs and their evaluations on the validation grid
+# (minutes; the crane's co-simulates every candidate) are the slow tier's
 @pytest.fixture(params=[
-    pytest.param("oscillator", marks=pytest.mark.xdist_group("bundled-designs")),
-    # the full crane design and its evaluations on the validation grid: minutes
-    pytest.param("crane", marks=[pytest.mark.slow, pytest.mark.xdist_group("bundled-designs")]),
+    pytest.param(name, marks=[pytest.mark.slow, pytest.mark.xdist_group(f"design-{name}")])
+    for name in BUNDLED
 ])
 def designed(request, bundled_designs):
     """``cosim design`` on a bundled spec with its default settings (the session's one design
@@ -83,7 +84,8 @@ def test_modal_weights_beat_the_unweighted_energy(designed):
     assert observability <= 0.5 * energy, (observability, energy)
 
 
-@pytest.mark.xdist_group("bundled-designs")
+@pytest.mark.slow
+@pytest.mark.xdist_group("design-oscillator")
 @pytest.mark.parametrize("designed", ["oscillator"], indirect=True)
 def test_oscillator_direct_design_of_the_residual(designed):
     """Minimising the worst-case residual after T over k in [0.6, 1.4] gets it to 0.11 or

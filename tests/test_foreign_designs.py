@@ -77,7 +77,14 @@ def bundled(tmp_path_factory):
     return design(spec, d / "out")
 
 
-@pytest.mark.parametrize("name", list(PLANTS))
+# the bundled design is shared by the module's tests: on one xdist worker
+@pytest.mark.xdist_group("foreign-designs")
+@pytest.mark.parametrize("name", [
+    # CartChain: a Co-Simulation-only FMU in Python, its modes identified by co-simulation at
+    # every sample, each run through the interpreter: minutes
+    pytest.param(name, marks=pytest.mark.slow) if name == "CartChain" else name
+    for name in PLANTS
+])
 def test_design_under_other_names_reaches_the_bundled_worst_modal_cost(foreign_fmus, bundled, name, tmp_path):
     text = with_plant(OSCILLATOR_SPEC.read_text(), foreign_fmus[name], PLANTS[name], NAMES[name])
     spec = tmp_path / f"{name}.toml"

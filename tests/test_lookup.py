@@ -25,6 +25,8 @@ from cosim.shapers.filter import Shaper, read_shaper
 from cosim.spec.reader import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
+# the module's table (the `built` fixture) is built once: its tests on one xdist worker
+pytestmark = pytest.mark.xdist_group("lookup-table")
 
 # The commands as the user runs them; added to the group here until cosim.cli registers them.
 SHIM = ("import sys; from cosim.cli import main; "

@@ -21,6 +21,8 @@ from cosim.spec.reader import load_spec
 from cosim.study.run import run_study
 
 ROOT = Path(__file__).resolve().parents[1]
+# the module's study and report (fixtures) are made once: its tests on one xdist worker
+pytestmark = pytest.mark.xdist_group("report-study")
 CHROMIUM = Path("/usr/bin/chromium")
 FIGURES = ["performance", "residual", "after", "performance_box", "references", "response",
            "modal_weights", "zeros"]
