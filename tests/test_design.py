@@ -114,6 +114,8 @@ def test_evaluate_matches_the_closed_form_sample_by_sample():
 
 
 
+# three whole designs of one spec, byte for byte: minutes
+@pytest.mark.slow
 def test_same_spec_and_seed_give_the_same_shaper_files(tmp_path):
     """Starts are seeded and independent of how many workers run them."""
     spec = tmp_path / "small.toml"

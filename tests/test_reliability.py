@@ -109,6 +109,8 @@ def test_failed_samples_can_be_skipped_and_are_listed(tmp_path, fmus, name):
     assert again.returncode == 0, again.stderr[-2000:]
 
 
+# two whole designs, byte for byte: minutes
+@pytest.mark.slow
 def test_a_failing_reset_means_fresh_instances_and_the_same_result(tmp_path, fmus):
     good = cosim("design", spec_for(tmp_path, fmus, "ThreeMassOscillator"), "--out",
                  tmp_path / "good")

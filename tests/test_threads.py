@@ -4,6 +4,7 @@ the machine's default give the same files, byte for byte."""
 
 import os
 
+import pytest
 from conftest import OSCILLATOR, cosim_process
 from small_spec import small_spec
 from threadpoolctl import threadpool_info
@@ -28,6 +29,8 @@ def design(spec, out, threads: int | None):
     assert result.returncode == 0, result.stderr[-2000:]
 
 
+# two whole designs in processes of their own, byte for byte: minutes
+@pytest.mark.slow
 def test_the_design_is_the_same_under_one_blas_thread_and_the_default(tmp_path):
     spec = tmp_path / "small.toml"
     spec.write_text(small_spec(OSCILLATOR))
