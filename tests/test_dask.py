@@ -23,6 +23,7 @@ def cluster(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)
 def test_design_on_dask_equals_local(tmp_path, cluster):
     spec = tmp_path / "small.toml"
     spec.write_text(small_spec(OSCILLATOR))

@@ -23,7 +23,8 @@ def evaluate(spec, shapers, *options):
 # the full-size designs of the bundled specs and their evaluations on the validation grid
 # (minutes; the crane's co-simulates every candidate) are the slow tier's
 @pytest.fixture(params=[
-    pytest.param(name, marks=[pytest.mark.slow, pytest.mark.xdist_group(f"design-{name}")])
+    pytest.param(name, marks=[pytest.mark.slow, pytest.mark.timeout(1200),
+                              pytest.mark.xdist_group(f"design-{name}")])
     for name in BUNDLED
 ])
 def designed(request, bundled_designs):

@@ -141,6 +141,7 @@ def _interrupt(tmp_path, spec, out, signum, tmp):
 
 # a reduced oscillator design done whole, then again interrupted and resumed: minutes each
 @pytest.mark.slow
+@pytest.mark.timeout(1200)
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_design_resumes_to_the_same_shapers(tmp_path, signum):
     spec = ROOT / "specs" / "oscillator.toml"
