@@ -86,6 +86,7 @@ def test_modal_weights_beat_the_unweighted_energy(designed):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)
 @pytest.mark.xdist_group("design-oscillator")
 @pytest.mark.parametrize("designed", ["oscillator"], indirect=True)
 def test_oscillator_direct_design_of_the_residual(designed):
