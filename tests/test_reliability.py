@@ -7,13 +7,12 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
+from conftest import ROOT, cosim_process
 from faulty import faulty_fmu
 from small_spec import small_spec
 
-ROOT = Path(__file__).resolve().parents[1]
 
 def faulty_spec(fmu, limit=60):
     """The faulty FMUs misbehave for k > 1.2: here at the design sample k = 1.4."""
@@ -36,12 +35,12 @@ def spec_for(tmp_path, fmus, name, limit=60):
 
 
 def cosim(*args, tmp=None, timeout=300):
-    """The command line in a subprocess, with a private temporary folder to inspect after."""
+    """The command line in a subprocess (its workers' stderr is the command's, the process's
+    own exit), with a private temporary folder to inspect after."""
     env = dict(os.environ)
     if tmp is not None:
         env["TMPDIR"] = str(tmp)
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, env=env)
+    return cosim_process(*args, env=env, timeout=timeout)
 
 
 def last_line(result):
@@ -110,6 +109,8 @@ def test_failed_samples_can_be_skipped_and_are_listed(tmp_path, fmus, name):
     assert again.returncode == 0, again.stderr[-2000:]
 
 
+# two whole designs, byte for byte: minutes
+@pytest.mark.slow
 def test_a_failing_reset_means_fresh_instances_and_the_same_result(tmp_path, fmus):
     good = cosim("design", spec_for(tmp_path, fmus, "ThreeMassOscillator"), "--out",
                  tmp_path / "good")
@@ -138,6 +139,9 @@ def _interrupt(tmp_path, spec, out, signum, tmp):
     return process.returncode, stderr
 
 
+# a reduced oscillator design done whole, then again interrupted and resumed: minutes each
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_design_resumes_to_the_same_shapers(tmp_path, signum):
     spec = ROOT / "specs" / "oscillator.toml"
