@@ -127,12 +127,19 @@ def bundled_designs(tmp_path_factory):
     a bundled spec's design reads this one (the tests that share it run in one xdist group,
     "design-NAME", so that no second worker designs it again)."""
     designed: dict[str, Path] = {}
+    failed: dict[str, str] = {}  # a design that failed (or timed out) is not run again
 
     def design(name: str) -> Path:
+        if name in failed:
+            pytest.fail(f"the session's design of specs/{name}.toml failed: {failed[name]}")
         if name not in designed:
             out = tmp_path_factory.mktemp(f"design-{name}")
-            result = cosim("design", SPECS / f"{name}.toml", "--out", out)
-            assert result.returncode == 0, result.stderr[-2000:]
+            try:
+                result = cosim("design", SPECS / f"{name}.toml", "--out", out)
+                assert result.returncode == 0, result.stderr[-2000:]
+            except (Exception, pytest.fail.Exception) as error:
+                failed[name] = f"{type(error).__name__}: {str(error)[:2000]}"
+                raise
             designed[name] = out
         return designed[name]
 
