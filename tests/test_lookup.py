@@ -303,9 +303,31 @@ def test_the_commands_refuse_bad_input_in_one_line(built, tmp_path):
 
 def test_the_progress_totals_are_known_up_front(built):
     """cosim table's bar: every phase's total is given as it begins and never outgrown: 3 final
-    times x 2 distances x 1 method x 2 starts, and one start per design for the one exchange
-    round; then one step per distance for the residuals after T."""
+    times x 2 distances, each 1 method x 2 starts and, for each of the two exchange rounds, its
+    validation costs and one start per design; then one step per distance for the residuals
+    after T."""
     (name, total, done, past), residuals = PROGRESS.phases
-    assert (name, total) == ("designing", 3 * 2 * 2 + 6)
+    assert (name, total) == ("designing", 3 * 2 * (2 + 2 * (1 + 1)))
     assert done == total and past == 0
     assert residuals == ["residuals after T", 2, 2, 0]
+
+
+def test_the_entry_at_the_specs_own_manoeuvre_is_the_design(built):
+    """The entry at the spec's T = 12 s and d = 1 is the shaper cosim design makes of the spec
+    (cosim.study.run.run_study: the same starts, superposition, exchange rounds and worst cases
+    between the validation samples), to the last bit: the table runs the design's pipeline. (The
+    spec's min_spacing = 0 is raised to the table's floor of 1e-9 T for both.)"""
+    import dataclasses
+
+    from cosim.lookup.tables import SPACING_FLOOR
+    from cosim.study.run import run_study
+
+    spec, table, _, _ = built
+    assert (spec.final_time, spec.final - spec.initial) == (12.0, 1.0)
+    study = run_study(dataclasses.replace(spec, min_spacing=max(spec.min_spacing,
+                                                                SPACING_FLOOR * 12.0)), workers=2)
+    designed = study.designs["modal"]
+    entry = table.entry(12.0, 1.0, "modal")
+    assert entry.shaper.amplitudes == designed.shaper.amplitudes
+    assert entry.shaper.times == designed.shaper.times
+    assert entry.worst_cost == designed.worst

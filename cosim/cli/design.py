@@ -116,7 +116,8 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     for label, evaluation in study.evaluations["validation"].items():
         s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
         name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
-        line = (f"  {name:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+        worst_r, worst_s = evaluation.worst_value("residual"), evaluation.worst_value("performance")
+        line = (f"  {name:<24} {worst_r:>12.5g} {r['mean']:>13.5g} {worst_s:>12.5g} "
                 f"{s['mean']:>12.5g}")
         if label in study.actuator:
             d = study.actuator[label]
@@ -159,7 +160,8 @@ def summary_header(spec, closed_loop: bool) -> tuple[str, list[str]]:
             header += f" {'saturated s':>12}"
     notes = [] if name == spec.performance else [
         f"  {name}: the performance index {spec.performance} at T"]
-    return header + "   (validation samples; residual: peak |y - y_f| after T)", notes
+    return header + ("   (validation samples, the max searched for between them; residual: peak "
+                      "|y - y_f| after T)"), notes
 
 
 LATE_MARK = " \u2020"  # a dagger, as the report marks them

@@ -60,8 +60,9 @@ def _number(text: str, option: str, whole: str) -> float:
 @click.option("--workers", type=click.IntRange(1, 256), help="Worker processes (default: the "
               "spec's [execution] workers).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster.")
-@click.option("--rounds", type=click.IntRange(0, 10), default=1, show_default=True,
-              help="Exchange rounds adding the validation samples a design leaves worst.")
+@click.option("--rounds", type=click.IntRange(0, 10), default=2, show_default=True,
+              help="Exchange rounds adding the validation samples a design leaves worst (as "
+              "cosim design runs).")
 def table_command(spec_file, final_time, distance, methods, output, workers, scheduler, rounds):
     """A lookup table of minimax designs over manoeuvres (final time, distance): one shaper per
     manoeuvre and method, all designed at once over the workers."""

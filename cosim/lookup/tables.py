@@ -67,21 +67,17 @@ grid in T is the remedy. ``how`` names the entry and the gap. Outside the table'
 BadInput naming the range.
 
 What ``design_table`` does, per distance d, in one Session (the spec with final = initial + d)
-sharing ONE executor: the samples' linear models (they are linearized about the equilibrium of
-the final reference, so they are taken per distance), the nominal model for the classic starts,
-then every start of every (T, d, method) goes out at once as one ``start_task`` each, and
-``best_of`` picks each entry's design. The starts are those of ``cosim.study.run.design_starts``
-for the filter at that T, from ``numpy.random.default_rng(spec.seed)`` renewed per manoeuvre
-and drawn method after method as run_study does, so an entry at the spec's own manoeuvre starts
-where ``cosim design`` does, and entries differing only in d start alike. The filter's minimum
-spacing is raised to at least SPACING_FLOOR * T (1e-9 T), see there. Then ``rounds``
-exchange rounds as in cosim.study.run.refine (default 1, 0 to skip): each entry is evaluated on the
-validation samples read at its own T (Session.evaluate reads at the spec's final time, so it is
-not used), and an entry whose validation cost exceeds its worst design cost gets up to
-REFINE_SAMPLES of its worst validation samples added and is solved again from its design, one
-task per entry, all entries at once (one round added about a fifth to the test table's time).
-Nothing else of run_study (no baselines, responses,
-report, validation summary).
+sharing ONE executor: the samples' linear models and settle windows (taken about the equilibrium
+of the final reference, so per distance), the nominal model for the classic starts; then for
+each T that session at final time T (Session.for_final_time: its evaluations read at T) runs
+the pipeline ``cosim design`` runs (cosim.study.run.method_problems and design_methods): the
+linearity check and superposition, the starts of ``cosim.study.run.design_starts`` from
+``numpy.random.default_rng(spec.seed)`` renewed per manoeuvre, ``direct`` seeded from the other
+methods' designs, ``rounds`` exchange rounds (default the design's, 0 to skip) adding the worst
+validation samples and the worst found between them, negligible impulses dropped. So the entry
+at the spec's own manoeuvre is the design ``cosim design`` makes. The filter's minimum spacing
+is raised to at least SPACING_FLOOR * T (1e-9 T), see there. Nothing else of run_study (no
+baselines, responses, report, validation summary).
 """
 
 from __future__ import annotations
@@ -188,19 +184,24 @@ def design_table(spec: Spec, final_times: Sequence[float],
                  distances: Sequence[float] | None = None,
                  methods: Sequence[str] | None = None, workers: int | None = None,
                  scheduler: str | None = None,
-                 progress: Phases | None = None, rounds: int = 1) -> LookupTable:
-    """One minimax design per manoeuvre (T in ``final_times``, d in ``distances``, default the
-    spec's own move) and per method (default the spec's), all starts over one executor at
-    once, then ``rounds`` exchange rounds (see the module docstring). ``progress`` (a
-    cosim.common.progress.Phases) is given each phase with its total known as it begins: designing
-    (every start, and one start per design and exchange round it may need), then the
-    residuals after T (one step per distance)."""
+                 progress: Phases | None = None, rounds: int | None = None) -> LookupTable:
+    """One design per manoeuvre (T in ``final_times``, d in ``distances``, default the spec's
+    own move) of every method (default the spec's): each entry what ``cosim design`` makes of
+    the spec at that T and d (cosim.study.run.design_methods: the same starts, the seeded
+    ``direct``, ``rounds`` exchange rounds (default the design's) with the worst cases between
+    the validation samples,
+    superposition where the linearity check allows), over one executor. ``progress`` (a
+    cosim.common.progress.Phases) is given each phase with its total known as it begins:
+    designing (every start, and every start an entry's seeding and exchange rounds may need),
+    then the residuals after T (one step per distance)."""
     from cosim.robust.costs import MODAL_METHODS
     from cosim.robust.sampling import validation_samples
     from cosim.runtime.executors import make_executor
+    from cosim.study.run import REFINE_ROUNDS
     from cosim.study.session import Session
 
     final_times, distances, methods = _grid(spec, final_times, distances, methods)
+    rounds = REFINE_ROUNDS if rounds is None else rounds
     if rounds < 0:
         raise BadInput("rounds must not be negative")
     _check_work(spec, final_times, distances, methods)
@@ -208,8 +209,7 @@ def design_table(spec: Spec, final_times: Sequence[float],
     need_modes = any(m in MODAL_METHODS for m in methods)
     requested = workers or spec.workers
     if not scheduler:  # no more processes than the starts that go out at once, or the CPUs
-        requested = workload.useful_workers(requested, len(final_times) * len(distances)
-                                            * len(methods) * spec.starts)
+        requested = workload.useful_workers(requested, len(methods) * spec.starts)
     executor, capacity = make_executor(requested, scheduler)
     progress = progress or Quiet()
     sessions: dict[float, Session] = {}
@@ -217,14 +217,7 @@ def design_table(spec: Spec, final_times: Sequence[float],
         for d in distances:
             moved = dataclasses.replace(base, final=spec.initial + d)
             sessions[d] = Session(moved, need_modes=need_modes, executor=(executor, capacity))
-        problems, starts = _problems(spec, sessions, final_times, methods, need_modes)
-        # the total up front: an exchange round sends at most one start per design
-        progress.phase("designing", sum(len(s) for s in starts.values()) + rounds * len(problems),
-                       unit="start")
-        designs = _solve(sessions, problems, starts, progress)
-        if rounds:
-            _exchange(sessions, problems, designs, validation_samples(spec), rounds, progress)
-        progress.finish("no more exchange rounds needed")
+        designs = _design_entries(spec, sessions, final_times, methods, rounds, progress)
         progress.phase("residuals after T", len(distances), unit="distance")
         residual = _residuals(sessions, designs, validation_samples(spec), progress)
         progress.close()
@@ -239,6 +232,34 @@ def design_table(spec: Spec, final_times: Sequence[float],
     return LookupTable(str(Path(spec.path).resolve()), str(spec.fmu), methods, final_times,
                        distances, spec.initial, spec.impulses, tuple(spec.amplitude_bounds),
                        spec.min_spacing, entries)
+
+
+def _design_entries(spec: Spec, sessions, final_times, methods, rounds: int,
+                    progress: Phases) -> dict[tuple, object]:
+    """(T, d, method) -> the design of every entry, made as cosim design makes them: the
+    session of distance d at final time T (cosim.study.session.Session.for_final_time) runs
+    the spec's design pipeline (cosim.study.run.method_problems and design_methods)."""
+    from cosim.robust.sampling import design_samples, nominal_samples, validation_samples
+    from cosim.study import run
+
+    samples, validation = design_samples(spec), validation_samples(spec)
+    nominal = {d: (s.models(nominal_samples(spec))[0] if s.need_modes else None)
+               for d, s in sessions.items()}
+    sets = {d: (s.sample_set("design", samples), s.sample_set("validation", validation))
+            for d, s in sessions.items()}
+    steps = len(methods) * spec.starts + len(run.seed_starts(list(methods))) \
+        + rounds * (1 + len(methods))
+    progress.phase("designing", len(final_times) * len(sessions) * steps, unit="start")
+    designs = {}
+    for T in final_times:
+        for d, session in sessions.items():
+            at_T = session.for_final_time(T, max(spec.min_spacing, SPACING_FLOOR * T))
+            problems, starts, _ = run.method_problems(at_T, sets[d][0], nominal[d])
+            found = run.design_methods(at_T, problems, starts, sets[d][1], progress,
+                                       rounds=rounds)
+            designs.update(((T, d, method), design) for method, design in found.items())
+    progress.finish("no more exchange rounds needed")
+    return designs
 
 
 def _grid(spec: Spec, final_times, distances, methods) -> tuple[tuple, tuple, tuple[str, ...]]:
@@ -279,89 +300,6 @@ def _check_work(spec: Spec, final_times, distances, methods) -> None:
                        "fewer final times or distances, or raise max_work there")
 
 
-def _problems(spec: Spec, sessions, final_times, methods, need_modes: bool):
-    """The minimax problem (Eq. 18) of every (T, d, method), T outermost, over the design
-    samples of the session of distance d, and each problem's starts (cosim.study.run.design_starts,
-    from a generator seeded anew per manoeuvre and drawn method after method)."""
-    from cosim.robust.minimax import Filter, Problem
-    from cosim.robust.sampling import design_samples, nominal_samples
-    from cosim.study.run import design_starts, design_windows
-
-    samples = design_samples(spec)
-    design_models = {d: s.models(samples) for d, s in sessions.items()}
-    design_window = {d: s.windows(samples) for d, s in sessions.items()}
-    nominal = {d: (s.models(nominal_samples(spec))[0] if need_modes else None)
-               for d, s in sessions.items()}
-    problems, starts = {}, {}
-    for T in final_times:
-        filt = Filter(spec.impulses, T, spec.amplitude_bounds,
-                      max(spec.min_spacing, SPACING_FLOOR * T))
-        for d, session in sessions.items():
-            rng = np.random.default_rng(spec.seed)
-            for method in methods:
-                key = (T, d, method)
-                problems[key] = Problem(method, filt, tuple(samples), samples.weights,
-                                        _tuple(design_models[d]), stop_time=T,
-                                        max_iterations=spec.max_iterations,
-                                        tolerance=spec.optimizer_tolerance,
-                                        windows=design_windows(method, design_window[d],
-                                                               session.route))
-                starts[key] = design_starts(spec, filt, nominal[d], rng)
-    return problems, starts
-
-
-def _exchange(sessions, problems, designs, validation, rounds: int, progress) -> None:
-    """Up to ``rounds`` exchange rounds on the ``validation`` samples (as cosim.study.run.refine):
-    each design whose validation cost exceeds its worst design cost is solved again from where
-    it ended with its worst validation samples added; ``problems`` and ``designs`` are updated."""
-    models = {d: s.models(validation) for d, s in sessions.items()}
-    windows = {d: s.windows(validation) for d, s in sessions.items()}
-    for _ in range(rounds):
-        again, added = {}, {}
-        for d, session in sessions.items():
-            keys = [k for k in designs if k[1] == d]
-            for key, over in _worst_over(session, keys, designs, validation, models[d],
-                                         windows[d]).items():
-                again[key] = _with_samples(problems[key], validation, models[d], windows[d], over)
-                added[key] = [validation.parameters(j) for j in over]
-        if not again:
-            break
-        problems.update(again)
-        starts = {key: [("refined", designs[key].shaper)] for key in again}
-        for key, result in _solve(sessions, again, starts, progress).items():
-            designs[key] = result.after(designs[key], added[key])
-
-
-def _worst_over(session, keys, designs, validation, models, windows) -> dict[tuple, list]:
-    """For each design at ``keys`` (one distance, one ``session``), up to REFINE_SAMPLES of the
-    validation samples whose weighted cost exceeds its worst design cost, worst first; designs
-    that hold on every sample are left out."""
-    from cosim.study.run import REFINE_SAMPLES, REFINE_TOLERANCE
-
-    values = session.evaluator.final_values([designs[k].shaper for k in keys], list(validation),
-                                            [k[0] for k in keys], windows)
-    model = session.cost_model(models)
-    found = {}
-    for c, key in enumerate(keys):
-        weighted = validation.weights * model.costs(values[c:c + 1], key[2])[0]
-        over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
-                if weighted[j] > designs[key].worst * (1 + REFINE_TOLERANCE)]
-        if over:
-            found[key] = over
-    return found
-
-
-def _with_samples(problem, validation, models, windows, over):
-    """``problem`` with the validation samples ``over`` added to its samples, with their weights,
-    models and settle windows."""
-    return dataclasses.replace(
-        problem,
-        samples=problem.samples + tuple(validation.parameters(j) for j in over),
-        weights=np.concatenate([problem.weights, validation.weights[over]]),
-        models=None if problem.models is None else problem.models + tuple(models[j] for j in over),
-        windows=None if problem.windows is None else problem.windows + tuple(windows[j] for j in over))
-
-
 def _residuals(sessions, designs, validation, progress) -> dict[tuple, float]:
     """Each entry's worst residual after its own T over the validation samples, co-simulated
     over each sample's settle window (cosim.run.settle)."""
@@ -377,45 +315,6 @@ def _residuals(sessions, designs, validation, progress) -> dict[tuple, float]:
         found.update((k, float(p)) for k, p in zip(keys, peaks))
         progress.step(f"d={d:g}")
     return found
-
-
-def _solve(sessions, problems, starts, progress):
-    """Every start of every problem, one task each, all at once over the one executor; the best
-    start per problem (best_of: the earlier start on a tie, whatever order they finish in)."""
-    from cosim.robust.minimax import best_of, start_task
-
-    order = [(key, label, shaper) for key in problems for label, shaper in starts[key]]
-    calls = [(start_task, (sessions[key[1]].setup, problems[key], label, shaper))
-             for key, label, shaper in order]
-
-    def done(i, _):
-        T, d, method = order[i][0]
-        progress.step(f"{method} T={T:g} d={d:g}")
-
-    executor = next(iter(sessions.values())).executor
-    results = _run_tasks(executor, calls, done)
-    return {key: best_of(key[2], [r for (k, _, _), r in zip(order, results) if k == key])
-            for key in problems}
-
-
-def _run_tasks(executor, calls, on_done) -> list:
-    """``executor.run_tasks`` (cosim.runtime.executors: crashed workers replaced, runs retried), or plain
-    futures for an executor without it."""
-    if hasattr(executor, "run_tasks"):
-        return executor.run_tasks(calls, on_done)
-    futures = [executor.submit(fn, *args) for fn, args in calls]
-    results = []
-    for i, future in enumerate(futures):
-        results.append(future.result())
-        on_done(i, results[-1])
-    return results
-
-
-def _tuple(models):
-    return None if models is None else tuple(models)
-
-
-# -- looking up --------------------------------------------------------------------------------
 
 
 def _on_grid(value: float, axis: tuple[float, ...]) -> float | None:

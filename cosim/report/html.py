@@ -244,8 +244,8 @@ class _Standing:
 
 def _standing(study) -> _Standing:
     validation = study.evaluations["validation"]
-    residual = {label: float(np.max(e.residual)) for label, e in validation.items()}
-    worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
+    residual = {label: e.worst_value("residual") for label, e in validation.items()}
+    worst = {label: e.worst_value("performance") for label, e in validation.items()}
     late = [label for label, e in validation.items() if _ends_after_T(study, e)]
     fair = [label for label in validation if label not in late] or list(validation)
     return _Standing(

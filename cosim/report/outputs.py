@@ -47,6 +47,21 @@ def sample_rows(evaluation, sample_set, with_costs: bool) -> list[dict]:
     return rows
 
 
+def worst_summary(evaluation, quantity: str, sample_set) -> dict:
+    """The summary of one quantity over a sample set, its ``max`` the worst searched for between
+    the samples where a search ran (cosim.study.worst), and ``worst_parameters`` where it lies."""
+    values = getattr(evaluation, quantity)
+    summary = evaluation.summary(values)
+    if quantity in evaluation.worst:
+        worst = evaluation.worst[quantity]
+        summary.update(max=worst.value, worst_parameters=worst.parameters,
+                       sample_max=float(np.max(values)))
+    else:
+        summary["worst_parameters"] = sample_set.samples.parameters(
+            int(np.argmax(np.where(np.isfinite(values), values, -np.inf))))
+    return summary
+
+
 def results_document(study) -> dict:
     """The machine-readable results of a design: every shaper on both sample sets."""
     shapers = []
@@ -62,8 +77,8 @@ def results_document(study) -> dict:
         for set_name in ("design", "validation"):
             e = study.evaluations[set_name][label]
             entry[set_name] = {
-                "performance": e.summary(),
-                "residual": e.summary(e.residual),
+                "performance": worst_summary(e, "performance", study.sets[set_name]),
+                "residual": worst_summary(e, "residual", study.sets[set_name]),
                 "costs": {m: e.summary(c) for m, c in e.costs.items()},
                 "samples": sample_rows(e, study.sets[set_name], True),
             }
@@ -154,9 +169,9 @@ def write_design(study, out_dir, progress=None) -> Path:
                              "final_time": spec.final_time, "worst_cost": result.worst,
                              "converged": result.success, "message": result.message},
                      performance={"index": spec.performance,
-                                  "validation_max": float(validation.performance.max()),
+                                  "validation_max": validation.worst_value("performance"),
                                   "validation_mean": float(validation.performance.mean()),
-                                  "residual_max": float(validation.residual.max()),
+                                  "residual_max": validation.worst_value("residual"),
                                   "residual_mean": float(validation.residual.mean())})
     write_atomically(out / RESULTS_FILE, json.dumps(document, indent=1) + "\n")
     for path in stale:  # the shaper files of methods the results no longer list go with them

@@ -64,11 +64,19 @@ def _weights(parameters, values: np.ndarray) -> np.ndarray:
     """Relative probability density at each sample, largest 1 (uniform: all 1). Summed as
     logarithms, so that densities too small for a double (a mean outside the range) still
     compare."""
+    log_density = log_densities(parameters, values)
+    return np.exp(log_density - log_density.max())
+
+
+def log_densities(parameters, values: np.ndarray) -> np.ndarray:
+    """The logarithm of the parameters' joint density at each row of ``values`` (up to a constant:
+    a uniform parameter adds nothing); the weights of points added to a sample set are
+    ``exp(log_densities(new) - log_densities(set).max())``."""
     log_density = np.zeros(len(values))
     for i, p in enumerate(parameters):
         if p.distribution == "normal":
             log_density += stats.norm.logpdf(values[:, i], loc=p.mean, scale=p.std)
-    return np.exp(log_density - log_density.max())
+    return log_density
 
 
 def design_samples(spec: Spec) -> Samples:

@@ -7,7 +7,7 @@ shapers are judged over a spec's samples by the same session (``evaluate_shapers
 from cosim.common.lazy import lazy_exports
 
 __all__ = ["Checkpoint", "GivenEvaluation", "SampleSet", "Session", "ShaperEvaluation",
-           "StudyResult", "evaluate_shapers", "run_study"]
+           "StudyResult", "Worst", "evaluate_shapers", "run_study"]
 
 __getattr__, __dir__ = lazy_exports(__name__, {
     "session": ("Session",),
@@ -15,4 +15,5 @@ __getattr__, __dir__ = lazy_exports(__name__, {
     "checkpoint": ("Checkpoint",),
     "evaluate": ("GivenEvaluation", "evaluate_shapers"),
     "results": ("SampleSet", "ShaperEvaluation", "StudyResult"),
+    "worst": ("Worst",),
 })

@@ -16,6 +16,7 @@ from cosim.robust.sampling import Samples
 from cosim.run.settle import Window
 from cosim.shapers.filter import Shaper
 from cosim.spec.model import Spec
+from cosim.study.worst import Worst
 
 
 @dataclass
@@ -31,6 +32,16 @@ class ShaperEvaluation:
     costs: dict[str, np.ndarray] = field(default_factory=dict)
     residual: np.ndarray | None = None  # peak |y - y_f| over each sample's settle window
     settling_time: np.ndarray | None = None  # seconds after T into the settle band (inf: not)
+    # quantity ("residual", "performance") -> its worst searched for between the samples
+    # (cosim.study.worst): where the worst over the box lies, at least the samples' worst
+    worst: dict[str, Worst] = field(default_factory=dict)
+
+    def worst_value(self, quantity: str = "residual") -> float:
+        """The quantity's worst: the search's between the samples where one ran, else the
+        samples' largest."""
+        if quantity in self.worst:
+            return self.worst[quantity].value
+        return float(np.max(getattr(self, quantity)))
 
     def summary(self, values: np.ndarray | None = None) -> dict[str, float]:
         values = self.performance if values is None else values

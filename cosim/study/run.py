@@ -21,14 +21,21 @@ from cosim.modes.model import SampleModel
 from cosim.robust import demand
 from cosim.robust.costs import MODAL_METHODS
 from cosim.robust.minimax import DesignResult, Filter, Problem, best_of
-from cosim.robust.sampling import Samples, design_samples, nominal_samples, validation_samples
+from cosim.robust.sampling import (
+    Samples,
+    design_samples,
+    log_densities,
+    nominal_samples,
+    validation_samples,
+)
 from cosim.run.settle import Window
 from cosim.shapers import classic
 from cosim.shapers.filter import Shaper, read_shaper
 from cosim.spec.model import Spec
 from cosim.study.checkpoint import Checkpoint
-from cosim.study.results import SampleSet, StudyResult
+from cosim.study.results import SampleSet, ShaperEvaluation, StudyResult
 from cosim.study.session import Session
+from cosim.study.worst import Worst, refine_worst
 
 # Exchange rounds: at most this many, adding at most this many validation samples each, where
 # the validation cost exceeds the design's worst by more than this fraction.
@@ -161,13 +168,22 @@ def _sample_sets(session: Session, progress: Phases, skip_failed_samples: bool,
 def _problems(session: Session, design: SampleSet, nominal: SampleModel | None,
               progress: Phases, notes: list[str]) -> tuple[dict[str, Problem],
                                                            dict[str, list[tuple[str, Shaper]]]]:
-    """Each method's minimax problem over the design samples (Eq. 18), judged by superposition
-    where the linearity check (which ends the linearizing phase, noted) allows, and its starts."""
+    """method_problems, the linearity check ending the linearizing phase, its note kept."""
+    problems, starts, note = method_problems(session, design, nominal)
+    progress.finish("linearity check")
+    notes.append(note)
+    return problems, starts
+
+
+def method_problems(session: Session, design: SampleSet, nominal: SampleModel | None
+                    ) -> tuple[dict[str, Problem], dict[str, list[tuple[str, Shaper]]], str]:
+    """Each method's minimax problem over the design samples (Eq. 18) at the session's spec
+    (its T, move and filter), judged by superposition where the linearity check allows, its
+    starts (drawn method after method from a generator seeded with the spec's seed), and the
+    note saying what the linearity check found."""
     spec = session.spec
     filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
     superpose, note = linearity(session, design.samples, filt, nominal)
-    progress.finish("linearity check")
-    notes.append(note)
     rng = np.random.default_rng(spec.seed)
     problems, starts = {}, {}
     for method in spec.methods:
@@ -180,22 +196,36 @@ def _problems(session: Session, design: SampleSet, nominal: SampleModel | None,
                                    windows=design_windows(method, design.windows,
                                                           session.route))
         starts[method] = design_starts(spec, filt, nominal, rng)
-    return problems, starts
+    return problems, starts, note
 
 
 def _designs(session: Session, problems: dict[str, Problem],
              starts: dict[str, list[tuple[str, Shaper]]], validation: SampleSet,
              progress: Phases, checkpoint: Checkpoint | None) -> dict[str, DesignResult]:
-    """The phase "designing": every start of every method, direct seeded from the others'
-    designs, the exchange rounds on the validation set; each design without its negligible
-    impulses."""
-    progress.phase("designing", sum(len(s) for s in starts.values())
-                   + len(seed_starts(session.spec.methods)) + REFINE_ROUNDS * (1 + len(problems)),
-                   unit="start")
+    """The phase "designing": design_methods with its total known up front."""
+    progress.phase("designing", design_steps(problems, starts), unit="start")
+    designs = design_methods(session, problems, starts, validation, progress, checkpoint)
+    progress.finish("no more exchange rounds needed")
+    return designs
+
+
+def design_steps(problems: dict[str, Problem], starts: dict[str, list[tuple[str, Shaper]]]) -> int:
+    """The most starts design_methods may run for ``problems``: every start, direct's seeded
+    ones, and one per design and exchange round (with the rounds' validation costs)."""
+    return (sum(len(s) for s in starts.values()) + len(seed_starts(list(problems)))
+            + REFINE_ROUNDS * (1 + len(problems)))
+
+
+def design_methods(session: Session, problems: dict[str, Problem],
+                   starts: dict[str, list[tuple[str, Shaper]]], validation: SampleSet,
+                   progress: Phases | None = None, checkpoint: Checkpoint | None = None,
+                   rounds: int = REFINE_ROUNDS) -> dict[str, DesignResult]:
+    """Every start of every method, direct seeded from the others' designs, up to ``rounds``
+    exchange rounds on the validation set; each design without its negligible impulses. What ``cosim design``
+    makes of a manoeuvre, and ``cosim table`` of each of its entries."""
     designs = session.design(problems, starts, progress, checkpoint)
     designs = seed_direct(session, problems, designs, progress, checkpoint)
-    designs = refine(session, problems, designs, validation, progress, checkpoint)
-    progress.finish("no more exchange rounds needed")
+    designs = refine(session, problems, designs, validation, progress, checkpoint, rounds)
     return {m: dataclasses.replace(d, shaper=d.shaper.without_negligible())
             for m, d in designs.items()}
 
@@ -209,18 +239,23 @@ def _validated(session: Session, designs: dict[str, DesignResult],
     loop cosim closes, the actuator's demand; the study's result."""
     spec = session.spec
     labelled = [(m, "designed", d.shaper) for m, d in designs.items()] + others
-    progress.phase("validating", 4 + (spec.cycle_time is not None)
+    progress.phase("validating", 5 + (spec.cycle_time is not None)
                    + (spec.controller is not None), unit="set")
     evaluations = {}
     for sample_set in sets.values():
         evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
         progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
     validation = sets["validation"]
+    worst_cases(session, labelled, evaluations["validation"], validation)
+    progress.step("worst cases between the validation samples")
     [nominal_window] = session.windows(nominal_points)
     responses = session.responses(labelled, spec.nominal, nominal_window)
     progress.step("nominal responses")
     after = session.after_T(labelled, spec.nominal, nominal_window,
-                            evaluations["validation"], validation)
+                            evaluations["validation"], validation,
+                            {label: e.worst["residual"].parameters
+                             for label, e in evaluations["validation"].items()
+                             if "residual" in e.worst})
     progress.step("settle windows at the nominal and worst samples")
     at_cycle = at_cycle_time(session, designs, validation)
     actuator, coupling = {}, None
@@ -238,6 +273,73 @@ def _validated(session: Session, designs: dict[str, DesignResult],
                         actuator=actuator, coupling=coupling, after=after)
     study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     return study
+
+
+def worst_cases(session: Session, labelled: list[tuple[str, str, Shaper]],
+                evaluations: dict[str, ShaperEvaluation], sample_set: SampleSet) -> None:
+    """Each shaper's worst residual after T and worst index F at T searched for between the
+    samples of ``sample_set`` (cosim.study.worst), kept in its evaluation's ``worst``: the
+    worst a report states is then the box's, not the grid's."""
+    values = {}
+    for label, _, _ in labelled:
+        e = evaluations[label]
+        values[(label, "performance")] = np.asarray(e.performance, dtype=float)
+        if e.residual is not None and np.any(np.isfinite(e.residual)):
+            values[(label, "residual")] = np.asarray(e.residual, dtype=float)
+    found = _search(session, labelled, values, sample_set.samples, methods=())
+    for (label, quantity), worst in found.items():
+        evaluations[label].worst[quantity] = worst
+
+
+def _search(session: Session, labelled: list[tuple[str, str, Shaper]],
+            values: dict[tuple[str, str], np.ndarray], samples: Samples,
+            methods: tuple[str, ...]) -> dict[tuple[str, str], Worst]:
+    """refine_worst over ``values`` keyed (label, quantity): "performance", "residual" or a
+    design method's weighted cost; each round runs each shaper at its keys' points, the
+    residual's and the costs' with their settle windows and modes, the index's to T alone."""
+    spec = session.spec
+    low = np.array([p.low for p in spec.uncertain], dtype=float)
+    high = np.array([p.high for p in spec.uncertain], dtype=float)
+    shapers = {label: (label, role, shaper) for label, role, shaper in labelled}
+    reference = log_densities(spec.uncertain, samples.values).max()
+
+    def evaluate(asked: dict[tuple[str, str], np.ndarray]) -> dict[tuple[str, str], np.ndarray]:
+        out = {}
+        for label in dict.fromkeys(label for label, _ in asked):
+            keys = [key for key in asked if key[0] == label]
+            for plain in (True, False):  # F at T alone, then with windows (and modes)
+                group = [key for key in keys if (key[1] == "performance") == plain]
+                if not group:
+                    continue
+                points = np.concatenate([asked[key] for key in group])
+                weights = np.exp(log_densities(spec.uncertain, points) - reference)
+                where = Samples(samples.names, points, weights)
+                if plain:
+                    refined = SampleSet("refined", where, None, None)
+                else:
+                    refined = SampleSet("refined", where,
+                                        session.models(where) if methods else None,
+                                        session.windows(where))
+                e = session.evaluate([shapers[label]], refined, methods)[label]
+                start = 0
+                for key in group:
+                    n = len(asked[key])
+                    quantity = key[1]
+                    if quantity == "performance":
+                        v = e.performance
+                    elif quantity == "residual":
+                        v = e.residual
+                    else:
+                        v = weights * e.costs[quantity]
+                    out[key] = np.asarray(v, dtype=float)[start:start + n]
+                    start += n
+        return out
+
+    progress, session.progress = getattr(session, "progress", None), None  # ticks of no phase
+    try:
+        return refine_worst(evaluate, values, samples, low, high)
+    finally:
+        session.progress = progress
 
 
 def at_cycle_time(session: Session, designs: dict[str, DesignResult],
@@ -278,41 +380,38 @@ def seed_direct(session: Session, problems: dict[str, Problem], designs: dict[st
 
 
 def refine(session: Session, problems: dict[str, Problem], designs: dict[str, DesignResult],
-           validation: SampleSet, progress=None,
-           checkpoint: Checkpoint | None = None) -> dict[str, DesignResult]:
+           validation: SampleSet, progress=None, checkpoint: Checkpoint | None = None,
+           rounds: int = REFINE_ROUNDS) -> dict[str, DesignResult]:
     """Exchange rounds (after Remez): where a design's cost on the finer validation set exceeds
     its worst cost on the design samples, the worst of those validation samples join the design
     samples and the design is solved again from where it ended. The minimax over a few samples
     otherwise tends to leave its worst case between them."""
     weights = validation.samples.weights
-    for round_ in range(REFINE_ROUNDS):
+    for round_ in range(rounds):
         labelled = [(m, "designed", d.shaper) for m, d in designs.items()]
         costs = session.evaluate(labelled, validation, tuple(designs))
         if progress:
             progress(f"exchange {round_ + 1}: validation costs")
         again, starts, added = {}, {}, {}
+        weighted = {m: weights * costs[m].costs[m] for m in designs}
+        searched = _search(session, labelled, {(m, m): weighted[m] for m in designs
+                                               if weighted[m].max() > designs[m].worst
+                                               * (1 + REFINE_TOLERANCE)},
+                           validation.samples, tuple(designs))
         for method, design in designs.items():
-            weighted = weights * costs[method].costs[method]
-            over = [j for j in np.argsort(-weighted)[:REFINE_SAMPLES]
-                    if weighted[j] > design.worst * (1 + REFINE_TOLERANCE)]
+            over = [j for j in np.argsort(-weighted[method])[:REFINE_SAMPLES]
+                    if weighted[method][j] > design.worst * (1 + REFINE_TOLERANCE)]
             if not over:
                 if progress:
                     progress(f"exchange {round_ + 1}: {method} holds")
                 continue
-            problem = problems[method]
-            models = None if problem.models is None else problem.models + tuple(
-                validation.models[j] for j in over)
-            windows = None if problem.windows is None else problem.windows + tuple(
-                validation.windows[j] for j in over)
-            again[method] = dataclasses.replace(
-                problem,
-                samples=problem.samples + tuple(validation.samples.parameters(j) for j in over),
-                weights=np.concatenate([problem.weights, weights[over]]),
-                models=models,
-                windows=windows,
-            )
+            worst = searched.get((method, method))
+            between = worst is not None and worst.value > worst.sampled * (1 + REFINE_TOLERANCE)
+            again[method] = _with_samples(session, problems[method], validation, over,
+                                          worst.parameters if between else None)
             starts[method] = [("refined", design.shaper)]
-            added[method] = [validation.samples.parameters(j) for j in over]
+            added[method] = [validation.samples.parameters(j) for j in over] + (
+                [worst.parameters] if between else [])
         if not again:
             break
         problems = {**problems, **again}
@@ -320,6 +419,31 @@ def refine(session: Session, problems: dict[str, Problem], designs: dict[str, De
         for method, result in redone.items():
             designs[method] = result.after(designs[method], added[method])
     return designs
+
+
+def _with_samples(session: Session, problem: Problem, validation: SampleSet, over: list[int],
+                  between: dict[str, float] | None) -> Problem:
+    """``problem`` with validation samples ``over`` added, and the worst point ``between`` them
+    that the search found (its model and window already made by the search, so cached)."""
+    samples = [validation.samples.parameters(j) for j in over]
+    weights = [validation.samples.weights[j] for j in over]
+    models = [validation.models[j] for j in over] if problem.models is not None else None
+    windows = [validation.windows[j] for j in over] if problem.windows is not None else None
+    if between is not None:
+        found = Samples(validation.samples.names, np.array([list(between.values())]), np.ones(1))
+        reference = log_densities(session.spec.uncertain, validation.samples.values).max()
+        samples.append(between)
+        weights.append(float(np.exp(log_densities(session.spec.uncertain, found.values)[0]
+                                    - reference)))
+        if models is not None:
+            models += session.models(found)
+        if windows is not None:
+            windows += session.windows(found)
+    return dataclasses.replace(
+        problem, samples=problem.samples + tuple(samples),
+        weights=np.concatenate([problem.weights, weights]),
+        models=None if models is None else problem.models + tuple(models),
+        windows=None if windows is None else problem.windows + tuple(windows))
 
 
 def linearity(session: Session, samples: Samples, filt: Filter,

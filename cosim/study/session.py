@@ -4,6 +4,8 @@ samples' linear models and settle windows, and the evaluations and designs it fa
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from collections.abc import Callable
 from concurrent.futures import Executor
 
@@ -95,6 +97,17 @@ class Session:
             raise
         self._models: dict[tuple, SampleModel] = {}
         self._windows: dict[tuple, Window] = {}
+
+    def for_final_time(self, final_time: float, min_spacing: float | None = None) -> Session:
+        """This session for a manoeuvre of another length T (and impulse spacing): the same plant,
+        workers, and the samples' models and windows made so far (they depend on the parameters
+        and the move, not on T). Only the session it came from is closed."""
+        other = copy.copy(self)
+        other.spec = dataclasses.replace(
+            self.spec, final_time=final_time,
+            min_spacing=self.spec.min_spacing if min_spacing is None else min_spacing)
+        other._owns_executor = False
+        return other
 
     def _check_memory(self, samples: int | None, shapers: int | None) -> None:
         spec = self.spec
@@ -252,16 +265,22 @@ class Session:
 
     def after_T(self, labelled: list[tuple[str, str, Shaper]], nominal: dict[str, float],
                 window: Window, evaluations: dict[str, ShaperEvaluation],
-                sample_set: SampleSet) -> dict[str, dict[str, tuple]]:
+                sample_set: SampleSet,
+                worst: dict[str, dict[str, float]] | None = None) -> dict[str, dict[str, tuple]]:
         """Each shaper's y - y_f over the settle window after its stop time, at ``nominal``
-        and at its worst sample of ``sample_set`` by residual: label -> {"nominal": ...,
-        "worst": ...}, each (parameters, times after the stop, y - y_f)."""
+        and at its worst point by residual (``worst[label]`` where given, else its worst sample
+        of ``sample_set``): label -> {"nominal": ..., "worst": ...}, each (parameters, times
+        after the stop, y - y_f)."""
         calls, where = [], []
         for label, _, shaper in labelled:
-            j = int(np.argmax(evaluations[label].residual))
-            for kind, parameters, w in (("nominal", nominal, window),
-                                        ("worst", sample_set.samples.parameters(j),
-                                         sample_set.windows[j])):
+            if worst and label in worst:
+                point = worst[label]
+                [at] = self.windows(Samples(tuple(point), np.array([list(point.values())]),
+                                            np.ones(1)))
+            else:
+                j = int(np.argmax(evaluations[label].residual))
+                point, at = sample_set.samples.parameters(j), sample_set.windows[j]
+            for kind, parameters, w in (("nominal", nominal, window), ("worst", point, at)):
                 calls.append((window_trajectory_task, (self.setup, shaper, parameters,
                                                        self.stop_time(shaper), w)))
                 where.append((label, kind, parameters))
