@@ -26,48 +26,102 @@ AGREEMENT = 1e-12  # what the brief asks; doubles summing six terms of O(1) err 
 ODD = Shaper((0.21, 0.13, 0.3, 0.11, 0.06, 0.19), (0.0, 1.2345, 2.71828, 3.14159, 4.4444, 6.0),
              "modal")
 
-DRIVER = r"""
-#include <stdio.h>
-#include "shaper.h"
-static NAME_filter f;  /* static: the filter needs no allocation, not even on the stack */
-int main(void)
+CRANE_MODAL = Shaper(  # a crane design's modal shaper, as `cosim design` wrote it
+    (0.10396859780843666, 0.25526209372528313, 0.1985005011006707, 0.17307905265588336,
+     0.1974951319204468, 0.07169462278927946),
+    (0.0, 0.8472190022269483, 1.7045440648114816, 4.282137829092628, 5.144728464440483, 6.0),
+    "modal")
+OSCILLATOR_MODAL = Shaper(  # and an oscillator design's
+    (0.20295476962802916, 0.11293443336200029, 0.3021335040235953, 0.10854874803540042,
+     0.0756516252789136, 0.19777691967206126),
+    (0.0, 3.177763547056719, 5.760515402050756, 7.471395177818868, 9.285660180648446, 12.0),
+    "modal")
+SHORT = Shaper((0.3, 0.35, 0.25), (0.0, 0.5, 1.0), "short")  # sums to 0.9: ends at 90 %
+PAPER_FILES = sorted((SPECS / "paper").glob("table*.toml"))
+COMPILER = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+# One C unit with every filter the tests run: stdin lines "s U" (a cycle: print step(U)) or
+# "r U0" (reset(U0), then a cycle at rest: print step(U0)); argv[1] says which filter.
+DRIVER_HEAD = "#include <stdio.h>\n#include <stdlib.h>\n"
+DRIVER_MAIN = r"""
+int main(int argc, char **argv)
 {
-    double u;
-    int first = 1;
-    while (scanf("%lf", &u) == 1) {
-        if (first) { NAME_reset(&f, u); first = 0; }
-        printf("%.17g\n", NAME_step(&f, u));
+    char op;
+    double u, y = 0.0;
+    int which = argc > 1 ? atoi(argv[1]) : 0;
+    while (scanf(" %c %lf", &op, &u) == 2) {
+        switch (which) {
+CASES
+        }
+        printf("%.17g\n", y);
     }
     return 0;
 }
 """
+CASE = ("        case {i}: if (op == 'r') {name}_reset(&f{i}, u); y = {name}_step(&f{i}, u); "
+        "break;\n")
 
 
-def compile_filter(folder: Path, rounded) -> Path:
-    compiler = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    if compiler is None:
+def compile_unit(folder: Path, source: str, name: str, link: bool = True):
+    if COMPILER is None:
         pytest.skip("no C compiler")
-    header = c_header(rounded, "test")
-    name = re.search(r"typedef struct \{.*?\} (\w+)_filter;", header, re.S).group(1)
-    (folder / "shaper.h").write_text(header)
-    (folder / "driver.c").write_text(DRIVER.replace("NAME", name))
-    program = folder / "driver"
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
-    result = subprocess.run([compiler, *flags, "-o", str(program), str(folder / "driver.c")],
-                            capture_output=True, text=True)
-    assert result.returncode == 0, result.stderr
-    # included by a file that calls nothing of it (a controller's other units): no warnings
-    (folder / "other.c").write_text('#include "shaper.h"\nint other(void) { return 1; }\n')
-    result = subprocess.run([compiler, *flags, "-c", "-o", str(folder / "other.o"),
-                             str(folder / "other.c")], capture_output=True, text=True)
-    assert result.returncode == 0, result.stderr
-    return program
+    (folder / f"{name}.c").write_text(source)
+    out = folder / (name if link else f"{name}.o")
+    return subprocess.run([COMPILER, *FLAGS, *([] if link else ["-c"]), "-o", str(out),
+                           str(folder / f"{name}.c")], capture_output=True, text=True), out
 
 
-def run_filter(program: Path, reference: np.ndarray) -> np.ndarray:
-    result = subprocess.run([str(program)], input="\n".join(f"{u:.17g}" for u in reference),
-                            capture_output=True, text=True, check=True)
-    return np.array([float(line) for line in result.stdout.split()])
+@pytest.fixture(scope="session")
+def filters(tmp_path_factory):
+    """Every header the tests run, written by ``cosim export`` (defaults and --name), in one
+    driver compiled once with -Werror: ``filters.run(key, ops)``, ``filters.rounded[key]``."""
+    folder = tmp_path_factory.mktemp("c-filters")
+    exports = {}  # key: (shaper file, cycle time, --name or None)
+    for path in PAPER_FILES:
+        exports[path.stem] = (path, 0.01, None)  # default names: table1_modal_paper_modal, ...
+    for key, shaper, ts in (("odd", ODD, 0.004), ("short", SHORT, 0.01),
+                            ("crane", CRANE_MODAL, 0.002), ("oscillator", OSCILLATOR_MODAL, 0.002)):
+        # the crane's and the oscillator's files share a name, as two designs' folders do
+        (folder / key).mkdir()
+        shaper_file = folder / key / ("shaper-modal.toml" if key in ("crane", "oscillator")
+                                      else f"{key}.toml")
+        shaper.write(shaper_file)
+        exports[key] = (shaper_file, ts, key)
+    headers, names, rounded = {}, {}, {}
+    for key, (shaper_file, ts, name) in exports.items():
+        header = folder / f"{key}.h"
+        result = cosim("export", shaper_file, "--format", "c", "--cycle-time", ts, "-o", header,
+                       *(("--name", name) if name else ()))
+        assert result.returncode == 0, result.stderr
+        headers[key] = header.read_text()
+        names[key] = re.search(r"\} (\w+)_filter;", headers[key]).group(1)
+        rounded[key] = round_to_cycles(read_shaper(shaper_file), ts)
+    keys = list(exports)
+    source = DRIVER_HEAD + "".join(f'#include "{key}.h"\n' for key in keys)
+    source += "".join(f"static {names[k]}_filter f{i};\n" for i, k in enumerate(keys))
+    source += DRIVER_MAIN.replace("CASES", "".join(CASE.format(i=i, name=names[k])
+                                                   for i, k in enumerate(keys)))
+    result, program = compile_unit(folder, source, "driver")
+    assert result.returncode == 0, result.stderr
+
+    class Filters:
+        def run(self, key, ops):
+            """The filter's output for each ("s" | "r", value)."""
+            text = "\n".join(f"{op} {u:.17g}" for op, u in ops)
+            done = subprocess.run([str(program), str(keys.index(key))], input=text,
+                                  capture_output=True, text=True, check=True)
+            return np.array([float(line) for line in done.stdout.split()])
+
+    found = Filters()
+    found.folder, found.headers, found.names, found.rounded = folder, headers, names, rounded
+    return found
+
+
+def from_rest(reference, rest=None) -> list[tuple[str, float]]:
+    """The C calls of a controller: reset at ``rest`` (default the first value), one step each."""
+    first = reference[0] if rest is None else rest
+    return [("r", first)] + [("s", u) for u in reference[1:]]
 
 
 def staircase(shaper: Shaper, reference: np.ndarray, cycle_time: float) -> np.ndarray:
@@ -104,34 +158,55 @@ def test_rounding_keeps_the_sum_and_states_the_largest_shift():
     assert paper.largest_shift < 1e-12 and "no shift" in paper.describe()
 
 
-@pytest.mark.parametrize("shaper, ts", [(read_shaper(PAPER_MODAL), 0.01), (ODD, 0.004)])
-def test_the_compiled_c_filter_gives_cosims_staircase(tmp_path, shaper, ts):
-    rounded = round_to_cycles(shaper, ts)
-    program = compile_filter(tmp_path, rounded)
+@pytest.mark.parametrize("key", ["table1-modal", "odd", "short"])
+def test_the_compiled_c_filter_gives_cosims_staircase(filters, key):
+    rounded, ts = filters.rounded[key], filters.rounded[key].cycle_time
     cycles = rounded.delays[-1] + 400
     # a unit step from rest at 0: the staircase of Eq. 16 itself
     step = np.ones(cycles)
     step[0] = 0.0
     expected = staircase(rounded.shaper, step, ts)
-    got = run_filter(program, step)
+    got = filters.run(key, from_rest(step))
+    print(f"{key}: C filter vs staircase, unit step: {np.max(np.abs(got - expected)):.3g}")
     assert np.max(np.abs(got - expected)) <= AGREEMENT
     assert got[-1] == pytest.approx(rounded.shaper.gain, abs=1e-15)  # the move, whole: G(0)
-    print(f"C filter vs staircase, unit step: {np.max(np.abs(got - expected)):.3g}")
     # an arbitrary reference from rest at 0.3: ramps, holds, steps down and noise
     rng = np.random.default_rng(11)
     t = np.arange(cycles) * ts
     arbitrary = 0.3 + 0.8 * np.clip(t / 2.0, 0, 1) - 0.5 * (t > 4.5) + 0.05 * np.sin(3 * t)
     arbitrary += rng.normal(0.0, 0.01, cycles) * (t > 1.0)
     expected = staircase(rounded.shaper, arbitrary, ts)
-    got = run_filter(program, arbitrary)
-    print(f"C filter vs staircase, arbitrary: {np.max(np.abs(got - expected)):.3g}")
+    got = filters.run(key, from_rest(arbitrary))
+    print(f"{key}: C filter vs staircase, arbitrary: {np.max(np.abs(got - expected)):.3g}")
     assert np.max(np.abs(got - expected)) <= AGREEMENT
+
+
+@pytest.mark.parametrize("key", [path.stem for path in PAPER_FILES] + ["odd", "crane"])
+def test_the_final_level_is_the_reference_exactly(filters, key):
+    """Once the last impulse is out, the output is the held reference itself, to the bit, for
+    the paper's shapers, whose amplitudes sum to one in doubles only up to their last bit."""
+    rounded = filters.rounded[key]
+    assert abs(rounded.shaper.gain - 1.0) <= 3e-16  # one up to rounding
+    after = rounded.delays[-1]
+    for rest, target in ((0.0, 1.25), (0.0, -1.25), (0.3, 1.25), (2.0, -1.25), (-7.5, 1e3)):
+        got = filters.run(key, from_rest([rest] + [target] * (after + 50)))
+        assert got[0] == rest
+        assert np.all(got[after + 1:] == target), (rest, target, got[after + 1:after + 4])
+
+
+def test_a_shaper_that_does_not_sum_to_one_ends_at_its_gain(filters):
+    rounded = filters.rounded["short"]
+    assert "SHORT_SHORTFALL" in filters.headers["short"]
+    got = filters.run("short", from_rest([0.4] + [1.4] * (rounded.delays[-1] + 10)))
+    assert got[-1] == pytest.approx(0.4 + rounded.shaper.gain * 1.0, abs=1e-15)
+    assert rounded.shaper.gain == pytest.approx(0.9, abs=1e-15)
 
 
 def st_to_python(text: str) -> str:
     """The function block's body as Python, statement for statement (the subset cosim writes:
-    assignments, IF, FOR, MOD, AND/OR/NOT), its declarations as variables with their
+    assignments, IF/ELSE, FOR, MOD, AND/OR/NOT), its declarations as variables with their
     initial values."""
+    text = re.sub(r"\(\*.*?\*\)", "", text, flags=re.S)  # comments
     declarations = re.findall(r"^\s+(\w+) : ([^;]+?)(?: := ([^;]+))?;", text, re.M)
     lines = []
     for name, kind, value in declarations:
@@ -149,6 +224,9 @@ def st_to_python(text: str) -> str:
         if s in ("END_IF;", "END_FOR;"):
             depth -= 1
             continue
+        if s == "ELSE":
+            lines.append("    " * (depth - 1) + "else:")
+            continue
         s = s.replace(":=", "=").replace(" MOD ", " % ").replace("NOT ", "not ")
         s = s.replace(" OR ", " or ").replace(" AND ", " and ").replace("TRUE", "True")
         s = s.replace("FALSE", "False")
@@ -165,8 +243,10 @@ def st_to_python(text: str) -> str:
     return "\n".join(lines)
 
 
-def run_structured_text(text: str, reference: np.ndarray) -> np.ndarray:
-    """Call the function block once per cycle with ``Reference``, as a PLC would."""
+def run_structured_text(text: str, scans) -> np.ndarray:
+    """Call the function block once per scan, as a PLC would, with the inputs of each scan
+    (a dict of Setpoint, ResetTo, Reset; an input not given keeps its last value, as an
+    unwired one keeps its initial value); Shaped of each scan."""
     source = st_to_python(text)
     state: dict = {}
     lines = source.splitlines()
@@ -174,21 +254,22 @@ def run_structured_text(text: str, reference: np.ndarray) -> np.ndarray:
     exec("\n".join(lines[:split]), {}, state)  # the declarations, once
     body = compile("\n".join(lines[split:]), "function block", "exec")
     out = []
-    for u in reference:
-        state.update(Reference=float(u), Reset=False)
+    for inputs in scans:
+        state.update({name: float(v) if name != "Reset" else bool(v)
+                      for name, v in inputs.items()})
         exec(body, {"range": range}, state)
         out.append(state["Shaped"])
     return np.array(out)
 
 
-def test_the_structured_text_block_computes_what_the_c_filter_does(tmp_path):
-    ts = 0.004
-    rounded = round_to_cycles(ODD, ts)
-    text = structured_text(rounded, "test")
-    header = c_header(rounded, "test")
-    # structure: one function block, the C's tables, a history of the C's length
+def test_the_structured_text_block_has_the_c_filters_tables(filters):
+    rounded = filters.rounded["odd"]
+    text = structured_text(rounded, "odd.toml")
+    header = filters.headers["odd"]
+    # structure: one function block, the C's tables as constants, a history of the C's length
     assert text.count("FUNCTION_BLOCK ") == 1 and text.rstrip().endswith("END_FUNCTION_BLOCK")
-    tables = {name: re.search(rf"{name} : ARRAY\[0\.\.(\d+)\] OF \w+ := \[(.*?)\];", text)
+    constants = re.search(r"VAR CONSTANT\n(.*?)END_VAR", text, re.S).group(1)
+    tables = {name: re.search(rf"{name} : ARRAY\[0\.\.(\d+)\] OF \w+ := \[(.*?)\];", constants)
               for name in ("Amplitudes", "Delays")}
     c_amplitudes = re.search(r"_amplitudes\[\d+\] = \{(.*?)\};", header).group(1)
     c_delays = re.search(r"_delays\[\d+\] = \{(.*?)\};", header).group(1).replace("u", "")
@@ -199,24 +280,173 @@ def test_the_structured_text_block_computes_what_the_c_filter_does(tmp_path):
     history = int(re.search(r"_HISTORY (\d+)u", header).group(1))
     assert f"History : ARRAY[0..{history - 1}] OF LREAL" in text
     assert text.count(f"MOD {history}") == 2
-    # behaviour: run line for line, the same outputs as the compiled C to 1e-12
-    program = compile_filter(tmp_path, rounded)
-    rng = np.random.default_rng(3)
-    reference = np.concatenate([[0.2], np.cumsum(rng.normal(0, 0.1, rounded.history + 300))])
-    c_out = run_filter(program, reference)
-    st_out = run_structured_text(text, reference)
-    print(f"Structured Text vs C: {np.max(np.abs(st_out - c_out)):.3g}")
-    assert np.max(np.abs(st_out - c_out)) <= AGREEMENT
+    inputs = re.search(r"VAR_INPUT\n(.*?)END_VAR", text, re.S).group(1)
+    assert re.findall(r"^\s+(\w+) : (\w+)", inputs, re.M) == \
+        [("Setpoint", "LREAL"), ("ResetTo", "LREAL"), ("Reset", "BOOL")]
+    assert re.findall(r"^\s+(\w+) : (\w+)", re.search(r"VAR_OUTPUT\n(.*?)END_VAR", text,
+                                                      re.S).group(1), re.M) == [("Shaped", "LREAL")]
+
+
+@pytest.mark.parametrize("key", ["odd", "short", "table1-energy"])
+def test_the_structured_text_block_computes_what_the_c_filter_does(filters, key):
+    """The block, run scan by scan, against the compiled C: a unit step from the first scan, a
+    first scan at rest at ResetTo while the setpoint is elsewhere, and a reset mid-move to a
+    position of its own. Each ST scan is C's step(Setpoint), a rest is reset(ResetTo) and
+    step(ResetTo)."""
+    rounded = filters.rounded[key]
+    text = structured_text(rounded, f"{key}.toml")
+    n = rounded.history + 200
+    worst = 0.0
+    # a unit step; ResetTo not wired (0.0): the first scan rests at 0, then the move to 1
+    st = run_structured_text(text, [{"Setpoint": 0.0 if k == 0 else 1.0} for k in range(n)])
+    c = filters.run(key, [("r", 0.0)] + [("s", 1.0)] * (n - 1))
+    worst = max(worst, np.max(np.abs(st - c)))
+    assert st[0] == 0.0 and st[-1] == pytest.approx(rounded.shaper.gain, abs=1e-15)
+    # the first scan: the setpoint is 1.0 already, the machine at 0.4 (ResetTo): Shaped starts
+    # at 0.4, no step, and moves to 1.0 shaped
+    st = run_structured_text(text, [{"Setpoint": 1.0, "ResetTo": 0.4}] * n)
+    c = filters.run(key, [("r", 0.4)] + [("s", 1.0)] * (n - 1))
+    worst = max(worst, np.max(np.abs(st - c)))
+    assert st[0] == 0.4
+    move = staircase(rounded.shaper, np.r_[0.4, np.ones(n - 1)], rounded.cycle_time)
+    assert np.max(np.abs(st - move)) <= AGREEMENT
+    # a reset mid-move to -0.7, Reset held TRUE for 30 scans (one rest, at the rising edge),
+    # then a second reset to 2.5; the setpoint a random walk throughout
+    rng = np.random.default_rng(5)
+    setpoint = np.cumsum(rng.normal(0.0, 0.1, 3 * n))
+    edges = {n // 2: -0.7, 2 * n: 2.5}
+    reset = np.zeros(3 * n, bool)
+    for k in edges:
+        reset[k:k + 30] = True
+    scans, ops, rest_to = [], [], 0.0
+    for k in range(3 * n):
+        rest_to = edges.get(k, rest_to)
+        scans.append({"Setpoint": setpoint[k], "ResetTo": rest_to, "Reset": reset[k]})
+        ops.append(("r", rest_to) if k == 0 or k in edges else ("s", setpoint[k]))
+    st = run_structured_text(text, scans)
+    c = filters.run(key, ops)
+    worst = max(worst, np.max(np.abs(st - c)))
+    for (k, at), end in zip(edges.items(), [*list(edges)[1:], 3 * n]):
+        assert st[k] == at  # no step: the output is the position reset to
+        # from there on cosim's staircases of the setpoint's changes, from rest at ResetTo
+        after = staircase(rounded.shaper, np.r_[at, setpoint[k + 1:end]], rounded.cycle_time)
+        assert np.max(np.abs(st[k:end] - after)) <= AGREEMENT * max(1.0, np.max(np.abs(after)))
+    print(f"{key}: Structured Text vs C, largest difference {worst:.3g}")
+    assert worst <= 1e-15
+
+
+def test_two_headers_in_one_unit_keep_their_own_filters(filters):
+    """The crane's and the oscillator's modal shapers (files of one name, one method), exported
+    with --name crane and --name oscillator, in one unit compiled with -Werror (the session's
+    driver): each filter gives its own staircase."""
+    assert filters.names["crane"] == "crane" and filters.names["oscillator"] == "oscillator"
+    for key in ("crane", "oscillator"):
+        header = filters.headers[key]
+        assert f"#ifndef {key.upper()}_SHAPER_H" in header
+        declared = set(re.findall(r"\b(\w+_(?:filter|reset|step|amplitudes|delays))\b", header))
+        assert declared == {f"{key}_{what}" for what in
+                            ("filter", "reset", "step", "amplitudes", "delays")}
+        assert set(re.findall(r"#define (\w+)", header)) == {
+            f"{key.upper()}_{what}" for what in
+            ("SHAPER_H", "DIGEST", "IMPULSES", "HISTORY", "CYCLE_TIME")}
+        rounded = filters.rounded[key]
+        step = np.r_[0.0, np.full(rounded.delays[-1] + 100, 1.25)]
+        got = filters.run(key, from_rest(step))
+        expected = staircase(rounded.shaper, step, rounded.cycle_time)
+        assert np.max(np.abs(got - expected)) <= AGREEMENT
+        assert got[-1] == 1.25
+    crane, oscillator = (filters.rounded[k].delays for k in ("crane", "oscillator"))
+    assert crane[-1] == 3000 and oscillator[-1] == 6000  # 6 s and 12 s of 2 ms cycles
+
+
+def test_one_name_for_two_filters_fails_to_compile_and_says_why(filters, tmp_path):
+    folder = filters.folder
+    # the same header twice (two includes of one file): the guard, no error
+    source = '#include "crane.h"\n#include "crane.h"\nint main(void) { return 0; }\n'
+    (tmp_path / "crane.h").write_text(filters.headers["crane"])
+    result, _ = compile_unit(tmp_path, source, "twice")
+    assert result.returncode == 0, result.stderr
+    # both designs' shaper-modal.toml by their default name: one name, two filters
+    defaults = []
+    for key in ("crane", "oscillator"):
+        result = cosim("export", folder / key / "shaper-modal.toml", "--format", "c",
+                       "--cycle-time", "0.002", "-o", tmp_path / f"{key}-default.h")
+        assert result.returncode == 0, result.stderr
+        defaults.append((tmp_path / f"{key}-default.h").read_text())
+    assert all("} shaper_modal_filter;" in text for text in defaults)
+    source = '#include "crane-default.h"\n#include "oscillator-default.h"\nint f(void);\n'
+    result, _ = compile_unit(tmp_path, source, "clash", link=False)
+    assert result.returncode != 0
+    assert "two different shapers' filters are both named shaper_modal: export one with " \
+           "another --name" in result.stderr
+
+
+def test_names_are_identifiers_c_and_iec_take():
+    from cosim.shapers.export import default_name
+
+    weird = Shaper((0.5, 0.5), (0.0, 1.0), "modal-v2 ü")
+    rounded = round_to_cycles(weird, 0.01)
+    assert "FUNCTION_BLOCK FB_Shaper_modal_v2_u\n" in structured_text(rounded, "x.toml")
+    assert "} Uber_2_A_modal_v2_u_filter;" in c_header(rounded, "Über_2 Ä--.toml")
+    assert default_name("/x/crane/shaper-modal.toml", "modal") == "shaper_modal"
+    assert default_name("table1-modal.toml", "paper-modal") == "table1_modal_paper_modal"
+    assert default_name("2024.toml", "zv") == "shaper_2024_zv"
+    assert default_name("__.toml", "∞") == "shaper"
+    assert "} mine_filter;" in c_header(rounded, "x.toml", "mine")
+    assert "FUNCTION_BLOCK FB_Mine\n" in structured_text(rounded, "x.toml", "FB_Mine")
+    identifier = re.compile(r"[A-Za-z](?:_?[A-Za-z0-9])*")
+    for method in ("modal-v2 ü", "_x_", "9 lives", "a__b", "ÄÖÜ"):
+        block = structured_text(round_to_cycles(Shaper((1.0,), (0.0,), method), 0.01))
+        assert identifier.fullmatch(re.search(r"FUNCTION_BLOCK (\S+)", block).group(1)), method
+
+
+def test_blark_parses_the_structured_text():
+    """blark (a TwinCAT grammar) parses the blocks cosim writes: one of unit gain and one that
+    keeps a shortfall, of an odd method name; the grammar is strict enough to refuse the
+    keyword REFERENCE as an input's name."""
+    from blark.parse import parse_source_code
+
+    plain = structured_text(round_to_cycles(ODD, 0.004), "odd.toml")
+    odd_name = structured_text(round_to_cycles(Shaper(SHORT.amplitudes, SHORT.times,
+                                                      "modal-v2 ü"), 0.01), "short.toml")
+    result = parse_source_code(plain + "\n" + odd_name, fn="shapers.st")
+    assert result.exception is None, result.exception
+    blocks = [child for child in result.tree.iter_subtrees_topdown()
+              if child.data == "function_block_type_declaration"]
+    assert len(blocks) == 2
+    keyword = parse_source_code(plain.replace("Setpoint", "Reference"), fn="reference.st")
+    assert keyword.exception is not None
+
+
+def test_exported_files_name_the_shaper_file_not_its_folders(tmp_path):
+    folder = tmp_path / "designs" / "crane"
+    folder.mkdir(parents=True)
+    shaper_file = folder / "shaper-modal.toml"
+    CRANE_MODAL.write(shaper_file)
+    for form, suffix in (("c", "h"), ("st", "st"), ("csv", "csv"), ("json", "json")):
+        out = tmp_path / f"out.{suffix}"
+        result = cosim("export", shaper_file, "--format", form, "--cycle-time", "0.002",
+                       "-o", out)
+        assert result.returncode == 0, result.stderr
+        text = out.read_text()
+        assert str(tmp_path) not in text and "designs" not in text, form
+        assert not re.search(r"/[\w.-]+/", text), form  # no path of folders at all
+        if form in ("c", "st"):
+            assert "from shaper-modal.toml:" in text
 
 
 def test_export_writes_each_format(tmp_path):
     header = tmp_path / "modal.h"
     result = cosim("export", PAPER_MODAL, "--format", "c", "--cycle-time", "0.01", "-o", header)
     assert result.returncode == 0, result.stderr
-    assert "_step(" in header.read_text() and "no shift" in result.stderr
+    assert "table1_modal_paper_modal_step(" in header.read_text()
+    assert "no shift" in result.stderr
     st = cosim("export", PAPER_MODAL, "--format", "st", "--cycle-time", "0.002")
     assert st.returncode == 0 and "FUNCTION_BLOCK FB_Shaper_paper_modal" in st.stdout
     assert "Delays : ARRAY[0..5] OF DINT := [0, 1620, 2935, 4040, 4955, 6000]" in st.stdout
+    named = cosim("export", PAPER_MODAL, "--format", "st", "--cycle-time", "0.002",
+                  "--name", "FB_Table1")
+    assert named.returncode == 0 and "FUNCTION_BLOCK FB_Table1\n" in named.stdout
     rows = cosim("export", PAPER_MODAL, "--format", "csv").stdout.splitlines()
     assert rows[0] == "impulse,amplitude,time_s" and rows[3] == "3,0.33,5.87"
     shaper_file = tmp_path / "odd.toml"
@@ -238,6 +468,16 @@ def test_export_writes_each_format(tmp_path):
     (("--format", "c", "--cycle-time", "0.01", "-o", "{tmp}/x.txt"), "expected a file ending in .h"),
     (("--format", "json", "-o", "{tmp}/nowhere/x.json"), "does not exist"),
     (("--format", "pdf"), "Invalid value for '--format'"),
+    (("--format", "c", "--cycle-time", "0.01", "--name", "modal-v2 ü"),
+     "--name 'modal-v2 ü' is not an identifier: use ASCII letters, digits and single "
+     "underscores between them, starting with a letter (say 'modal_v2_u')"),
+    (("--format", "c", "--cycle-time", "0.01", "--name", "a__b"), "is not an identifier"),
+    (("--format", "c", "--cycle-time", "0.01", "--name", "_crane"), "is not an identifier"),
+    (("--format", "st", "--cycle-time", "0.01", "--name", "9lives"), "is not an identifier"),
+    (("--format", "st", "--cycle-time", "0.01", "--name", "Reference"),
+     "--name 'Reference' is an IEC 61131-3 keyword"),
+    (("--format", "csv", "--name", "crane"), "--name names a filter's identifiers: it goes "
+     "with --format c or st, not csv"),
 ])
 def test_bad_export_input_is_one_line_and_status_2(tmp_path, args, message):
     result = cosim("export", PAPER_MODAL, *(a.format(tmp=tmp_path) for a in args))

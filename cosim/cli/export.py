@@ -17,15 +17,19 @@ SUFFIXES = {"c": (".h",), "st": (".st",), "csv": (".csv",), "json": (".json",)}
               "block (TwinCAT, CODESYS, ...); csv or json: the impulse table.")
 @click.option("--cycle-time", "cycle_time", metavar="TS", help="The controller's cycle time in "
               "seconds: impulse times are rounded to whole cycles (needed for c and st).")
+@click.option("--name", "name", metavar="NAME", help="c: the prefix of every identifier "
+              "(NAME_filter, NAME_reset, NAME_step) and of the include guard (NAME_SHAPER_H); "
+              "default: the shaper file's stem and method. st: the function block's name "
+              "(default FB_Shaper_ and the method).")
 @click.option("-o", "--output", "output_file", metavar="FILE", help="Write to FILE instead of "
               "printing.")
-def export_command(shaper_file, form, cycle_time, output_file):
+def export_command(shaper_file, form, cycle_time, name, output_file):
     """Turn a shaper file into a filter a controller runs once per cycle, or a table.
 
     The filter takes the unshaped reference each cycle and gives the shaped one: a step becomes
     the shaper's staircase. With --cycle-time each impulse moves to the nearest whole cycle;
     impulses on the same cycle are merged, so the amplitudes keep their sum, and the largest
-    shift is printed on stderr.
+    shift is printed on stderr. The files name the shaper file, never its folders.
     """
     from cosim.common.files import write_atomically
     from cosim.shapers.export import export
@@ -34,7 +38,7 @@ def export_command(shaper_file, form, cycle_time, output_file):
     ts = None if cycle_time is None else parse_number(cycle_time, "--cycle-time")
     path = output_path(output_file, SUFFIXES[form])
     shaper = read_shaper(shaper_file)
-    text, rounded = export(shaper, form, ts, source=str(shaper_file))
+    text, rounded = export(shaper, form, ts, source=str(shaper_file), name=name)
     if rounded is not None:
         click.echo(f"cosim: {rounded.describe()}", err=True)
     if path is None:

@@ -13,16 +13,20 @@ of ``n_max + 1`` values, allocated once (statically), never per cycle.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
+import unicodedata
 from dataclasses import dataclass
+from pathlib import PurePath
 
 from cosim.errors import BadInput
 from cosim.shapers.filter import Shaper
 
-__all__ = ["FORMATS", "MAX_HISTORY", "Rounded", "c_header", "export", "round_to_cycles",
-           "structured_text", "table_csv", "table_json"]
+__all__ = ["FORMATS", "MAX_HISTORY", "Rounded", "UNIT_GAIN", "c_header", "check_name",
+           "default_name", "export", "round_to_cycles", "structured_text", "table_csv",
+           "table_json"]
 
 FORMATS = ("c", "st", "csv", "json")
 # Past references a filter keeps: 8 MB of doubles. A longer history means a cycle time far
@@ -88,10 +92,60 @@ def round_to_cycles(shaper: Shaper, cycle_time: float) -> Rounded:
                    len(cycles) - len(delays))
 
 
+# Words an IEC 61131-3 function block may not be named (3rd edition and TwinCAT's additions);
+# a name built by cosim always starts with FB_, so only a chosen --name can hit one.
+_ST_KEYWORDS = frozenset("""
+    ABSTRACT ACTION AND ARRAY AT BOOL BY BYTE CASE CLASS CONFIGURATION CONSTANT DATE DINT DO
+    DT DWORD ELSE ELSIF END_ACTION END_CASE END_CLASS END_CONFIGURATION END_FOR END_FUNCTION
+    END_FUNCTION_BLOCK END_IF END_INTERFACE END_METHOD END_PROGRAM END_PROPERTY END_REPEAT
+    END_RESOURCE END_STEP END_STRUCT END_TRANSITION END_TYPE END_VAR END_WHILE EXIT EXTENDS
+    FALSE FINAL FOR FROM FUNCTION FUNCTION_BLOCK IF IMPLEMENTS INT INTERFACE INTERNAL LDATE
+    LDT LINT LREAL LTIME LTOD LWORD METHOD MOD NOT OF ON OR OVERLAP POINTER PRIORITY PRIVATE
+    PROGRAM PROPERTY PROTECTED PUBLIC READ_ONLY READ_WRITE REAL REF REFERENCE REF_TO REPEAT
+    RESOURCE RETAIN RETURN SINT STEP STRING STRUCT SUPER TASK THEN THIS TIME TO TOD
+    TRANSITION TRUE TYPE UDINT UINT ULINT UNION UNTIL USINT VAR VAR_ACCESS VAR_CONFIG
+    VAR_EXTERNAL VAR_GLOBAL VAR_INPUT VAR_INST VAR_IN_OUT VAR_OUTPUT VAR_STAT VAR_TEMP WHILE
+    WITH WORD WSTRING XOR
+""".split())
+
+# An identifier both C and IEC 61131-3 take: an ASCII letter, then letters or digits, single
+# underscores between them (C reserves leading and double underscores, IEC forbids them).
+_IDENTIFIER = re.compile(r"[A-Za-z](?:_?[A-Za-z0-9])*")
+
+# A shaper whose amplitudes sum to one this closely is a rest-to-rest shaper written in
+# doubles: its filter ends exactly at the reference (the sum's last bits are rounding).
+UNIT_GAIN = 1e-12
+
+
 def _identifier(text: str) -> str:
-    """A C / Structured Text identifier made from a shaper's method name."""
-    name = re.sub(r"\W", "_", text.strip()) or "shaper"
-    return name if not name[0].isdigit() else f"s_{name}"
+    """``text`` as an identifier C and IEC 61131-3 both take: accents dropped, every run of
+    other characters one underscore, none at either end; "" if nothing is left."""
+    ascii_text = unicodedata.normalize("NFKD", text).encode("ascii", "ignore").decode()
+    return re.sub(r"[^A-Za-z0-9]+", "_", ascii_text).strip("_")
+
+
+def default_name(source: str, method: str) -> str:
+    """The name a filter gets when none is chosen: the shaper file's stem and the method (the
+    method once if the stem already ends with it), as an identifier."""
+    stem = _identifier(PurePath(source).stem) if source else ""
+    kind = _identifier(method)
+    name = stem if kind and stem.lower().endswith(kind.lower()) else \
+        "_".join(part for part in (stem, kind) if part)
+    name = name or "shaper"
+    return name if name[0].isalpha() else f"shaper_{name}"
+
+
+def check_name(name: str, form: str = "c") -> str:
+    """``name`` if a filter may be named so (``--name``); BadInput saying what to type if not."""
+    if not _IDENTIFIER.fullmatch(name):
+        suggestion = _identifier(name)
+        hint = f" (say {suggestion!r})" if suggestion and suggestion[0].isalpha() else ""
+        raise BadInput(f"--name {name!r} is not an identifier: use ASCII letters, digits and "
+                       f"single underscores between them, starting with a letter{hint}")
+    if form == "st" and name.upper() in _ST_KEYWORDS:
+        raise BadInput(f"--name {name!r} is an IEC 61131-3 keyword: choose another name for "
+                       "the function block, e.g. FB_" + name)
+    return name
 
 
 def _number(value: float) -> str:
@@ -99,55 +153,91 @@ def _number(value: float) -> str:
     return repr(float(value))
 
 
+def _shortfall(rounded: Rounded) -> float:
+    """1 - G(0): what the filter's final level lacks of the reference's move; 0 (exactly) for a
+    rest-to-rest shaper, whose filter then ends exactly at the reference."""
+    missing = 1.0 - rounded.shaper.gain
+    return 0.0 if abs(missing) <= UNIT_GAIN else missing
+
+
 def _source_lines(rounded: Rounded, source: str) -> list[str]:
     shaper = rounded.shaper
+    # the file's name only: the folders are the building machine's business
+    source = PurePath(source).name if source else "cosim"
     source = source.replace("*/", "* /").replace("*)", "* )")  # cannot end the comment
-    return [
-        f"shaper '{shaper.method}' from {source}: {len(shaper.times)} impulses over "
+    method = shaper.method.replace("*/", "* /").replace("*)", "* )")
+    lines = [
+        f"shaper '{method}' from {source}: {len(shaper.times)} impulses over "
         f"{shaper.final_time:g} s",
         f"controller cycle {rounded.cycle_time:g} s; {rounded.describe()}",
-        "y[k] = u0 + sum_i A_i (u[k - n_i] - u0): the reference u shaped cycle by cycle, u0",
-        "the reference at rest (set at reset); a step of u becomes the shaper's staircase",
+        "Eq. 16 cycle by cycle: y[k] = u0 + sum_i A_i (u[k - n_i] - u0), u0 the reference at rest,",
     ]
+    if _shortfall(rounded) == 0.0:
+        lines += ["computed as y[k] = u[k] - sum_i A_i (u[k] - u[k - n_i]), the same as the amplitudes",
+                  "sum to one: once u holds, y equals it exactly"]
+    else:
+        lines += ["computed as y[k] = u[k] - (1 - G)(u[k] - u0) - sum_i A_i (u[k] - u[k - n_i]),",
+                  f"G = sum_i A_i = {_number(shaper.gain)}: once u holds, y = u0 + G (u - u0)"]
+    return lines
 
 
-def c_header(rounded: Rounded, source: str = "cosim") -> str:
+def _digest(rounded: Rounded) -> str:
+    """Eight hex digits that tell two filters' tables apart."""
+    tables = json.dumps([rounded.shaper.amplitudes, rounded.delays, rounded.cycle_time])
+    return hashlib.sha256(tables.encode()).hexdigest()[:8]
+
+
+def c_header(rounded: Rounded, source: str = "cosim", name: str | None = None) -> str:
     """A self-contained C99 header: the impulse table and a ring-buffer filter (static inline
     functions, so a file that includes it without calling them compiles without warnings) with
-    ``<name>_reset(&f, u0)`` (at rest, before the first cycle) and ``y = <name>_step(&f, u)``
-    (once per cycle). No allocation: the buffer is part of the filter's struct."""
-    name = f"cosim_{_identifier(rounded.shaper.method)}"
-    guard = f"{name.upper()}_SHAPER_H"
+    ``<name>_reset(&f, u0)`` (at rest at u0, before the first cycle) and
+    ``y = <name>_step(&f, u)`` (once per cycle). No allocation: the buffer is part of the
+    filter's struct. Every identifier and the include guard start with ``name`` (default: the
+    shaper file's stem and method); a unit that includes two different filters of one name
+    fails to compile, saying so, instead of dropping the second."""
+    name = check_name(name) if name is not None else default_name(source, rounded.shaper.method)
+    big = name.upper()
+    guard = f"{big}_SHAPER_H"
     n = len(rounded.delays)
     amplitudes = ", ".join(_number(a) for a in rounded.shaper.amplitudes)
     delays = ", ".join(f"{d}u" for d in rounded.delays)
     comment = "\n".join(f" * {line}" for line in _source_lines(rounded, source))
+    digest = _digest(rounded)
+    shortfall = _shortfall(rounded)
+    if shortfall == 0.0:
+        start = "double y = u;  /* the reference, less what is still pending: */"
+        gain_line = ""
+    else:
+        start = f"double y = u - {big}_SHORTFALL * (u - f->rest);"
+        gain_line = (f"#define {big}_SHORTFALL {_number(shortfall)}  "
+                     "/* 1 - sum of the amplitudes */\n")
     return f"""/*
 {comment}
  * Generated by cosim export.
  */
 #ifndef {guard}
 #define {guard}
+#define {big}_DIGEST 0x{digest}UL /* tells this filter's tables from another's */
 
-#define {name.upper()}_IMPULSES {n}
-#define {name.upper()}_HISTORY {rounded.history}u
-#define {name.upper()}_CYCLE_TIME {_number(rounded.cycle_time)}
-
+#define {big}_IMPULSES {n}
+#define {big}_HISTORY {rounded.history}u
+#define {big}_CYCLE_TIME {_number(rounded.cycle_time)}
+{gain_line}
 /* A_i of Eq. 16 and their delays n_i in controller cycles (T_i = n_i * cycle time) */
 static const double {name}_amplitudes[{n}] = {{{amplitudes}}};
 static const unsigned long {name}_delays[{n}] = {{{delays}}};
 
 typedef struct {{
-    double history[{name.upper()}_HISTORY]; /* past references, a ring buffer */
-    unsigned long head;                     /* where the present reference is */
-    double rest;                            /* u0, the reference at rest */
+    double history[{big}_HISTORY]; /* past references, a ring buffer */
+    unsigned long head; /* where the present reference is */
+    double rest;        /* u0, the reference at rest */
 }} {name}_filter;
 
 /* Start at rest at the reference u0: as if u had been u0 forever. */
 static inline void {name}_reset({name}_filter *f, double u0)
 {{
     unsigned long k;
-    for (k = 0; k < {name.upper()}_HISTORY; ++k)
+    for (k = 0; k < {big}_HISTORY; ++k)
         f->history[k] = u0;
     f->head = 0;
     f->rest = u0;
@@ -156,68 +246,93 @@ static inline void {name}_reset({name}_filter *f, double u0)
 /* One controller cycle: the unshaped reference u in, the shaped reference out. */
 static inline double {name}_step({name}_filter *f, double u)
 {{
-    double y = f->rest;
+    {start}
     int i;
-    f->head = (f->head + 1u) % {name.upper()}_HISTORY;
+    f->head = (f->head + 1u) % {big}_HISTORY;
     f->history[f->head] = u;
-    for (i = 0; i < {name.upper()}_IMPULSES; ++i) {{
-        unsigned long past = (f->head + {name.upper()}_HISTORY - {name}_delays[i]) % {name.upper()}_HISTORY;
-        y += {name}_amplitudes[i] * (f->history[past] - f->rest);
+    for (i = 0; i < {big}_IMPULSES; ++i) {{
+        unsigned long past = (f->head + {big}_HISTORY - {name}_delays[i]) % {big}_HISTORY;
+        y -= {name}_amplitudes[i] * (u - f->history[past]);
     }}
     return y;
 }}
 
+#elif {big}_DIGEST != 0x{digest}UL
+#error "two different shapers' filters are both named {name}: export one with another --name"
 #endif /* {guard} */
 """
 
 
-def structured_text(rounded: Rounded, source: str = "cosim") -> str:
-    """An IEC 61131-3 Structured Text function block doing what ``c_header``'s filter does:
-    call it once per PLC cycle with ``Reference``; ``Shaped`` is the shaped reference. It
-    starts at rest at the first call's reference; ``Reset := TRUE`` starts it again there."""
-    name = f"FB_Shaper_{_identifier(rounded.shaper.method)}"
+def structured_text(rounded: Rounded, source: str = "cosim", name: str | None = None) -> str:
+    """An IEC 61131-3 Structured Text function block doing what ``c_header``'s filter does,
+    called once per PLC cycle: ``Setpoint`` in, ``Shaped`` out. On the first scan and on a
+    rising edge of ``Reset`` it rests at ``ResetTo`` (the C filter's ``reset(&f, ResetTo)``
+    followed by ``step(&f, ResetTo)``): ``Shaped`` and the whole history are ``ResetTo``, no
+    step; from the next scan on it shapes ``Setpoint`` (``step(&f, Setpoint)``). The tables are
+    constants. ``name`` is the block's name (default ``FB_Shaper_`` and the method)."""
+    if name is None:
+        name = f"FB_Shaper_{_identifier(rounded.shaper.method) or 'shaper'}"
+    else:
+        check_name(name, "st")
     n = len(rounded.delays)
-    last = rounded.history - 1
+    size = rounded.history
+    last = size - 1
     amplitudes = ", ".join(_number(a) for a in rounded.shaper.amplitudes)
     delays = ", ".join(str(d) for d in rounded.delays)
     comment = "\n".join(f"    {line}" for line in _source_lines(rounded, source))
+    shortfall = _shortfall(rounded)
+    if shortfall == 0.0:
+        constant = rest = keep = ""
+        start = "Shaped := Input;  (* the setpoint, less what is still pending: *)"
+    else:
+        constant = f"    Shortfall : LREAL := {_number(shortfall)};  (* 1 - sum of the amplitudes *)\n"
+        rest = "    Rest : LREAL := 0.0;  (* the setpoint at rest *)\n"
+        keep = "    Rest := ResetTo;\n"
+        start = "Shaped := Input - Shortfall * (Input - Rest);"
     return f"""(*
 {comment}
     Generated by cosim export.
 *)
 FUNCTION_BLOCK {name}
 VAR_INPUT
-    Reference : LREAL;  (* the unshaped reference this cycle *)
-    Reset : BOOL;       (* TRUE: start again at rest at this cycle's Reference *)
+    Setpoint : LREAL;       (* the unshaped setpoint this cycle *)
+    ResetTo : LREAL := 0.0; (* where the filter rests: on the first scan and at a reset *)
+    Reset : BOOL := FALSE;  (* rising edge: Shaped and the whole history := ResetTo *)
 END_VAR
 VAR_OUTPUT
-    Shaped : LREAL;     (* the shaped reference this cycle *)
+    Shaped : LREAL;         (* the shaped setpoint this cycle *)
 END_VAR
-VAR
+VAR CONSTANT
     Amplitudes : ARRAY[0..{n - 1}] OF LREAL := [{amplitudes}];
     Delays : ARRAY[0..{n - 1}] OF DINT := [{delays}];  (* cycles of {rounded.cycle_time:g} s *)
-    History : ARRAY[0..{last}] OF LREAL;  (* past references, a ring buffer *)
+{constant}END_VAR
+VAR
+    History : ARRAY[0..{last}] OF LREAL;  (* past setpoints, a ring buffer *)
     Head : DINT := 0;
-    Rest : LREAL := 0.0;
-    Started : BOOL := FALSE;
-    Past : DINT;
-    i : DINT;
+{rest}    Started : BOOL := FALSE;
+    ResetBefore : BOOL := FALSE;
+    Input : LREAL := 0.0;
+    Past : DINT := 0;
+    i : DINT := 0;
 END_VAR
 
-IF Reset OR NOT Started THEN
+IF NOT Started OR (Reset AND NOT ResetBefore) THEN
     FOR i := 0 TO {last} DO
-        History[i] := Reference;
+        History[i] := ResetTo;
     END_FOR;
     Head := 0;
-    Rest := Reference;
-    Started := TRUE;
+{keep}    Started := TRUE;
+    Input := ResetTo;
+ELSE
+    Input := Setpoint;
 END_IF;
-Head := (Head + 1) MOD {rounded.history};
-History[Head] := Reference;
-Shaped := Rest;
+ResetBefore := Reset;
+Head := (Head + 1) MOD {size};
+History[Head] := Input;
+{start}
 FOR i := 0 TO {n - 1} DO
-    Past := (Head + {rounded.history} - Delays[i]) MOD {rounded.history};
-    Shaped := Shaped + Amplitudes[i] * (History[Past] - Rest);
+    Past := (Head + {size} - Delays[i]) MOD {size};
+    Shaped := Shaped - Amplitudes[i] * (Input - History[Past]);
 END_FOR;
 END_FUNCTION_BLOCK
 """
@@ -252,19 +367,26 @@ def table_json(shaper: Shaper, rounded: Rounded | None = None) -> str:
 
 
 def export(shaper: Shaper, form: str, cycle_time: float | None = None,
-           source: str = "cosim") -> tuple[str, Rounded | None]:
+           source: str = "cosim", name: str | None = None) -> tuple[str, Rounded | None]:
     """The text of ``shaper`` in format ``form`` (one of FORMATS), rounded to ``cycle_time``
-    where one is given (C and Structured Text need one: they run once per cycle)."""
+    where one is given (C and Structured Text need one: they run once per cycle). ``source``
+    is the shaper file (its name goes into the comments, its folders do not); ``name`` names
+    the C filter's identifiers or the function block."""
     if form not in FORMATS:
         raise BadInput(f"--format must be one of {', '.join(FORMATS)}, not {form!r}")
     if cycle_time is None and form in ("c", "st"):
         raise BadInput(f"--format {form} needs --cycle-time TS: the filter runs once per "
                        "controller cycle of TS seconds")
+    if name is not None and form not in ("c", "st"):
+        raise BadInput(f"--name names a filter's identifiers: it goes with --format c or st, "
+                       f"not {form}")
+    if name is not None:
+        check_name(name, form)
     rounded = None if cycle_time is None else round_to_cycles(shaper, cycle_time)
     if form == "c":
-        return c_header(rounded, source), rounded
+        return c_header(rounded, source, name), rounded
     if form == "st":
-        return structured_text(rounded, source), rounded
+        return structured_text(rounded, source, name), rounded
     if form == "csv":
         return table_csv(shaper, rounded), rounded
     return table_json(shaper, rounded), rounded
