@@ -205,18 +205,22 @@ def test_a_shaper_that_does_not_sum_to_one_ends_at_its_gain(filters):
 def st_to_python(text: str) -> str:
     """The function block's body as Python, statement for statement (the subset cosim writes:
     assignments, IF/ELSE, FOR, MOD, AND/OR/NOT), its declarations as variables with their
-    initial values."""
+    initial values; REAL as numpy's float32 (single precision, rounded after each operation as
+    IEC REAL is), LREAL as Python's float (a double), DINT as int."""
     text = re.sub(r"\(\*.*?\*\)", "", text, flags=re.S)  # comments
     declarations = re.findall(r"^\s+(\w+) : ([^;]+?)(?: := ([^;]+))?;", text, re.M)
     lines = []
     for name, kind, value in declarations:
         array = re.match(r"ARRAY\[0\.\.(\d+)\] OF (\w+)", kind)
-        if value:
-            lines.append(f"{name} = {value.replace('TRUE', 'True').replace('FALSE', 'False')}")
-        elif array:
-            lines.append(f"{name} = [0.0] * {int(array.group(1)) + 1}")
+        base = array.group(2) if array else kind
+        cast = {"REAL": "float32", "LREAL": "float", "DINT": "int", "BOOL": "bool"}[base]
+        value = value.replace("TRUE", "True").replace("FALSE", "False")
+        if array:
+            size = int(array.group(1)) + 1
+            lines.append(f"{name} = [{cast}(v) for v in {value}]" if value else
+                         f"{name} = [{cast}(0)] * {size}")
         else:
-            lines.append(f"{name} = 0")
+            lines.append(f"{name} = {cast}({value or 0})")
     body = text[text.rindex("END_VAR") + len("END_VAR"):text.index("END_FUNCTION_BLOCK")]
     depth = 0
     for statement in body.strip().splitlines():
@@ -251,15 +255,15 @@ def run_structured_text(text: str, scans) -> np.ndarray:
     state: dict = {}
     lines = source.splitlines()
     split = next(i for i, line in enumerate(lines) if line.startswith("if "))
-    exec("\n".join(lines[:split]), {}, state)  # the declarations, once
+    names = {"float32": np.float32, "float": float, "int": int, "bool": bool}
+    exec("\n".join(lines[:split]), dict(names), state)  # the declarations, once
     body = compile("\n".join(lines[split:]), "function block", "exec")
     out = []
     for inputs in scans:
-        state.update({name: float(v) if name != "Reset" else bool(v)
-                      for name, v in inputs.items()})
+        state.update({name: type(state[name])(v) for name, v in inputs.items()})
         exec(body, {"range": range}, state)
         out.append(state["Shaped"])
-    return np.array(out)
+    return np.array(out, dtype=float)
 
 
 def test_the_structured_text_block_has_the_c_filters_tables(filters):
@@ -335,6 +339,27 @@ def test_the_structured_text_block_computes_what_the_c_filter_does(filters, key)
     assert worst <= 1e-15
 
 
+@pytest.mark.parametrize("key", ["table1-energy", "short"])
+def test_a_real_block_computes_in_single_precision(filters, key):
+    """--st-type REAL: the C filter's numbers to single precision (about 1e-7 of the move), the
+    rest at ResetTo and the final level still exact (of numbers a REAL holds)."""
+    rounded = filters.rounded[key]
+    text = structured_text(rounded, f"{key}.toml", real="REAL")
+    assert "LREAL" not in text
+    assert f"Amplitudes : ARRAY[0..{len(rounded.delays) - 1}] OF REAL := [" in text
+    n = rounded.history + 100
+    st = run_structured_text(text, [{"Setpoint": -1.25, "ResetTo": 0.5}] * n)
+    c = filters.run(key, [("r", 0.5)] + [("s", -1.25)] * (n - 1))
+    print(f"{key}: REAL block vs C, largest difference {np.max(np.abs(st - c)):.3g}")
+    single = float(np.finfo(np.float32).eps)  # 1.2e-7: a REAL's relative rounding
+    assert np.max(np.abs(st - c)) <= 8 * single * 1.75  # a few roundings of the 1.75 move
+    assert st[0] == 0.5
+    if key != "short":
+        assert np.all(st[rounded.delays[-1] + 1:] == -1.25)
+    else:
+        assert st[-1] == pytest.approx(c[-1], abs=4 * single)
+
+
 def test_two_headers_in_one_unit_keep_their_own_filters(filters):
     """The crane's and the oscillator's modal shapers (files of one name, one method), exported
     with --name crane and --name oscillator, in one unit compiled with -Werror (the session's
@@ -401,14 +426,15 @@ def test_names_are_identifiers_c_and_iec_take():
 
 
 def test_blark_parses_the_structured_text():
-    """blark (a TwinCAT grammar) parses the blocks cosim writes: one of unit gain and one that
-    keeps a shortfall, of an odd method name; the grammar is strict enough to refuse the
+    """blark (a TwinCAT grammar) parses the blocks cosim writes: one of unit gain and one in
+    REAL that keeps a shortfall, of an odd method name; the grammar is strict enough to refuse the
     keyword REFERENCE as an input's name."""
     from blark.parse import parse_source_code
 
     plain = structured_text(round_to_cycles(ODD, 0.004), "odd.toml")
     odd_name = structured_text(round_to_cycles(Shaper(SHORT.amplitudes, SHORT.times,
-                                                      "modal-v2 ü"), 0.01), "short.toml")
+                                                      "modal-v2 ü"), 0.01), "short.toml",
+                               real="REAL")
     result = parse_source_code(plain + "\n" + odd_name, fn="shapers.st")
     assert result.exception is None, result.exception
     blocks = [child for child in result.tree.iter_subtrees_topdown()
@@ -476,6 +502,10 @@ def test_export_writes_each_format(tmp_path):
     (("--format", "st", "--cycle-time", "0.01", "--name", "9lives"), "is not an identifier"),
     (("--format", "st", "--cycle-time", "0.01", "--name", "Reference"),
      "--name 'Reference' is an IEC 61131-3 keyword"),
+    (("--format", "c", "--cycle-time", "0.01", "--st-type", "REAL"),
+     "--st-type is the Structured Text block's number type: it goes with --format st, not c"),
+    (("--format", "st", "--cycle-time", "0.01", "--st-type", "SINGLE"),
+     "Invalid value for '--st-type'"),
     (("--format", "csv", "--name", "crane"), "--name names a filter's identifiers: it goes "
      "with --format c or st, not csv"),
 ])

@@ -21,9 +21,12 @@ SUFFIXES = {"c": (".h",), "st": (".st",), "csv": (".csv",), "json": (".json",)}
               "(NAME_filter, NAME_reset, NAME_step) and of the include guard (NAME_SHAPER_H); "
               "default: the shaper file's stem and method. st: the function block's name "
               "(default FB_Shaper_ and the method).")
+@click.option("--st-type", "real", type=click.Choice(["LREAL", "REAL"]), default="LREAL",
+              show_default=True, help="st: the block's number type; REAL (single precision) "
+              "for PLCs without LREAL.")
 @click.option("-o", "--output", "output_file", metavar="FILE", help="Write to FILE instead of "
               "printing.")
-def export_command(shaper_file, form, cycle_time, name, output_file):
+def export_command(shaper_file, form, cycle_time, name, real, output_file):
     """Turn a shaper file into a filter a controller runs once per cycle, or a table.
 
     The filter takes the unshaped reference each cycle and gives the shaped one: a step becomes
@@ -38,7 +41,8 @@ def export_command(shaper_file, form, cycle_time, name, output_file):
     ts = None if cycle_time is None else parse_number(cycle_time, "--cycle-time")
     path = output_path(output_file, SUFFIXES[form])
     shaper = read_shaper(shaper_file)
-    text, rounded = export(shaper, form, ts, source=str(shaper_file), name=name)
+    text, rounded = export(shaper, form, ts, source=str(shaper_file), name=name,
+                           real=real)
     if rounded is not None:
         click.echo(f"cosim: {rounded.describe()}", err=True)
     if path is None:

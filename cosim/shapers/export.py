@@ -17,6 +17,7 @@ import hashlib
 import json
 import math
 import re
+import struct
 import unicodedata
 from dataclasses import dataclass
 from pathlib import PurePath
@@ -24,11 +25,12 @@ from pathlib import PurePath
 from cosim.errors import BadInput
 from cosim.shapers.filter import Shaper
 
-__all__ = ["FORMATS", "MAX_HISTORY", "Rounded", "UNIT_GAIN", "c_header", "check_name",
-           "default_name", "export", "round_to_cycles", "structured_text", "table_csv",
-           "table_json"]
+__all__ = ["FORMATS", "MAX_HISTORY", "REAL_TYPES", "Rounded", "UNIT_GAIN", "c_header",
+           "check_name", "default_name", "export", "round_to_cycles", "structured_text",
+           "table_csv", "table_json"]
 
 FORMATS = ("c", "st", "csv", "json")
+REAL_TYPES = ("LREAL", "REAL")  # what a Structured Text block computes in
 # Past references a filter keeps: 8 MB of doubles. A longer history means a cycle time far
 # shorter than the shaper needs; the message says so.
 MAX_HISTORY = 1_000_000
@@ -153,6 +155,26 @@ def _number(value: float) -> str:
     return repr(float(value))
 
 
+def _single(value: float) -> float:
+    """``value`` rounded to the nearest single-precision float (IEC REAL, C float)."""
+    return struct.unpack("f", struct.pack("f", value))[0]
+
+
+def _st_number(value: float, real: str = "LREAL") -> str:
+    """An IEC 61131-3 real literal (digits, a point, digits, maybe an exponent) that reads back
+    as exactly this value in ``real``: the shortest such text."""
+    if real == "REAL":
+        single = _single(value)
+        text = next(t for t in (f"{single:.{p}g}" for p in range(1, 10))
+                    if _single(float(t)) == single)
+    else:
+        text = repr(float(value))
+    mantissa, e, exponent = text.partition("e")
+    if "." not in mantissa:
+        mantissa += ".0"
+    return mantissa + (f"E{int(exponent)}" if e else "")
+
+
 def _shortfall(rounded: Rounded) -> float:
     """1 - G(0): what the filter's final level lacks of the reference's move; 0 (exactly) for a
     rest-to-rest shaper, whose filter then ends exactly at the reference."""
@@ -263,13 +285,18 @@ static inline double {name}_step({name}_filter *f, double u)
 """
 
 
-def structured_text(rounded: Rounded, source: str = "cosim", name: str | None = None) -> str:
+def structured_text(rounded: Rounded, source: str = "cosim", name: str | None = None,
+                    real: str = "LREAL") -> str:
     """An IEC 61131-3 Structured Text function block doing what ``c_header``'s filter does,
     called once per PLC cycle: ``Setpoint`` in, ``Shaped`` out. On the first scan and on a
     rising edge of ``Reset`` it rests at ``ResetTo`` (the C filter's ``reset(&f, ResetTo)``
     followed by ``step(&f, ResetTo)``): ``Shaped`` and the whole history are ``ResetTo``, no
     step; from the next scan on it shapes ``Setpoint`` (``step(&f, Setpoint)``). The tables are
-    constants. ``name`` is the block's name (default ``FB_Shaper_`` and the method)."""
+    constants. ``name`` is the block's name (default ``FB_Shaper_`` and the method); ``real``
+    the type of its numbers, LREAL (as the C filter's doubles) or REAL (single precision, for
+    PLCs without LREAL: the tables rounded to it, the final level still exact)."""
+    if real not in REAL_TYPES:
+        raise BadInput(f"--st-type must be one of {', '.join(REAL_TYPES)}, not {real!r}")
     if name is None:
         name = f"FB_Shaper_{_identifier(rounded.shaper.method) or 'shaper'}"
     else:
@@ -277,16 +304,22 @@ def structured_text(rounded: Rounded, source: str = "cosim", name: str | None = 
     n = len(rounded.delays)
     size = rounded.history
     last = size - 1
-    amplitudes = ", ".join(_number(a) for a in rounded.shaper.amplitudes)
+    amplitudes = ", ".join(_st_number(a, real) for a in rounded.shaper.amplitudes)
     delays = ", ".join(str(d) for d in rounded.delays)
-    comment = "\n".join(f"    {line}" for line in _source_lines(rounded, source))
+    lines = _source_lines(rounded, source)
+    if real == "REAL":
+        lines.append("in REAL (single precision): the amplitudes rounded to it, the final level "
+                     "still exact")
+    comment = "\n".join(f"    {line}" for line in lines)
+    pad = " " * (len("LREAL") - len(real))
     shortfall = _shortfall(rounded)
     if shortfall == 0.0:
         constant = rest = keep = ""
         start = "Shaped := Input;  (* the setpoint, less what is still pending: *)"
     else:
-        constant = f"    Shortfall : LREAL := {_number(shortfall)};  (* 1 - sum of the amplitudes *)\n"
-        rest = "    Rest : LREAL := 0.0;  (* the setpoint at rest *)\n"
+        constant = (f"    Shortfall : {real} := {_st_number(shortfall, real)};  "
+                    "(* 1 - sum of the amplitudes *)\n")
+        rest = f"    Rest : {real} := 0.0;  (* the setpoint at rest *)\n"
         keep = "    Rest := ResetTo;\n"
         start = "Shaped := Input - Shortfall * (Input - Rest);"
     return f"""(*
@@ -295,23 +328,23 @@ def structured_text(rounded: Rounded, source: str = "cosim", name: str | None = 
 *)
 FUNCTION_BLOCK {name}
 VAR_INPUT
-    Setpoint : LREAL;       (* the unshaped setpoint this cycle *)
-    ResetTo : LREAL := 0.0; (* where the filter rests: on the first scan and at a reset *)
+    Setpoint : {real};{pad}       (* the unshaped setpoint this cycle *)
+    ResetTo : {real} := 0.0;{pad} (* where the filter rests: on the first scan and at a reset *)
     Reset : BOOL := FALSE;  (* rising edge: Shaped and the whole history := ResetTo *)
 END_VAR
 VAR_OUTPUT
-    Shaped : LREAL;         (* the shaped setpoint this cycle *)
+    Shaped : {real};{pad}         (* the shaped setpoint this cycle *)
 END_VAR
 VAR CONSTANT
-    Amplitudes : ARRAY[0..{n - 1}] OF LREAL := [{amplitudes}];
+    Amplitudes : ARRAY[0..{n - 1}] OF {real} := [{amplitudes}];
     Delays : ARRAY[0..{n - 1}] OF DINT := [{delays}];  (* cycles of {rounded.cycle_time:g} s *)
 {constant}END_VAR
 VAR
-    History : ARRAY[0..{last}] OF LREAL;  (* past setpoints, a ring buffer *)
+    History : ARRAY[0..{last}] OF {real};  (* past setpoints, a ring buffer *)
     Head : DINT := 0;
 {rest}    Started : BOOL := FALSE;
     ResetBefore : BOOL := FALSE;
-    Input : LREAL := 0.0;
+    Input : {real} := 0.0;
     Past : DINT := 0;
     i : DINT := 0;
 END_VAR
@@ -367,11 +400,12 @@ def table_json(shaper: Shaper, rounded: Rounded | None = None) -> str:
 
 
 def export(shaper: Shaper, form: str, cycle_time: float | None = None,
-           source: str = "cosim", name: str | None = None) -> tuple[str, Rounded | None]:
+           source: str = "cosim", name: str | None = None,
+           real: str = "LREAL") -> tuple[str, Rounded | None]:
     """The text of ``shaper`` in format ``form`` (one of FORMATS), rounded to ``cycle_time``
     where one is given (C and Structured Text need one: they run once per cycle). ``source``
     is the shaper file (its name goes into the comments, its folders do not); ``name`` names
-    the C filter's identifiers or the function block."""
+    the C filter's identifiers or the function block; ``real`` is the block's number type."""
     if form not in FORMATS:
         raise BadInput(f"--format must be one of {', '.join(FORMATS)}, not {form!r}")
     if cycle_time is None and form in ("c", "st"):
@@ -382,11 +416,14 @@ def export(shaper: Shaper, form: str, cycle_time: float | None = None,
                        f"not {form}")
     if name is not None:
         check_name(name, form)
+    if real != "LREAL" and form != "st":
+        raise BadInput(f"--st-type is the Structured Text block's number type: it goes with "
+                       f"--format st, not {form}")
     rounded = None if cycle_time is None else round_to_cycles(shaper, cycle_time)
     if form == "c":
         return c_header(rounded, source, name), rounded
     if form == "st":
-        return structured_text(rounded, source, name), rounded
+        return structured_text(rounded, source, name, real), rounded
     if form == "csv":
         return table_csv(shaper, rounded), rounded
     return table_json(shaper, rounded), rounded
