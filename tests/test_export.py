@@ -1,7 +1,9 @@
 """Shapers for machine controllers (cosim.shapers.export, ``cosim export``): rounding to cycles, the C
-filter compiled with the system compiler against cosim's own staircase (cosim.shapers.filter, Eq. 16),
-the Structured Text function block run line for line against the C, and the command's bad
-input."""
+filters compiled once with the system compiler (-Werror, all in one unit) against cosim's own
+staircase (cosim.shapers.filter, Eq. 16) and to the bit at the final level, the Structured Text
+function block parsed by blark and run line for line against the C (a step, the first scan, resets
+to given positions, in LREAL and REAL), names that cannot collide, no folders in the files, and
+the command's bad input."""
 
 from __future__ import annotations
 
@@ -406,6 +408,25 @@ def test_one_name_for_two_filters_fails_to_compile_and_says_why(filters, tmp_pat
            "another --name" in result.stderr
 
 
+def test_comments_and_numbers_are_safe_for_a_controllers_tools(tmp_path):
+    """A method or file name that would open or close a comment, or is not ASCII, cannot break
+    the file (C with -Werror warns at a nested /*; TwinCAT nests comments); a tiny amplitude is
+    a real literal with a point."""
+    hostile = Shaper((1e-9, 0.5 - 1e-9, 0.5), (0.0, 0.5, 1.0), "a*/b/*c(*d*)中 ü")
+    rounded = round_to_cycles(hostile, 0.01)
+    header = c_header(rounded, "/home/someone/(*x*)/y*/z.toml", "hostile")
+    block = structured_text(rounded, "/home/someone/w/y*/z.toml")
+    for text in (header, block):
+        assert text.isascii() and "/home" not in text and "someone" not in text
+        assert "shaper 'a* /b/ *c( *d* )\\u4e2d u' from z.toml" in text
+    assert "[1.0E-9, 0.499999999, 0.5]" in block
+    (tmp_path / "hostile.h").write_text(header)
+    result, _ = compile_unit(tmp_path, '#include "hostile.h"\nint f(void);\n', "hostile",
+                             link=False)
+    assert result.returncode == 0, result.stderr
+    assert len(re.findall(r"\(\*", block)) == len(re.findall(r"\*\)", block))
+
+
 def test_names_are_identifiers_c_and_iec_take():
     from cosim.shapers.export import default_name
 
@@ -433,8 +454,8 @@ def test_blark_parses_the_structured_text():
 
     plain = structured_text(round_to_cycles(ODD, 0.004), "odd.toml")
     odd_name = structured_text(round_to_cycles(Shaper(SHORT.amplitudes, SHORT.times,
-                                                      "modal-v2 ü"), 0.01), "short.toml",
-                               real="REAL")
+                                                      "modal-v2 ü (*x*) */"), 0.01),
+                               "(*short*).toml", real="REAL")
     result = parse_source_code(plain + "\n" + odd_name, fn="shapers.st")
     assert result.exception is None, result.exception
     blocks = [child for child in result.tree.iter_subtrees_topdown()

@@ -7,8 +7,14 @@ The filter is Eq. 16 in discrete time on deviations from the reference at rest `
     y[k] = u0 + sum_i A_i (u[k - n_i] - u0),    n_i = T_i / Ts cycles,
 
 which turns a step of ``u`` into cosim's staircase (cosim.shapers.filter) and any other reference into
-the superposition of the staircases of its steps. The past references live in a ring buffer
-of ``n_max + 1`` values, allocated once (statically), never per cycle.
+the superposition of the staircases of its steps. The filters compute it as
+
+    y[k] = u[k] - (1 - G) (u[k] - u0) - sum_i A_i (u[k] - u[k - n_i]),    G = sum_i A_i,
+
+the same sum arranged so that a reference held still gives terms of exactly zero: with G = 1
+(up to UNIT_GAIN, the term then left out) the output *is* the held reference, to the bit. The
+past references live in a ring buffer of ``n_max + 1`` values, allocated once (statically),
+never per cycle.
 """
 
 from __future__ import annotations
@@ -182,12 +188,24 @@ def _shortfall(rounded: Rounded) -> float:
     return 0.0 if abs(missing) <= UNIT_GAIN else missing
 
 
+def _comment_text(text: str) -> str:
+    """``text`` safe inside a C and a Structured Text comment: ASCII (accents dropped, other
+    characters as escapes, for controllers' tools that read Latin-1), on one line, unable to
+    open or close a comment (C warns at a nested opening, TwinCAT nests them)."""
+    text = "".join(c for c in unicodedata.normalize("NFKD", text) if not unicodedata.combining(c))
+    text = "".join(c if c.isprintable() else " " for c in text)
+    text = text.encode("ascii", "backslashreplace").decode()
+    while any(mark in text for mark in ("/*", "*/", "(*", "*)")):
+        for mark in ("/*", "*/", "(*", "*)"):
+            text = text.replace(mark, " ".join(mark))
+    return text
+
+
 def _source_lines(rounded: Rounded, source: str) -> list[str]:
     shaper = rounded.shaper
     # the file's name only: the folders are the building machine's business
-    source = PurePath(source).name if source else "cosim"
-    source = source.replace("*/", "* /").replace("*)", "* )")  # cannot end the comment
-    method = shaper.method.replace("*/", "* /").replace("*)", "* )")
+    source = _comment_text(PurePath(source).name if source else "cosim")
+    method = _comment_text(shaper.method)
     lines = [
         f"shaper '{method}' from {source}: {len(shaper.times)} impulses over "
         f"{shaper.final_time:g} s",
