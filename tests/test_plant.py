@@ -137,6 +137,22 @@ def test_trajectory_records_reference_outputs_and_states(oscillator):
     assert trajectory["x3"][-1] == result.states["x3"]
 
 
+def test_trajectory_is_none_unless_asked_for_and_takes_times(oscillator):
+    """As Plant.run's docstring says: no recording by default; an array of times records those
+    inside [0, stop_time] only, at the same values as the evenly spaced recording."""
+    plain = oscillator.run(TABLE1_MODAL)
+    assert plain.trajectory is None
+    assert plain.residual is None
+    evenly = oscillator.run(TABLE1_MODAL, trajectory=121).trajectory
+    times = np.array([-1.0, 0.0, 3.0, 6.5, 12.0, 13.0])
+    picked = oscillator.run(TABLE1_MODAL, trajectory=times).trajectory
+    np.testing.assert_array_equal(picked["time"], [0.0, 3.0, 6.5, 12.0])
+    for t in (0.0, 3.0, 6.5, 12.0):
+        row = int(round(t * 10))
+        np.testing.assert_allclose(picked["x3"][picked["time"] == t], evenly["x3"][row],
+                                   rtol=1e-6, atol=1e-9)
+
+
 def test_step_past_the_shaper_and_other_moves(oscillator):
     """A move from 2 to 3 is the move from 0 to 1 shifted by 2 (the plant is linear, Eq. 8)."""
     oscillator.set_parameters({"k": 1.0})

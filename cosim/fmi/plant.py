@@ -318,13 +318,41 @@ class Plant:
         window: Window | None = None,
     ) -> RunResult:
         """Drive the input with ``shaper``'s staircase from ``initial`` to ``final`` and return the
-        state and outputs at ``stop_time`` (default: the shaper's final time, or the FMU's default
-        stop time for a step at 0), read after the input has been set to its value there.
+        state and outputs at ``stop_time``, read after the input has been set to its value there.
 
-        ``trajectory``: output times (an array) or their number (an int, evenly spaced) at which to
-        record the reference, outputs and states; these become extra communication points.
-        ``window``: then continue the same run over this settle window with the input held, and
-        put what the output did there in ``result.residual`` (cosim.run.settle).
+        Parameters
+        ----------
+        shaper : Shaper, optional
+            The shaped reference; None is a unit step at t = 0 (``Shaper.step()``).
+        stop_time : float, optional
+            End of the run [s]. Default: the shaper's final time, or the FMU's default stop
+            time (1 s without one) for a step at 0.
+        initial, final : float
+            The reference's rest value before t = 0 and the value the shaper moves it to.
+        trajectory : int or array of float, optional
+            Record the reference, the outputs and the states along the run: an int ``N`` asks
+            for ``N`` evenly spaced times from 0 to ``stop_time`` (both included), an array
+            for those times (times outside [0, ``stop_time``] are dropped). They become extra
+            communication points. Default None: nothing is recorded.
+        window : Window, optional
+            Then continue the same run over this settle window with the input held, and put
+            what the output did there in ``result.residual`` (cosim.run.settle).
+
+        Returns
+        -------
+        RunResult
+            ``time``, ``reference``, ``states`` and ``outputs`` (dicts by name) at
+            ``stop_time``; ``result[name]`` reads an output or a state. ``trajectory`` is
+            **None unless** the ``trajectory`` argument is given; then it is a NumPy
+            structured array with one row per recorded time and the fields ``time``, the
+            input's name (the reference), each output and each state, e.g.
+            ``result.trajectory["y"]``. ``residual`` is None unless ``window`` is given.
+
+        Examples
+        --------
+        >>> run = plant.run(stop_time=20.0, trajectory=2001)  # doctest: +SKIP
+        >>> run.trajectory["time"][1]  # doctest: +SKIP
+        0.01
         """
         shaper, stop_time, points, record = run_schedule(
             shaper, stop_time, trajectory, self.default_experiment.get("stop_time", 1.0))
