@@ -1,6 +1,8 @@
 """Classic shapers: residual vibration (Eqs. 1-3), closed forms, insensitivity, convolution, CLI."""
 
 import math
+import subprocess
+import sys
 import tomllib
 
 import numpy as np
@@ -23,7 +25,7 @@ from cosim.shapers.classic import (
     zvd,
     zvdd,
 )
-from cosim.shapers.filter import Shaper
+from cosim.shapers.filter import Shaper, read_shaper
 
 F = 2.0  # design frequency [Hz]
 DAMPINGS = [0.0, 0.05, 0.2, 0.4]
@@ -190,10 +192,47 @@ def run(*args):
     return CliRunner().invoke(Group(commands=[shaper_command]), ["shaper", *args])
 
 
-def test_cli_prints_the_shaper():
+@pytest.fixture
+def terminal(monkeypatch):
+    """stdout is a terminal, as for a person typing the command."""
+    monkeypatch.setattr("cosim.cli.shaper.stdout_is_terminal", lambda: True)
+
+
+def test_cli_prints_the_shaper(terminal):
     result = run("zvd", "--frequency", "2", "--damping", "0.1")
     assert result.exit_code == 0, result.output
     assert result.output == str(zvd(2.0, 0.1)) + "\n"
+
+
+@pytest.mark.parametrize("args", [(), ("-o", "-")], ids=["not-a-terminal", "dash"])
+def test_cli_writes_toml_to_stdout_and_the_summary_to_stderr(args, monkeypatch):
+    """Without -o and stdout not a terminal, or with -o - (even in a terminal), stdout is the
+    shaper file's TOML; the summary goes to stderr."""
+    monkeypatch.setattr("cosim.cli.shaper.stdout_is_terminal", lambda: bool(args))
+    result = run("zvd", "--frequency", "0.5", *args)
+    assert result.exit_code == 0, result.output
+    document = tomllib.loads(result.stdout)
+    # ZVD at 0.5 Hz undamped: 1/4, 1/2, 1/4 at 0, T/2, T with the period T = 2 s
+    np.testing.assert_allclose(document["shaper"]["amplitudes"], [0.25, 0.5, 0.25], rtol=1e-15)
+    np.testing.assert_allclose(document["shaper"]["times"], [0.0, 1.0, 2.0], rtol=1e-15)
+    assert document["provenance"]["classic"] == "zvd"
+    assert result.stderr == str(zvd(0.5)) + "\n"
+
+
+def test_cli_redirected_to_a_file_gives_a_shaper_file_cosim_reads(tmp_path):
+    """``cosim shaper zvd --frequency 0.5 > zvd.toml`` in a real process: a shaper file."""
+    path = tmp_path / "zvd.toml"
+    with open(path, "w") as stream:
+        done = subprocess.run([sys.executable, "-m", "cosim.cli", "shaper", "zvd", "--frequency",
+                               "0.5", "--damping", "0.05"], stdout=stream, stderr=subprocess.PIPE,
+                              text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "3 impulses" in done.stderr
+    expected = zvd(0.5, 0.05)
+    read = read_shaper(path)
+    assert read.method == "zvd"
+    np.testing.assert_allclose(read.amplitudes, expected.amplitudes, rtol=1e-15)
+    np.testing.assert_allclose(read.times, expected.times, rtol=1e-15)
 
 
 def test_cli_writes_a_multi_mode_file_with_provenance(tmp_path):
@@ -235,7 +274,7 @@ def test_cli_bad_input_exits_2_with_one_line(args, message):
     assert "iteration" not in result.output  # scipy's words for its solver's trouble
 
 
-def test_cli_tolerance_sets_the_vibration_limit_of_ei_and_si():
+def test_cli_tolerance_sets_the_vibration_limit_of_ei_and_si(terminal):
     """--tolerance is Singhose's V_tol: EI's residual vibration at the design frequency
     (Eq. of the EI conditions: V = vtol there), SI's bound over its band."""
     result = run("ei", "--frequency", "2", "--tolerance", "0.1")

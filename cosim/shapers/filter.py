@@ -176,9 +176,9 @@ def read_shaper(path: str | os.PathLike) -> Shaper:
     return Shaper(tuple(table["amplitudes"]), tuple(table["times"]), method, extra)
 
 
-def write_shaper(shaper: Shaper, path: str | os.PathLike, **tables: dict) -> None:
-    """Write ``shaper`` as TOML, with any further ``tables`` after ``[shaper]``; whole or not at
-    all (a temporary file renamed into place)."""
+def shaper_toml(shaper: Shaper, **tables: dict) -> str:
+    """``shaper`` as the TOML text of a shaper file, with any further ``tables`` after
+    ``[shaper]``."""
     document = {
         "shaper": {
             "method": shaper.method,
@@ -187,4 +187,10 @@ def write_shaper(shaper: Shaper, path: str | os.PathLike, **tables: dict) -> Non
         }
     }
     document.update(tables)
-    write_atomically(path, tomli_w.dumps(document))
+    return tomli_w.dumps(document)
+
+
+def write_shaper(shaper: Shaper, path: str | os.PathLike, **tables: dict) -> None:
+    """Write ``shaper`` as TOML, with any further ``tables`` after ``[shaper]``; whole or not at
+    all (a temporary file renamed into place)."""
+    write_atomically(path, shaper_toml(shaper, **tables))
