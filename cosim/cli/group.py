@@ -180,7 +180,10 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
         result = seen.result
         click.echo(f"{plant.model_name}: {shaper.method} reference to {final:g}, "
                    f"{plant.interface}, t = {result.time:g} s")
-        if seen.window_note:
+        if seen.no_equilibrium:  # a bare plant: a constant force keeps it moving
+            click.echo(f"  {seen.no_equilibrium} (a constant input keeps the plant moving): "
+                       f"ran {seen.window_note}")
+        elif seen.window_note:
             click.echo(f"  (ran {seen.window_note})")
         units = seen.units
         for name, value, kind in ([(plant.input.name, result.reference, "input")]
@@ -192,14 +195,17 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
             write_atomically(csv_path, csv_text(seen))
             click.echo(f"wrote {csv_path}")
         if plot_path:
+            from cosim.evaluation.look import plotted
             from cosim.report.figures import png_bytes, trajectory_figure
 
             title = f"{plant.model_name}: {shaper.method} reference"
             if values:
                 title += " (" + ", ".join(f"{k}={v:g}" for k, v in values.items()) + ")"
             names = list(plot_vars) or [plant.input.name, *(v.name for v in plant.outputs)]
-            figure = trajectory_figure(seen.trajectory, names, plant.input.name, title, units,
-                                       seen.step, shaper.final_time)
+            # drawn from a little before t = 0, the input at rest there: a step shows as one
+            trajectory, step = plotted(seen, plant.input.name, [v.name for v in plant.outputs])
+            figure = trajectory_figure(trajectory, names, plant.input.name, title, units, step,
+                                       shaper.final_time)
             write_atomically(plot_path, png_bytes(figure))
             click.echo(f"wrote {plot_path}")
 
