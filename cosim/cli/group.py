@@ -76,7 +76,9 @@ def _terminated(signum, frame):
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="cosim")
+# cosim.__version__ (the package is imported before its cli): the same whatever name the
+# distribution is installed under
+@click.version_option(version=sys.modules["cosim"].__version__, prog_name="cosim")
 def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
     from cosim.runtime.threads import pin_to_one_thread
@@ -211,6 +213,7 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
 
 
 from cosim.cli.design import design_command, evaluate_command  # noqa: E402
+from cosim.cli.examples import examples_command  # noqa: E402
 from cosim.cli.export import export_command  # noqa: E402
 from cosim.cli.linear import linearize_command, modes_command  # noqa: E402
 from cosim.cli.shaper import shaper_command  # noqa: E402
@@ -218,6 +221,7 @@ from cosim.cli.table import lookup_command, table_command  # noqa: E402
 
 main.add_command(design_command)
 main.add_command(evaluate_command)
+main.add_command(examples_command)
 main.add_command(export_command)
 main.add_command(linearize_command)
 main.add_command(modes_command)
