@@ -46,6 +46,15 @@ def test_the_metadata_names_a_free_distribution_and_its_license():
             assert not requirement.startswith("cosim["), requirement
 
 
+def test_the_readme_installs_the_distribution_and_copies_the_examples():
+    """The README's Install section (not its Quick start) names the distribution's own name."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Install\n", 1)[1].split("\n## ", 1)[0]
+    block = section.split("```sh\n", 1)[1].split("```", 1)[0].splitlines()
+    assert block[0] == f"pip install {DISTRIBUTION}"
+    assert block[1].startswith("cosim examples cosim-examples && cosim design cosim-examples/specs/")
+
+
 def test_the_version_option_is_the_packages():
     from conftest import cosim as run
 
