@@ -55,6 +55,26 @@ def test_the_readme_installs_the_distribution_and_copies_the_examples():
     assert block[1].startswith("cosim examples cosim-examples && cosim design cosim-examples/specs/")
 
 
+def test_the_build_hook_ships_what_cosim_examples_copies():
+    """setup.py's patterns are those of cosim examples, and they match every bundled file of the
+    repository's fmus/ and specs/ that a user needs (no build products)."""
+    import ast
+
+    from cosim.cli.examples import BUNDLED, bundled_files
+
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    (hook,) = [node.value for node in tree.body if isinstance(node, ast.Assign)
+               and [t.id for t in node.targets] == ["BUNDLED"]]
+    assert ast.literal_eval(hook) == BUNDLED
+    files = {p.as_posix() for p in bundled_files(ROOT)}
+    assert len([f for f in files if f.endswith(".fmu")]) == 4
+    assert {f for f in files if f.startswith("specs/")} == {
+        p.relative_to(ROOT).as_posix() for p in (ROOT / "specs").rglob("*.toml")}
+    sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmus" / "src").rglob("*")
+               if p.is_file() and p.suffix in (".c", ".h", ".mo", ".xml")}
+    assert sources <= files
+
+
 def test_the_version_option_is_the_packages():
     from conftest import cosim as run
 
