@@ -76,7 +76,9 @@ def _terminated(signum, frame):
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="cosim")
+# cosim.__version__ (the package is imported before its cli): the same whatever name the
+# distribution is installed under
+@click.version_option(version=sys.modules["cosim"].__version__, prog_name="cosim")
 def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
     from cosim.runtime.threads import pin_to_one_thread
@@ -180,7 +182,10 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
         result = seen.result
         click.echo(f"{plant.model_name}: {shaper.method} reference to {final:g}, "
                    f"{plant.interface}, t = {result.time:g} s")
-        if seen.window_note:
+        if seen.no_equilibrium:  # a bare plant: a constant force keeps it moving
+            click.echo(f"  {seen.no_equilibrium} (a constant input keeps the plant moving): "
+                       f"ran {seen.window_note}")
+        elif seen.window_note:
             click.echo(f"  (ran {seen.window_note})")
         units = seen.units
         for name, value, kind in ([(plant.input.name, result.reference, "input")]
@@ -192,19 +197,23 @@ def simulate(fmu, assignments, shaper_file, stop_time, settle_window, final, com
             write_atomically(csv_path, csv_text(seen))
             click.echo(f"wrote {csv_path}")
         if plot_path:
+            from cosim.evaluation.look import plotted
             from cosim.report.figures import png_bytes, trajectory_figure
 
             title = f"{plant.model_name}: {shaper.method} reference"
             if values:
                 title += " (" + ", ".join(f"{k}={v:g}" for k, v in values.items()) + ")"
             names = list(plot_vars) or [plant.input.name, *(v.name for v in plant.outputs)]
-            figure = trajectory_figure(seen.trajectory, names, plant.input.name, title, units,
-                                       seen.step, shaper.final_time)
+            # drawn from a little before t = 0, the input at rest there: a step shows as one
+            trajectory, step = plotted(seen, plant.input.name, [v.name for v in plant.outputs])
+            figure = trajectory_figure(trajectory, names, plant.input.name, title, units, step,
+                                       shaper.final_time)
             write_atomically(plot_path, png_bytes(figure))
             click.echo(f"wrote {plot_path}")
 
 
 from cosim.cli.design import design_command, evaluate_command  # noqa: E402
+from cosim.cli.examples import examples_command  # noqa: E402
 from cosim.cli.export import export_command  # noqa: E402
 from cosim.cli.linear import linearize_command, modes_command  # noqa: E402
 from cosim.cli.shaper import shaper_command  # noqa: E402
@@ -212,6 +221,7 @@ from cosim.cli.table import lookup_command, table_command  # noqa: E402
 
 main.add_command(design_command)
 main.add_command(evaluate_command)
+main.add_command(examples_command)
 main.add_command(export_command)
 main.add_command(linearize_command)
 main.add_command(modes_command)
