@@ -32,6 +32,8 @@ FAULTS = {
     "FaultyCrash": "fmi2DoStep raises SIGSEGV when k > 1.2",
     "FaultyHang": "fmi2DoStep never returns when k > 1.2",
     "FaultyReset": "fmi2Reset always returns fmi2Error",
+    "FaultyVariable": "the model description declares an output z (value reference 99) that the "
+                      "binary rejects: fmi2GetReal of it logs 'unknown value reference 99'",
 }
 
 _SOURCES = {

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from cosim.common.files import check_writable_folder, read_json, shown
+from cosim.common.files import LOCK_FILE, FolderLock, check_writable_folder, read_json, shown
 from cosim.common.progress import Phases
 from cosim.errors import BadInput
 from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
@@ -15,18 +15,22 @@ from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_desi
 CHECKPOINT_FILE = "checkpoint.json"
 
 
-def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = True,
-                   resume: bool = False) -> None:
-    """Refuse, before any work, an --out folder that cannot be written, or whose contents the
-    design would destroy: another spec's results, another spec's interrupted design (its
-    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.checkpoint.Checkpoint), files that
-    are not cosim's. ``--force`` overrides the latter three."""
+def _check_out_path(out: Path) -> None:
+    """Refuse, before any work, an --out that no folder can be made at: a file, a symbolic link
+    that leads nowhere, a place that cannot be written. Missing folders on the way are made
+    (cosim.common.files.FolderLock makes them when it takes the folder)."""
     where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
         raise BadInput(f"{where}: exists and is not a folder")
-    if explicit and not out.parent.is_dir():  # the default out/<spec name> is made as needed
-        raise BadInput(f"{where}: the folder {shown(out.parent)} does not exist")
     check_writable_folder(out, where)
+
+
+def _check_out_dir(out: Path, spec, digest: str, force: bool, resume: bool = False) -> None:
+    """Refuse, before any work, an --out folder whose contents the design would destroy:
+    another spec's results, another spec's interrupted design (its checkpoint; with ``resume``
+    the checkpoint is judged by cosim.study.checkpoint.Checkpoint), files that are not cosim's.
+    ``--force`` overrides these. Called with the folder locked (its lock file is cosim's)."""
+    where = f"--out {shown(out)}"
     if not out.is_dir() or force:
         return
     previous = _cosim_document(out / RESULTS_FILE, "results")
@@ -39,7 +43,8 @@ def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = T
         raise BadInput(f"{where} holds an interrupted design of {owner} ({CHECKPOINT_FILE}); "
                        "resume it with that spec, choose another folder, or pass --force to "
                        "discard it")
-    if previous is None and checkpoint is None and any(out.iterdir()):
+    if (previous is None and checkpoint is None
+            and any(p.name != LOCK_FILE for p in out.iterdir())):
         raise BadInput(f"{where} is a folder that holds other files; choose another folder "
                        "or pass --force to write into it")
 
@@ -78,12 +83,45 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
     from cosim.spec.reader import load_spec
     from cosim.study.checkpoint import Checkpoint
-    from cosim.study.run import run_study
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
-    _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, explicit=out_dir is not None,
-                   resume=resume)
+    _check_out_path(out)
+    with FolderLock(out, f"--out {shown(out)}"):
+        _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, resume=resume)
+        study, report, checkpoint = _design(spec, spec_file, out, workers, scheduler, resume,
+                                            skip_failed_samples)
+        checkpoint.remove()
+    click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
+               f"({study.runs} co-simulations)")
+    header, notes = summary_header(spec, bool(study.actuator))
+    click.echo(header)
+    for label, evaluation in study.evaluations["validation"].items():
+        s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
+        name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
+        line = (f"  {name:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
+                f"{s['mean']:>12.5g}")
+        if label in study.actuator:
+            d = study.actuator[label]
+            line += f" {d.peak:>14.5g}"
+            if spec.controller.limit is not None:
+                line += f" {d.saturated_time:>12.4g}" + ("  short of r at T" if d.short_of_reference else "")
+        click.echo(line)
+    _late_note([e.shaper for e in study.evaluations["validation"].values()], spec)
+    for note in notes:
+        click.echo(note)
+    if study.coupling is not None:
+        k = study.coupling
+        click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
+                   f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
+    click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
+
+
+def _design(spec, spec_file, out, workers, scheduler, resume, skip_failed_samples):
+    """The design itself, its files written into ``out`` (which the caller holds locked)."""
+    from cosim.study.checkpoint import Checkpoint
+    from cosim.study.run import run_study
+
     checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
     bar = Phases(spec.name)
     try:
@@ -108,30 +146,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
         report = write_design(study, out, bar)
     finally:
         bar.close()
-    checkpoint.remove()
-    click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
-               f"({study.runs} co-simulations)")
-    header, notes = summary_header(spec, bool(study.actuator))
-    click.echo(header)
-    for label, evaluation in study.evaluations["validation"].items():
-        s, r = evaluation.summary(), evaluation.summary(evaluation.residual)
-        name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
-        line = (f"  {name:<24} {r['max']:>12.5g} {r['mean']:>13.5g} {s['max']:>12.5g} "
-                f"{s['mean']:>12.5g}")
-        if label in study.actuator:
-            d = study.actuator[label]
-            line += f" {d.peak:>14.5g}"
-            if spec.controller.limit is not None:
-                line += f" {d.saturated_time:>12.4g}" + ("  short of r at T" if d.short_of_reference else "")
-        click.echo(line)
-    _late_note([e.shaper for e in study.evaluations["validation"].values()], spec)
-    for note in notes:
-        click.echo(note)
-    if study.coupling is not None:
-        k = study.coupling
-        click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
-                   f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
-    click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
+    return study, report, checkpoint
 
 
 # The performance column's heading: the index's own name where it is one short variable, else

@@ -16,12 +16,12 @@ import hashlib
 import os
 import shutil
 import stat
-import tempfile
 import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
+from cosim.common.files import temporary_folder
 from cosim.errors import BadInput
 from cosim.runtime.lifetime import owned_folder, remove_orphaned
 
@@ -68,11 +68,12 @@ def _positive(name: str, text: str, kind, what: str):
 
 
 def cache_folder() -> Path:
-    """This user's FMU cache in the temporary folder, made private on first use. A folder of
+    """This user's FMU cache in the temporary folder (never the working folder: see
+    cosim.common.files.temporary_folder), made private on first use. A folder of
     that name that another user owns, or others may write to, is refused: the cache holds
     native code that cosim loads."""
     uid = os.getuid() if hasattr(os, "getuid") else 0
-    folder = Path(tempfile.gettempdir()) / f"cosim-fmus-{uid}"
+    folder = temporary_folder() / f"cosim-fmus-{uid}"
     try:
         folder.mkdir(mode=0o700, exist_ok=True)
         info = folder.lstat()

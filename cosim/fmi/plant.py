@@ -11,6 +11,7 @@ integrated with fmpy's CVode.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import math
 import warnings
@@ -650,25 +651,39 @@ class ModelFunctions:
         return positions, rates
 
     def derivatives(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        self._set(x, u)
-        return self._instance.derivatives(len(self.states))
+        with self._failing():
+            self._set(x, u)
+            return self._instance.derivatives(len(self.states))
 
     def output_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        self._set(x, u)
-        return np.array(self._instance.get_real(self._output_vrs))
+        with self._failing():
+            self._set(x, u)
+            return np.array(self._instance.get_real(self._output_vrs))
 
     def directional_jacobians(self, x: np.ndarray, u: np.ndarray):
         """Exact (A, B, C, D) from the FMU's directional derivatives, or None without them."""
         if not self._instance.provides_directional_derivative:
             return None
-        self._set(x, u)
-        unknowns = self._derivative_vrs + self._output_vrs
-        columns = []
-        for known in self._state_vrs + self._input_vrs:
-            columns.append(self._instance.directional_derivative(unknowns, [known], [1.0]))
+        with self._failing():
+            self._set(x, u)
+            unknowns = self._derivative_vrs + self._output_vrs
+            columns = []
+            for known in self._state_vrs + self._input_vrs:
+                columns.append(self._instance.directional_derivative(unknowns, [known], [1.0]))
         jacobian = np.array(columns).T
         n = len(self.states)
         return jacobian[:n, :n], jacobian[:n, n:], jacobian[n:, :n], jacobian[n:, n:]
+
+    @contextlib.contextmanager
+    def _failing(self):
+        """An FMI call that fails while cosim linearizes is a SimulationFailed naming the FMU,
+        the sample (its parameters) and the FMU's own log line."""
+        self._plant._log.clear()
+        try:
+            yield
+        except FmuFailed as failure:
+            raise SimulationFailed(self._plant._failure_message(
+                failure, "failed while cosim linearized it")) from None
 
     def _set(self, x, u) -> None:
         x = np.asarray(x, dtype=float)

@@ -37,8 +37,12 @@ def load_spec(path: str | Path) -> Spec:
         naming the file, the key and its line, for anything that cannot be used.
     """
     path = Path(path)
-    if not is_utf8(path.resolve()):
-        raise BadInput(f"{shown(path.resolve())}: the spec's path is not UTF-8; cosim writes it "
+    try:
+        absolute = path.resolve()
+    except RuntimeError:  # a loop of symbolic links: read_toml says so in its words
+        absolute = path
+    if not is_utf8(absolute):
+        raise BadInput(f"{shown(absolute)}: the spec's path is not UTF-8; cosim writes it "
                        "into its results, so rename the folder or the file")
     text, document = read_toml(path, "spec")
     reader = Reader(path, text)
