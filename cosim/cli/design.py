@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
@@ -235,13 +236,14 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         click.echo(json.dumps(jsonable(document), indent=1))
         return
     names = ", ".join(samples.names)
+    labels = distinct_labels(shaper_files)
     click.echo(f"{spec.performance} at the final time over {len(samples)} samples of {names}")
-    for path, r in zip(shaper_files, rounded):
-        click.echo(f"  {Path(path).name}: {r.describe()}")
+    for label, r in zip(labels, rounded):
+        click.echo(f"  {label}: {r.describe()}")
     click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")
-    for path, evaluation in zip(shaper_files, evaluations):
+    for label, evaluation in zip(labels, evaluations):
         s = evaluation.summary()
-        name = Path(path).name + (LATE_MARK if _late(evaluation.shaper, spec) else "")
+        name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
         click.echo(f"  {name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
         r = evaluation.summary(evaluation.residual)
@@ -252,3 +254,18 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "
                        f"{c['median']:>10.5g} {c['q1']:>10.5g} {c['q3']:>10.5g}")
     _late_note([e.shaper for e in evaluations], spec)
+
+
+def distinct_labels(paths) -> list[str]:
+    """Each shaper file's row label: its name, or as many of its last folders as tell it apart
+    from the others (``a/shaper-modal.toml`` and ``b/shaper-modal.toml``). The same file given
+    twice keeps the same label."""
+    parts = [Path(os.path.abspath(p)).parts for p in paths]
+    labels = []
+    for mine in parts:
+        others = {p for p in parts if p != mine}
+        depth = 1
+        while depth < len(mine) and any(p[-depth:] == mine[-depth:] for p in others):
+            depth += 1
+        labels.append(shown(os.path.join(*mine[-depth:])))
+    return labels

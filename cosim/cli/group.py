@@ -3,6 +3,7 @@ any kind, 1 on a failure after a valid start (README: Commands)."""
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import sys
@@ -10,8 +11,8 @@ import sys
 import click
 
 from cosim.cli.common import FINITE, output_path, parse_assignments
-from cosim.common.files import is_utf8, shown
-from cosim.errors import BadInput, CosimError
+from cosim.common.files import is_utf8, shown, write_failure
+from cosim.errors import BadInput, CosimError, SimulationFailed
 
 
 class Group(click.Group):
@@ -48,12 +49,30 @@ class Group(click.Group):
         except Exception as error:
             if os.environ.get("COSIM_DEBUG"):
                 raise
-            click.echo(
-                f"cosim: internal error: {type(error).__name__}: {error} "
-                "(set COSIM_DEBUG=1 for the traceback)",
-                err=True,
-            )
-            ctx.exit(1)
+            failure = last_resort(error)
+            click.echo(f"cosim: error: {failure}", err=True)
+            ctx.exit(failure.exit_code)
+
+
+def last_resort(error: Exception) -> CosimError:
+    """The one line for an exception that reached the command line without being cosim's own:
+    what the system refused (a file, the memory, the stack) in words, with exit status 1; any
+    other is a fault in cosim itself, said so, with how to see where it happened."""
+    if isinstance(error, OSError):
+        if error.filename is not None:
+            return write_failure(error.filename, error) if error.errno in (
+                errno.ENOSPC, errno.EDQUOT) else SimulationFailed(
+                f"{shown(error.filename)}: {error.strerror or error}")
+        return SimulationFailed(f"the system refused an operation ({error.strerror or error})")
+    if isinstance(error, MemoryError):
+        return SimulationFailed("out of memory; lower [execution] workers or the samples, or "
+                                "run on a machine with more memory")
+    if isinstance(error, RecursionError):
+        return BadInput("an input is nested too deeply to read (a file of arrays or tables "
+                        "within each other thousands deep); simplify it")
+    return SimulationFailed(f"cosim stopped on an unexpected {type(error).__name__} ({error}), "
+                            "a fault in cosim rather than in its input; set COSIM_DEBUG=1 to "
+                            "see where, and please report it")
 
 
 # The reader of our output went away (``cosim linearize FMU | head``): end quietly, with the

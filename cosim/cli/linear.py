@@ -97,9 +97,12 @@ def linearize_command(fmu, assignments, reference, energy, as_json):
         damping = -value.real / omega if omega > 0 else float("nan")
         click.echo(f"{value.real:>13.6g} {value.imag:>+13.6g}j  {omega:>13.6g}  "
                    f"{abs(value.imag):>13.6g}  {omega / (2 * np.pi):>10.4g}  {damping:>9.4g}")
+    # the frequencies of M and K alone exist only where an energy output gave M and K
+    alone = (" (cosim modes shows the frequencies of M and K alone)"
+             if lin.mass_stiffness is not None else "")
     click.echo("omega in rad/s; natural: |lambda|, the undamped natural frequency of each "
                "eigenvalue; damped: |Im lambda| = natural * sqrt(1 - damping^2), the frequency "
-               "the mode rings at (cosim modes shows the frequencies of M and K alone)")
+               f"the mode rings at{alone}")
     if lin.mass_stiffness is not None:
         ms = lin.mass_stiffness
         click.echo(f"\nM and K over {', '.join(ms.positions)} "

@@ -24,7 +24,8 @@ The table file (TOML)::
     final_time = 10.0
     distance = 0.5
     method = "modal"
-    amplitudes = [...]                    # `impulses` numbers summing to 1
+    amplitudes = [...]                    # at most `impulses` numbers summing to 1 (those of
+                                          # zero amplitude left out, as in shaper files)
     times = [...]                         # from 0 to final_time, strictly ascending
     worst_cost = 1.2e-5                   # max_j w_j cost_j over the design samples (and any
                                           # samples the exchange round added)
@@ -232,8 +233,10 @@ def design_table(spec: Spec, final_times: Sequence[float],
         for session in sessions.values():
             session.close()
         executor.shutdown(wait=True, cancel_futures=True)
+    # without the impulses the optimizer left at zero amplitude, as designed shaper files are
     entries = tuple(
-        TableEntry(T, d, method, designs[(T, d, method)].shaper, designs[(T, d, method)].worst,
+        TableEntry(T, d, method, designs[(T, d, method)].shaper.without_negligible(),
+                   designs[(T, d, method)].worst,
                    designs[(T, d, method)].success, residual[(T, d, method)])
         for method in methods for d in distances for T in final_times)
     return LookupTable(str(Path(spec.path).resolve()), str(spec.fmu), methods, final_times,
@@ -459,12 +462,17 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
     corners = [(table.entry(t, d, method), a * b)
                for t, a in zip(ts, _linear_weights(ts, wt))
                for d, b in zip(ds, _linear_weights(ds, wd))]
-    taus = np.array([np.asarray(e.shaper.times) / e.final_time for e, _ in corners])
-    amps = np.array([np.asarray(e.shaper.amplitudes) for e, _ in corners])
     names = " and ".join(f"(T = {e.final_time:g} s, d = {e.distance:g})" for e, _ in corners)
-    weighty = np.max(amps, axis=0) > NEGLIGIBLE_AMPLITUDE
-    tau_spread = float(np.max(np.ptp(taus[:, weighty], axis=0), initial=0.0))
-    amp_spread = float(np.max(np.ptp(amps, axis=0)))
+    counts = sorted({len(e.shaper.times) for e, _ in corners})
+    whole = all(_spans(e) for e, _ in corners)  # none lost its first or last impulse
+    if len(counts) == 1 and whole:
+        taus = np.array([np.asarray(e.shaper.times) / e.final_time for e, _ in corners])
+        amps = np.array([np.asarray(e.shaper.amplitudes) for e, _ in corners])
+        weighty = np.max(amps, axis=0) > NEGLIGIBLE_AMPLITUDE
+        tau_spread = float(np.max(np.ptp(taus[:, weighty], axis=0), initial=0.0))
+        amp_spread = float(np.max(np.ptp(amps, axis=0)))
+    else:
+        tau_spread = amp_spread = math.inf
     if tau_spread <= TAU_TOLERANCE and amp_spread <= AMPLITUDE_TOLERANCE:
         weights = np.array([w for _, w in corners])
         shaper = _blend(table, weights @ taus, weights @ amps, final_time, method)
@@ -474,7 +482,10 @@ def lookup(table: LookupTable, final_time: float, distance: float | None = None,
     t_near = ts[0]  # the latest grid time not after final_time
     d_near = ds[0] if len(ds) == 1 or wd <= 0.5 else ds[1]
     e = table.entry(t_near, d_near, method)
-    why = (f"normalised times differ by up to {tau_spread:.3g} (> {TAU_TOLERANCE:g})"
+    why = ("they hold different numbers of impulses (" + " and ".join(map(str, counts)) + ")"
+           if len(counts) > 1 else
+           "an impulse at 0 or at T has zero amplitude in one of them" if not whole else
+           f"normalised times differ by up to {tau_spread:.3g} (> {TAU_TOLERANCE:g})"
            if tau_spread > TAU_TOLERANCE else
            f"amplitudes differ by up to {amp_spread:.3g} (> {AMPLITUDE_TOLERANCE:g})")
     gap = final_time - t_near
@@ -518,10 +529,17 @@ def _blend(table: LookupTable, tau, a, final_time: float, method: str) -> Shaper
     from cosim.robust.minimax import Filter
 
     a = a / a.sum()
-    filt = Filter(table.impulses, final_time, table.amplitude_bounds,
+    filt = Filter(len(a), final_time, table.amplitude_bounds,
                   max(table.min_spacing, SPACING_FLOOR * final_time))
     x = filt.repair(np.concatenate([a, tau[1:-1] * final_time]))
     return Shaper(filt.amplitudes(x), filt.times(x), method)
+
+
+def _spans(entry: TableEntry) -> bool:
+    """Whether the entry's impulses still run from 0 to its final time (dropping zero-amplitude
+    impulses may have taken the first or the last)."""
+    times = entry.shaper.times
+    return times[0] == 0 and abs(times[-1] - entry.final_time) <= END_TOLERANCE * entry.final_time
 
 
 def _linear_weights(values: tuple[float, ...], upper: float) -> list[float]:
@@ -681,8 +699,9 @@ def _read_entry(where: str, item: dict, key: tuple[float, float, str], impulses:
 
 
 def _entry_shaper(where: str, item: dict, T: float, method: str, impulses: int) -> Shaper:
-    """The entry's shaper: the table's number of impulses, from 0 to its final time T, with
-    amplitudes summing to 1 (Eq. 16, rest to rest)."""
+    """The entry's shaper: the table's number of impulses, from 0 to its final time T (or fewer,
+    those of zero amplitude left out, within that span), with amplitudes summing to 1 (Eq. 16,
+    rest to rest)."""
     for name in ("amplitudes", "times"):
         if not _numbers(item.get(name)):
             raise BadInput(f"{where}: {name} must be a list of numbers")
@@ -690,10 +709,14 @@ def _entry_shaper(where: str, item: dict, T: float, method: str, impulses: int) 
         shaper = Shaper(item["amplitudes"], item["times"], method)
     except BadInput as error:
         raise BadInput(f"{where}: {error}") from None
-    if len(shaper.times) != impulses:
+    if len(shaper.times) > impulses:
         raise BadInput(f"{where}: {len(shaper.times)} impulses, not the table's {impulses}")
-    if shaper.times[0] != 0 or abs(shaper.final_time - T) > END_TOLERANCE * T:
-        raise BadInput(f"{where}: times must run from 0 to its final_time {T:g}")
+    if len(shaper.times) == impulses:
+        if shaper.times[0] != 0 or abs(shaper.final_time - T) > END_TOLERANCE * T:
+            raise BadInput(f"{where}: times must run from 0 to its final_time {T:g}")
+    elif shaper.times[0] < 0 or shaper.final_time > T * (1 + END_TOLERANCE):
+        # fewer: the impulses of zero amplitude are left out, which may be the first or last
+        raise BadInput(f"{where}: times must lie within 0 to its final_time {T:g}")
     if abs(shaper.gain - 1.0) > SUM_TOLERANCE:
         raise BadInput(f"{where}: amplitudes sum to {shaper.gain:.9g}, not 1")
     return shaper

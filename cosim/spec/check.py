@@ -37,6 +37,7 @@ def check_against(spec: Spec, plant, methods: tuple[str, ...] | None = None) -> 
     _check_plant_names(reader, spec, plant)
     _check_methods(reader, spec, plant, methods)
     _check_parameters(reader, spec, plant)
+    _check_energy(reader, spec, plant)
 
 
 def _known(reader: Reader, plant, table: str, key: str, name: str, causality) -> None:
@@ -119,3 +120,39 @@ def _check_parameters(reader: Reader, spec: Spec, plant) -> None:
                             f"[{parameter.low:g}, {parameter.high:g}] reaches outside "
                             f"{parameter.name}'s declared range [{low}, {high}] in "
                             f"{plant.path.name}")
+
+
+def _check_energy(reader: Reader, spec: Spec, plant) -> None:
+    """The output named ``energy`` is an energy: near the equilibrium of the FMU's own start
+    values its Hessian in the rates (the mass matrix M of Eqs. 19-22) is positive definite. An
+    output that is not (a rate, a position) is refused here, naming the key, before any work;
+    where the check cannot be made (no Model Exchange, a closed loop, a model the linearization
+    refuses) the samples' own linearizations judge it later."""
+    if (spec.energy is None or getattr(plant, "closed_loop", False)
+            or modes_route(spec, plant) != "linearized" or "ModelExchange" not in plant.kinds):
+        return
+    import warnings
+
+    import numpy as np
+
+    from cosim.modes.linearize import mass_stiffness
+
+    try:
+        model = plant.model_functions(spec.energy)
+        try:
+            if not model.positions:
+                return
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                M = mass_stiffness(model).M
+        finally:
+            model.close()
+    except Exception:  # noqa: BLE001 - judged again, with its sample named, by the design
+        return
+    try:
+        np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        reader.fail("plant", "energy", f"{spec.energy!r} is not an energy of {plant.name}: its "
+                    "second derivatives in the rates (the mass matrix) are not positive "
+                    "definite; name the output that is the total mechanical energy, or leave "
+                    "'energy' out and use modal or direct")

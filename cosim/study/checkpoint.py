@@ -31,7 +31,7 @@ class Checkpoint:
         self.digest = self.digest_of(spec)
         self.done: dict[str, dict] = {}
         if resume:
-            self.done = self._read()
+            self.done = self._read(spec)
 
     @staticmethod
     def digest_of(spec: Spec) -> str:
@@ -42,9 +42,10 @@ class Checkpoint:
                 digest.update(block)
         return digest.hexdigest()
 
-    def _read(self) -> dict[str, dict]:
+    def _read(self, spec: Spec) -> dict[str, dict]:
         """The finished starts of the checkpoint to resume from, each checked whole: one that
-        is empty, incomplete or holds a non-finite number is refused before any work."""
+        is empty, incomplete, holds a non-finite number or does not fit the spec's filter (a
+        hand-edited file: its digest still matches) is refused before any work."""
         where = f"--resume: {shown(self.path)}"
         if not self.path.is_file():
             raise BadInput(f"--resume: there is no checkpoint {shown(self.path)} to resume "
@@ -59,7 +60,7 @@ class Checkpoint:
             raise BadInput(f"{where} belongs to another spec or FMU (or this spec changed "
                            "since); start afresh without --resume")
         for key, entry in document["starts"].items():
-            problem = _entry_problem(entry)
+            problem = _entry_problem(entry) or _misfit(entry, spec)
             if problem:
                 raise BadInput(f"{where}: start {key!r} {problem}; start afresh without "
                                "--resume")
@@ -89,6 +90,29 @@ class Checkpoint:
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+
+def _misfit(entry: dict, spec: Spec) -> str | None:
+    """What makes the finished start ``entry`` no start of ``spec``'s design, or None: the
+    method it names, the number of its impulses, their times and amplitudes against the spec's
+    [design] and [filter]."""
+    if entry["method"] not in spec.methods:
+        return (f"is of the method {entry['method']!r}, which the spec's design.methods "
+                f"({', '.join(spec.methods)}) does not ask for")
+    count = len(entry["amplitudes"])
+    if count != spec.impulses:
+        return (f"has {count} impulses, but the spec's filter.impulses asks for "
+                f"{spec.impulses}")
+    slack = 1e-9 * spec.final_time
+    if entry["times"][0] < -slack or entry["times"][-1] > spec.final_time + slack:
+        return (f"has impulse times outside [0, {spec.final_time:g}] s, the spec's "
+                "manoeuvre.final_time")
+    low, high = spec.amplitude_bounds
+    slack = 1e-6 * max(1.0, high - low)  # the optimizer keeps its bounds to its tolerance
+    if any(not low - slack <= a <= high + slack for a in entry["amplitudes"]):
+        return (f"has amplitudes outside the spec's filter.amplitude_bounds "
+                f"[{low:g}, {high:g}]")
+    return None
 
 
 # What a finished start in a checkpoint holds: key -> the types its value may have.
