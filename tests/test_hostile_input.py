@@ -570,3 +570,174 @@ def test_fewer_methods_remove_the_dropped_methods_shaper_files(tmp_path):
     assert not (out / "shaper-modal.toml").exists()
     assert (out / "shaper-direct.toml").read_text() != SHAPER
     assert (out / "notes.txt").read_text() == "the user's own"
+
+
+# -- output folders: one design at a time, links, full disks -----------------------------------
+
+def test_a_second_design_into_a_locked_folder_is_refused_at_start(tmp_path, write):
+    """Two designs into one --out: the second is refused before any work, naming the first's
+    pid; the first's files are untouched."""
+    from cosim.common.files import LOCK_FILE, FolderLock
+
+    out = tmp_path / "out"
+    with FolderLock(out, "the first design"):
+        (out / "checkpoint.json").write_text("the first design's")
+        line = refused(run("design", write(spec_text()), "--out", out), f"--out {out}",
+                       f"pid {os.getpid()}", "choose another folder")
+        assert "another cosim command" in line
+        assert (out / "checkpoint.json").read_text() == "the first design's"
+    assert not (out / LOCK_FILE).exists()
+
+
+def test_out_a_dangling_link_is_refused_before_any_work(tmp_path, write):
+    out = tmp_path / "out"
+    out.symlink_to(tmp_path / "nowhere")
+    refused(run("design", write(spec_text()), "--out", out), f"--out {out}", "symbolic link",
+            "does not exist")
+    assert out.is_symlink() and not (tmp_path / "nowhere").exists()
+
+
+def test_out_a_link_loop_is_refused_before_any_work(tmp_path, write):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    refused(run("design", write(spec_text()), "--out", tmp_path / "a" / "out"), "symbolic link")
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 64 KiB tmpfs: a checkpoint fits, results do not (root may mount one)."""
+    folder = tmp_path / "disk"
+    folder.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)],
+                             capture_output=True)
+    if mounted.returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
+def test_a_full_disk_ends_the_design_in_one_line_and_keeps_the_checkpoint(full_disk, write,
+                                                                          monkeypatch):
+    """The design itself is replaced (one finished start put in the checkpoint, as a design
+    does), the results are written by cosim's own writer onto a real full file system. --out's
+    missing parents are made."""
+    import cosim.cli.design
+    import cosim.study.run
+    from cosim.common.files import write_atomically
+    from cosim.robust.minimax import StartResult
+    from cosim.shapers.filter import Shaper
+
+    def design(spec, checkpoint, **options):
+        shaper = Shaper([1 / 6] * 6, [0.0, 2.0, 4.0, 6.0, 8.0, 12.0], "modal")
+        checkpoint.put("design/modal/random 1", StartResult("random 1", shaper, 0.1,
+                                                            [0.1], True, "ok", 3, 9, 0))
+        return "a study"
+
+    def write_design(study, out, bar):
+        write_atomically(out / "results.json", "x" * 300_000)
+
+    monkeypatch.setattr(cosim.study.run, "run_study", design)
+    monkeypatch.setattr(cosim.cli.design, "write_design", write_design)
+    out = full_disk / "a" / "b" / "c"
+    result = run("design", write(spec_text()), "--out", out)
+    assert result.exit_code == 1, (result.stderr, result.exception)
+    assert result.stderr.strip() == (f"cosim: error: cannot write {out}/results.json: the disk "
+                                     "is full (No space left on device); free some space, or "
+                                     "choose another folder")
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.json"]
+    saved = json.loads((out / "checkpoint.json").read_text())
+    assert list(saved["starts"]) == ["design/modal/random 1"]
+
+
+# -- files nested thousands deep, links in a loop ---------------------------------------------
+
+DEEP_TOML = "x = " + "[" * 3000 + "]" * 3000 + "\n"
+
+
+@pytest.mark.parametrize("argument", ["spec", "shaper"])
+def test_toml_nested_thousands_deep_is_refused(tmp_path, write, argument):
+    deep = write(DEEP_TOML, "deep.toml")
+    args = (("design", deep, "--out", tmp_path / "out") if argument == "spec" else
+            ("evaluate", write(spec_text()), deep))
+    refused(run(*args), str(deep), "nested too deeply", f"{argument} file")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_results_file_nested_100k_deep_is_refused(tmp_path, write):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.json").write_text("[" * 100_000)
+    refused(run("design", write(spec_text()), "--out", out), "results.json", "nested too deeply",
+            "--force")
+
+
+def test_a_spec_that_is_a_link_loop_is_refused(tmp_path):
+    (tmp_path / "a.toml").symlink_to(tmp_path / "b.toml")
+    (tmp_path / "b.toml").symlink_to(tmp_path / "a.toml")
+    for args in (("design", tmp_path / "a.toml", "--out", tmp_path / "out"),
+                 ("evaluate", tmp_path / "a.toml", tmp_path / "b.toml")):
+        refused(run(*args), f"{tmp_path}/a.toml", "loop of symbolic links")
+
+
+# -- a hand-edited checkpoint against the spec ------------------------------------------------
+
+SIX = {**GOOD_START, "amplitudes": [1 / 6] * 6, "times": [0.0, 2.0, 4.0, 6.0, 8.0, 12.0]}
+
+
+@pytest.mark.parametrize("entry, words", [
+    (GOOD_START, ("has 2 impulses", "filter.impulses asks for 6")),
+    ({**SIX, "times": [0.0, 2.0, 4.0, 6.0, 8.0, 13.0]}, ("outside [0, 12] s",)),
+    ({**SIX, "amplitudes": [1.5, -0.5, 0.0, 0.0, 0.0, 0.0]}, ("amplitude_bounds [0, 1]",)),
+    ({**SIX, "method": "zvd"}, ("method 'zvd'", "design.methods")),
+])
+def test_resume_checks_every_saved_start_against_the_spec(tmp_path, write, entry, words):
+    spec_path = write(spec_text())
+    out = tmp_path / "out"
+    out.mkdir()
+    good = {"design/modal/random 2": SIX}
+    text = _checkpoint(load_spec(spec_path), {**good, "design/modal/random 1": entry})
+    (out / "checkpoint.json").write_text(text)
+    refused(run("design", spec_path, "--out", out, "--resume"), "checkpoint.json",
+            "start 'design/modal/random 1'", "start afresh without --resume", *words)
+    assert (out / "checkpoint.json").read_text() == text
+
+
+# -- the temporary folder ----------------------------------------------------------------------
+
+def test_no_writable_temporary_folder_is_refused_and_nothing_lands_in_the_working_folder():
+    """In a mount namespace of the child's own (root may make one; skipped where it may not),
+    /tmp and /var/tmp are read-only, TMPDIR unset and the working folder writable (a tmpfs on
+    /mnt): Python's tempfile falls back to the working folder; cosim refuses, saying to set
+    TMPDIR, and leaves the folder as it was."""
+    env = {k: v for k, v in os.environ.items() if k not in ("TMPDIR", "TEMP", "TMP")}
+    env["PYTHONPATH"] = str(ROOT)
+    script = ("mount -t tmpfs -o ro,size=4k tmpfs /tmp && mount -t tmpfs -o ro,size=4k tmpfs "
+              "/var/tmp && mount -t tmpfs -o size=64k tmpfs /mnt && cd /mnt || exit 99\n"
+              f"{sys.executable} -m cosim.cli info {OSCILLATOR}\nstatus=$?\n"
+              'echo "left in the working folder: [$(ls -A)]"\nexit $status')
+    try:
+        result = subprocess.run(["unshare", "--mount", "--propagation", "private", "sh", "-c",
+                                 script], capture_output=True, text=True, env=env, timeout=120)
+    except (OSError, subprocess.SubprocessError):
+        result = None
+    if result is None or result.returncode == 99 or "unshare:" in result.stderr:
+        pytest.skip("cannot make a mount namespace here")
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert lines[0] == ("cosim: error: no usable temporary folder (none of $TMPDIR, /tmp, "
+                        "/var/tmp can be written, and cosim does not use the working folder "
+                        "/mnt instead); set TMPDIR to a writable folder"), lines[0]
+    assert result.stdout.strip() == "left in the working folder: []"
+
+
+# -- an output that is no energy ---------------------------------------------------------------
+
+def test_an_energy_output_that_is_no_energy_is_refused_before_any_work(tmp_path, write):
+    """energy = "y" (a position: its Hessian has no rates block): refused naming the file and
+    the key, before any progress bar, not with the eigensolver's words after it."""
+    spec = write(swap(spec_text(), 'energy = "E"', 'energy = "y"'))
+    line = refused(run("design", spec, "--out", tmp_path / "out"), str(spec), "plant.energy",
+                   "'y' is not an energy", "mass matrix")
+    assert "leading minor" not in line
+    assert not (tmp_path / "out").exists()
