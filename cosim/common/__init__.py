@@ -6,13 +6,15 @@ of the subpackages.
 
 from cosim.common.lazy import lazy_exports
 
-__all__ = ["Expression", "ExpressionError", "Phases", "Quiet", "REFERENCE", "TEXT_LIMIT",
-           "check_writable_folder", "parse_expression", "read_json", "read_text", "read_toml",
-           "shown", "write_atomically"]
+__all__ = ["Expression", "ExpressionError", "FolderLock", "LOCK_FILE", "Phases", "Quiet",
+           "REFERENCE", "TEXT_LIMIT", "check_writable_folder", "parse_expression", "read_json",
+           "read_text", "read_toml", "shown", "temporary_folder", "write_atomically",
+           "write_failure"]
 
 __getattr__, __dir__ = lazy_exports(__name__, {
     "expression": ("Expression", "ExpressionError", "REFERENCE", "parse_expression"),
-    "files": ("TEXT_LIMIT", "check_writable_folder", "read_json", "read_text", "shown", "write_atomically"),
+    "files": ("FolderLock", "LOCK_FILE", "TEXT_LIMIT", "check_writable_folder", "read_json",
+              "read_text", "shown", "temporary_folder", "write_atomically", "write_failure"),
     "progress": ("Phases", "Quiet"),
     "toml": ("read_toml",),
 })
