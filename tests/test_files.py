@@ -10,8 +10,14 @@ from pathlib import Path
 
 import pytest
 
-from cosim.common.files import (LOCK_FILE, TEXT_LIMIT, FolderLock, read_json, temporary_folder,
-                                write_atomically)
+from cosim.common.files import (
+    LOCK_FILE,
+    TEXT_LIMIT,
+    FolderLock,
+    read_json,
+    temporary_folder,
+    write_atomically,
+)
 from cosim.common.toml import read_toml
 from cosim.errors import BadInput, SimulationFailed
 

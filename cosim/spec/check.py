@@ -147,7 +147,7 @@ def _check_energy(reader: Reader, spec: Spec, plant) -> None:
                 M = mass_stiffness(model).M
         finally:
             model.close()
-    except Exception:  # noqa: BLE001 - judged again, with its sample named, by the design
+    except Exception:
         return
     try:
         np.linalg.cholesky(M)
