@@ -147,7 +147,7 @@ def _check_energy(reader: Reader, spec: Spec, plant) -> None:
                 M = mass_stiffness(model).M
         finally:
             model.close()
-    except Exception:
+    except Exception:  # whatever fails here fails again in the design, its sample named
         return
     try:
         np.linalg.cholesky(M)
