@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
 
-from cosim.common.files import check_writable_folder, read_json, shown
+from cosim.common.files import LOCK_FILE, FolderLock, check_writable_folder, read_json, shown
 from cosim.common.progress import Phases
 from cosim.errors import BadInput
 from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
@@ -15,18 +16,22 @@ from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_desi
 CHECKPOINT_FILE = "checkpoint.json"
 
 
-def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = True,
-                   resume: bool = False) -> None:
-    """Refuse, before any work, an --out folder that cannot be written, or whose contents the
-    design would destroy: another spec's results, another spec's interrupted design (its
-    checkpoint; with ``resume`` the checkpoint is judged by cosim.study.checkpoint.Checkpoint), files that
-    are not cosim's. ``--force`` overrides the latter three."""
+def _check_out_path(out: Path) -> None:
+    """Refuse, before any work, an --out that no folder can be made at: a file, a symbolic link
+    that leads nowhere, a place that cannot be written. Missing folders on the way are made
+    (cosim.common.files.FolderLock makes them when it takes the folder)."""
     where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
         raise BadInput(f"{where}: exists and is not a folder")
-    if explicit and not out.parent.is_dir():  # the default out/<spec name> is made as needed
-        raise BadInput(f"{where}: the folder {shown(out.parent)} does not exist")
     check_writable_folder(out, where)
+
+
+def _check_out_dir(out: Path, spec, digest: str, force: bool, resume: bool = False) -> None:
+    """Refuse, before any work, an --out folder whose contents the design would destroy:
+    another spec's results, another spec's interrupted design (its checkpoint; with ``resume``
+    the checkpoint is judged by cosim.study.checkpoint.Checkpoint), files that are not cosim's.
+    ``--force`` overrides these. Called with the folder locked (its lock file is cosim's)."""
+    where = f"--out {shown(out)}"
     if not out.is_dir() or force:
         return
     previous = _cosim_document(out / RESULTS_FILE, "results")
@@ -39,7 +44,8 @@ def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = T
         raise BadInput(f"{where} holds an interrupted design of {owner} ({CHECKPOINT_FILE}); "
                        "resume it with that spec, choose another folder, or pass --force to "
                        "discard it")
-    if previous is None and checkpoint is None and any(out.iterdir()):
+    if (previous is None and checkpoint is None
+            and any(p.name != LOCK_FILE for p in out.iterdir())):
         raise BadInput(f"{where} is a folder that holds other files; choose another folder "
                        "or pass --force to write into it")
 
@@ -78,37 +84,15 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
     from cosim.spec.reader import load_spec
     from cosim.study.checkpoint import Checkpoint
-    from cosim.study.run import run_study
 
     spec = load_spec(spec_file)
     out = Path(out_dir) if out_dir else Path("out") / spec.name
-    _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, explicit=out_dir is not None,
-                   resume=resume)
-    checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
-    bar = Phases(spec.name)
-    try:
-        study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
-                          checkpoint=checkpoint,
-                          skip_failed_samples=skip_failed_samples or spec.skip_failed_samples)
-    except KeyboardInterrupt:
-        bar.close()
-        saved = len(checkpoint.done)
-        if saved:
-            click.echo(f"cosim: interrupted; {saved} finished starts are saved in "
-                       f"{checkpoint.path}: continue with cosim design {spec_file} --out {out} "
-                       "--resume", err=True)
-        else:
-            click.echo("cosim: interrupted before any start had finished; nothing was saved, "
-                       "so run the design again to start it", err=True)
-        raise SystemExit(130) from None
-    except BaseException:
-        bar.close()
-        raise
-    try:
-        report = write_design(study, out, bar)
-    finally:
-        bar.close()
-    checkpoint.remove()
+    _check_out_path(out)
+    with FolderLock(out, f"--out {shown(out)}"):
+        _check_out_dir(out, spec, Checkpoint.digest_of(spec), force, resume=resume)
+        study, report, checkpoint = _design(spec, spec_file, out, workers, scheduler, resume,
+                                            skip_failed_samples)
+        checkpoint.remove()
     click.echo(f"{spec.name}: {len(study.designs)} shapers designed in {study.elapsed:.1f} s "
                f"({study.runs} co-simulations)")
     header, notes = summary_header(spec, bool(study.actuator))
@@ -133,6 +117,38 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
         click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
                    f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
+
+
+def _design(spec, spec_file, out, workers, scheduler, resume, skip_failed_samples):
+    """The design itself, its files written into ``out`` (which the caller holds locked)."""
+    from cosim.study.checkpoint import Checkpoint
+    from cosim.study.run import run_study
+
+    checkpoint = Checkpoint(out / CHECKPOINT_FILE, spec, resume)
+    bar = Phases(spec.name)
+    try:
+        study = run_study(spec, workers=workers, progress=bar, scheduler=scheduler,
+                          checkpoint=checkpoint,
+                          skip_failed_samples=skip_failed_samples or spec.skip_failed_samples)
+    except KeyboardInterrupt:
+        bar.close()
+        saved = len(checkpoint.done)
+        if saved:
+            click.echo(f"cosim: interrupted; {saved} finished starts are saved in "
+                       f"{checkpoint.path}: continue with cosim design {spec_file} --out {out} "
+                       "--resume", err=True)
+        else:
+            click.echo("cosim: interrupted before any start had finished; nothing was saved, "
+                       "so run the design again to start it", err=True)
+        raise SystemExit(130) from None
+    except BaseException:
+        bar.close()
+        raise
+    try:
+        report = write_design(study, out, bar)
+    finally:
+        bar.close()
+    return study, report, checkpoint
 
 
 # The performance column's heading: the index's own name where it is one short variable, else
@@ -222,13 +238,14 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         click.echo(json.dumps(jsonable(document), indent=1))
         return
     names = ", ".join(samples.names)
+    labels = distinct_labels(shaper_files)
     click.echo(f"{spec.performance} at the final time over {len(samples)} samples of {names}")
-    for path, r in zip(shaper_files, rounded):
-        click.echo(f"  {Path(path).name}: {r.describe()}")
+    for label, r in zip(labels, rounded):
+        click.echo(f"  {label}: {r.describe()}")
     click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")
-    for path, evaluation in zip(shaper_files, evaluations):
+    for label, evaluation in zip(labels, evaluations):
         s = evaluation.summary()
-        name = Path(path).name + (LATE_MARK if _late(evaluation.shaper, spec) else "")
+        name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
         click.echo(f"  {name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
         r = evaluation.summary(evaluation.residual)
@@ -239,3 +256,18 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "
                        f"{c['median']:>10.5g} {c['q1']:>10.5g} {c['q3']:>10.5g}")
     _late_note([e.shaper for e in evaluations], spec)
+
+
+def distinct_labels(paths) -> list[str]:
+    """Each shaper file's row label: its name, or as many of its last folders as tell it apart
+    from the others (``a/shaper-modal.toml`` and ``b/shaper-modal.toml``). The same file given
+    twice keeps the same label."""
+    parts = [Path(os.path.abspath(p)).parts for p in paths]
+    labels = []
+    for mine in parts:
+        others = {p for p in parts if p != mine}
+        depth = 1
+        while depth < len(mine) and any(p[-depth:] == mine[-depth:] for p in others):
+            depth += 1
+        labels.append(shown(os.path.join(*mine[-depth:])))
+    return labels
