@@ -20,6 +20,32 @@ import numpy as np
 # form), so the Model Exchange path asks CVode for 1/100 of the tolerance to match Co-Simulation.
 CVODE_TOLERANCE_FACTOR = 0.01
 
+# FMI 3 arrays: an element of an array variable is addressed above this layer by one integer, its
+# element reference, past the 32 bits of an FMI value reference: (flat index + 1) * 2**32 + vr.
+_ELEMENT_SHIFT = 32
+_VR_MASK = (1 << _ELEMENT_SHIFT) - 1
+
+
+def element_reference(vr: int, index: int) -> int:
+    """The reference of element ``index`` (0-based, row-major) of the array variable ``vr``."""
+    return ((index + 1) << _ELEMENT_SHIFT) | vr
+
+
+def split_reference(reference: int) -> tuple[int, int | None]:
+    """(value reference, flat index) of an element reference; (vr, None) for a whole variable."""
+    index = (reference >> _ELEMENT_SHIFT) - 1
+    return reference & _VR_MASK, (index if index >= 0 else None)
+
+
+def parse_start(text) -> list[float] | None:
+    """The start attribute of an FMI 3 variable as numbers (arrays list them space-separated)."""
+    if text is None:
+        return None
+    try:
+        return [float(part) for part in str(text).split()]
+    except ValueError:
+        return None
+
 
 
 @functools.cache
@@ -312,12 +338,66 @@ class Fmi3Instance(Instance):
             )
         )
         self.nx = self.fmu.getNumberOfContinuousStates() if self.interface == "ModelExchange" else 0
+        self._layout()
+
+    def _layout(self) -> None:
+        """The arrays and structural parameters of the model description: each array's
+        dimensions (fixed sizes, or structural parameters' value references), the structural
+        parameters' current values and each array's values as last written (its start values
+        until then): an element is written by writing its whole array."""
+        variables = self.md.modelVariables
+        self.structural = {v.valueReference: int(float(v.start)) for v in variables
+                           if v.causality == "structuralParameter" and v.start is not None}
+        self.dimensions = {v.valueReference: [(d.start, d.valueReference) for d in v.dimensions]
+                           for v in variables if v.dimensions}
+        self._starts = {vr: parse_start(v.start) for v in variables
+                        if (vr := v.valueReference) in self.dimensions}
+        self.held = {vr: list(start) if start is not None else None
+                     for vr, start in self._starts.items()}
+
+    def size(self, vr: int) -> int:
+        """How many values the variable ``vr`` has now (1 for a scalar)."""
+        size = 1
+        for fixed, reference in self.dimensions.get(vr, ()):
+            size *= int(fixed) if fixed is not None else self.structural[reference]
+        return size
+
+    def reset(self) -> bool:
+        if not super().reset():
+            return False
+        self._layout()  # the FMU is back at its start values and structure
+        return True
 
     def _initialize(self, tolerance, stop_time, values: dict[int, float]) -> None:
+        """Structural parameters in Configuration Mode first, then every array whose values
+        are known at its (new) size, then the other values given."""
         fmu = self.fmu
-        self.set_real(list(values), list(values.values()))
+        structural = {vr: int(v) for vr, v in values.items() if vr in self.structural}
+        if structural:
+            self.call(fmu.enterConfigurationMode)
+            self.call(fmu.setUInt64, list(structural), list(structural.values()))
+            self.call(fmu.exitConfigurationMode)
+            self.structural.update(structural)
+            for vr, held in self.held.items():  # inputs resized: at rest (zero) until set
+                if (held is None or len(held) != self.size(vr)) and self._causality(vr) == "input":
+                    self.held[vr] = [0.0] * self.size(vr)
+        rest = {vr: v for vr, v in values.items() if vr not in structural}
+        arrays = [vr for vr, held in self.held.items()
+                  if held is not None and len(held) == self.size(vr) and vr not in rest
+                  and self._settable(vr)]
+        self._write(arrays, [self.held[vr] for vr in arrays])
+        self.set_real(list(rest), list(rest.values()))
         self.call(fmu.enterInitializationMode, tolerance, 0.0, stop_time)
         self.call(fmu.exitInitializationMode)
+        if self.interface == "ModelExchange":
+            self.nx = self.fmu.getNumberOfContinuousStates()
+
+    def _causality(self, vr: int) -> str:
+        return next(v.causality for v in self.md.modelVariables if v.valueReference == vr)
+
+    def _settable(self, vr: int) -> bool:
+        variable = next(v for v in self.md.modelVariables if v.valueReference == vr)
+        return variable.causality in ("parameter", "input") and variable.type == "Float64"
 
     def _update_discrete_states(self):
         return self.call(self.fmu.updateDiscreteStates)
@@ -331,8 +411,50 @@ class Fmi3Instance(Instance):
             raise FmuFailed("the FMU asked to terminate the simulation")
 
     def set_real(self, vrs, values) -> None:
+        """Set Float64 variables: ``vrs`` are value references (with a sequence of all its
+        values for an array) or element references (cosim holds the rest of the array at its
+        values as last written, and writes it whole)."""
+        if not vrs:
+            return
+        order: list[int] = []
+        whole: dict[int, list[float]] = {}
+        for reference, value in zip(vrs, values):
+            vr, index = split_reference(reference)
+            if index is None and vr not in self.dimensions:
+                whole[vr] = [value]
+            elif index is None:
+                whole[vr] = [float(x) for x in value]
+                self.held[vr] = list(whole[vr])
+            else:
+                held = self.held.get(vr)
+                if held is None or len(held) != self.size(vr):
+                    raise FmuFailed(f"cosim knows no values of the whole array {vr} to set its "
+                                    f"element {index + 1} in; set the whole array first")
+                held[index] = float(value)
+                whole[vr] = held
+            if vr not in order:
+                order.append(vr)
+        self._write(order, [whole[vr] for vr in order])
+
+    def _write(self, vrs: list[int], arrays: list[list[float]]) -> None:
+        for vr, array in zip(vrs, arrays):
+            if len(array) != self.size(vr):  # never hand the FMU a call cosim got wrong
+                raise ValueError(f"value reference {vr} takes {self.size(vr)} values, not "
+                                 f"{len(array)}")
         if vrs:
-            self.call(self.fmu.setFloat64, vrs, values)
+            self.call(self.fmu.setFloat64, vrs, [x for array in arrays for x in array])
 
     def get_real(self, vrs) -> list[float]:
-        return self.call(self.fmu.getFloat64, vrs) if vrs else []
+        """Float64 values of value references (scalars) and element references; each array
+        read is read whole, once."""
+        if not vrs:
+            return []
+        parts = [split_reference(reference) for reference in vrs]
+        bases = list(dict.fromkeys(vr for vr, _ in parts))
+        sizes = [self.size(vr) for vr in bases]
+        flat = self.call(self.fmu.getFloat64, bases, sum(sizes))
+        at, offsets = 0, {}
+        for vr, size in zip(bases, sizes):
+            offsets[vr] = at
+            at += size
+        return [flat[offsets[vr] + (index or 0)] for vr, index in parts]

@@ -11,6 +11,7 @@ integrated with fmpy's CVode.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import warnings
@@ -24,7 +25,14 @@ import numpy as np
 from cosim.common.expression import REFERENCE, parse_expression
 from cosim.errors import BadInput, SimulationFailed
 from cosim.fmi.archive import Limits, locked, unpack
-from cosim.fmi.instance import Fmi2Instance, Fmi3Instance, FmuFailed, Instance
+from cosim.fmi.instance import (
+    Fmi2Instance,
+    Fmi3Instance,
+    FmuFailed,
+    Instance,
+    element_reference,
+    parse_start,
+)
 from cosim.run.schedule import MERGE_INTERVAL, RunResult, restart_point, run_schedule, switch_points
 from cosim.run.settle import Residual, Window, continue_over
 from cosim.shapers.filter import Shaper
@@ -47,10 +55,25 @@ class Variable:
     unit: str | None = None
     description: str | None = None
     derivative_of: str | None = None  # for a derivative variable: the state it differentiates
+    # FMI 3 arrays: each dimension a fixed size or the name of a structural parameter; the shape
+    # those give now, and the start values (row-major) where the FMU declares them
+    dimensions: tuple = ()
+    shape: tuple[int, ...] | None = None
+    starts: tuple[float, ...] | None = None
+    element_of: str | None = None  # for an element such as A[2,1]: its array, A
 
     def __str__(self) -> str:
         parts = [f"{self.name}"]
-        if self.start is not None:
+        if self.shape is not None:
+            sizes = " x ".join(str(n) for n in self.shape)
+            named = " x ".join(str(d) for d in self.dimensions)
+            parts.append(f"[{sizes}]" + (f" ({named})" if named != sizes else ""))
+            if self.starts is not None:
+                shown = format_value(np.reshape(self.starts, self.shape).tolist()
+                                     if len(self.starts) == math.prod(self.shape) else
+                                     list(self.starts))
+                parts.append(f"= {shown}")
+        elif self.start is not None:
             parts.append(f"= {self.start:g}")
         if self.unit:
             parts.append(f"[{self.unit}]")
@@ -59,6 +82,17 @@ class Variable:
         if self.description:
             parts.append(f"  {self.description}")
         return " ".join(parts)
+
+
+def format_value(value) -> str:
+    """A parameter's value as messages show it: ``0.6``, ``[[0, 1], [-4, -0.1]]``."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
+    return f"{value:g}"
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    return " x ".join(str(n) for n in shape)
 
 
 def _range(low: float | None, high: float | None) -> str:
@@ -120,7 +154,6 @@ class Plant:
         self._ensure_binary()
         experiment_tolerance = self.default_experiment.get("tolerance")
         self.tolerance = tolerance or experiment_tolerance or DEFAULT_TOLERANCE
-        self._parameters: dict[str, float] = {}
         self._instance: Instance | None = None
         self._warned_reset = False
         self._log: list[str] = []  # the FMU's log lines since the current run started
@@ -140,29 +173,39 @@ class Plant:
         self.fmi_version = md.fmiVersion
         self.model_name = md.modelName
         variables = {}
+        by_reference = {v.valueReference: v.name for v in md.modelVariables}
         for v in md.modelVariables:
+            dimensions = tuple(int(d.start) if d.start is not None
+                               else by_reference.get(d.valueReference, d.valueReference)
+                               for d in getattr(v, "dimensions", ()))
+            starts = parse_start(v.start) if dimensions else None
             variables[v.name] = Variable(
                 name=v.name,
                 value_reference=v.valueReference,
                 type=v.type,
                 causality=v.causality,
                 variability=v.variability,
-                start=_number(v.start),
+                start=None if dimensions else _number(v.start),
                 min=_number(v.min),
                 max=_number(v.max),
                 unit=v.declaredType.unit if v.unit is None and v.declaredType else v.unit,
                 description=v.description,
                 derivative_of=v.derivative.name if v.derivative is not None else None,
+                dimensions=dimensions,
+                starts=tuple(starts) if starts is not None else None,
             )
-        self.variables: dict[str, Variable] = variables
-        self.states = [d.variable.derivative.name for d in md.derivatives]
-        self._derivative_names = [d.variable.name for d in md.derivatives]
+        self._declared: dict[str, Variable] = variables
+        self._state_arrays = [d.variable.derivative.name for d in md.derivatives]
+        self._derivative_arrays = [d.variable.name for d in md.derivatives]
         self.parameters = [v for v in variables.values() if v.causality == "parameter"]
+        self.structural_parameters = [
+            v for v in variables.values() if v.causality == "structuralParameter"
+        ]
         self.calculated_parameters = [
             v for v in variables.values() if v.causality == "calculatedParameter"
         ]
-        self.inputs = [v for v in variables.values() if v.causality == "input"]
-        self.outputs = [v for v in variables.values() if v.causality == "output"]
+        self._parameters: dict[str, float] = {}
+        self._expand()
         de = md.defaultExperiment
         self.default_experiment = {}
         if de is not None:
@@ -183,6 +226,52 @@ class Plant:
             )
             if present is not None
         ]
+
+    def _structure(self) -> dict[str, int]:
+        """The structural parameters' values: as set, else their start values."""
+        values = {v.name: int(v.start) for v in self.structural_parameters if v.start is not None}
+        values.update({n: int(x) for n, x in self._parameters.items() if n in values})
+        return values
+
+    def _expand(self) -> None:
+        """``variables`` with an entry per element of every array (``A[2,1]``, 1-based as FMI
+        writes them) at the shape the structural parameters give now, and the states, inputs
+        and outputs as scalars (the elements in place of their arrays)."""
+        structure = self._structure()
+        variables: dict[str, Variable] = {}
+        elements: dict[str, list[str]] = {}
+        for v in self._declared.values():
+            if not v.dimensions:
+                variables[v.name] = v
+                continue
+            shape = tuple(d if isinstance(d, int) else structure.get(d, 0) for d in v.dimensions)
+            whole = dataclasses.replace(v, shape=shape)
+            variables[v.name] = whole
+            fits = v.starts is not None and len(v.starts) == math.prod(shape)
+            names = []
+            for flat, index in enumerate(np.ndindex(*shape)):
+                name = f"{v.name}[{','.join(str(i + 1) for i in index)}]"
+                names.append(name)
+                variables[name] = Variable(
+                    name=name, value_reference=element_reference(v.value_reference, flat),
+                    type=v.type, causality=v.causality, variability=v.variability,
+                    start=v.starts[flat] if fits else None, min=v.min, max=v.max, unit=v.unit,
+                    description=v.description, element_of=v.name,
+                    derivative_of=(f"{v.derivative_of}[{name[len(v.name) + 1:]}"
+                                   if v.derivative_of else None))
+            elements[v.name] = names
+        self.variables: dict[str, Variable] = variables
+
+        def scalars(names):
+            return [e for n in names for e in elements.get(n, [n])]
+
+        self.states = scalars(self._state_arrays)
+        self._derivative_names = scalars(self._derivative_arrays)
+        self.inputs = [variables[n] for n in scalars(v.name for v in self._declared.values()
+                                                      if v.causality == "input")]
+        self.outputs = [variables[n] for n in scalars(v.name for v in self._declared.values()
+                                                       if v.causality == "output")]
+        self.arrays = [variables[n] for n in elements]
 
     def _choose_interface(self, interface: str | None) -> str:
         if not self.kinds:
@@ -271,9 +360,17 @@ class Plant:
     # -- parameters --------------------------------------------------------------------------
 
     def set_parameters(self, values: dict[str, float]) -> None:
-        """Set parameters (or start values of states) for every following run."""
-        checked = {}
-        for name, value in values.items():
+        """Set parameters (or start values of states) for every following run: numbers, an
+        FMI 3 array whole as a (nested) sequence of its shape, one element as ``A[2,1]``, and
+        structural parameters (whole numbers; they are set first and give the arrays' shapes)."""
+        def structural(name):
+            return name in self.variables and self.variables[name].causality == "structuralParameter"
+
+        ordered = sorted(values.items(), key=lambda item: not structural(item[0]))
+        for name, value in ordered:
+            if structural(name):
+                self._set_structural(name, value)
+                continue
             variable = self.variable(name)
             if variable.causality == "calculatedParameter":
                 raise BadInput(f"{name!r} is a calculated parameter of {self.name}; set the "
@@ -287,6 +384,12 @@ class Plant:
                 )
             if variable.type not in ("Real", "Float64"):
                 raise BadInput(f"{name!r} is of type {variable.type}; cosim sets only real values")
+            if variable.shape is not None:
+                self._set_array(variable, value)
+                continue
+            if isinstance(value, (list, tuple, np.ndarray)):
+                raise BadInput(f"{name!r} in {self.name} is a scalar: give it one number, not "
+                               f"{format_value(value)}")
             try:
                 number = float(value)
             except (TypeError, ValueError):
@@ -298,8 +401,58 @@ class Plant:
             ):
                 raise BadInput(f"{name} = {number:g} is outside its declared range: "
                                f"{name} {_range(variable.min, variable.max)}")
-            checked[name] = number
-        self._parameters.update(checked)
+            self._parameters[name] = number
+
+    def _set_structural(self, name: str, value) -> None:
+        variable = self.variables[name]
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            number = math.nan
+        if isinstance(value, bool) or not math.isfinite(number) or not number.is_integer():
+            shown = format_value(value) if isinstance(value, (list, tuple)) else repr(value)
+            raise BadInput(f"{name!r} is a structural parameter of {self.name} (a size): give "
+                           f"it a whole number, not {shown}")
+        if variable.min is not None and number < variable.min or (
+            variable.max is not None and number > variable.max
+        ):
+            raise BadInput(f"{name} = {number:g} is outside its declared range: "
+                           f"{name} {_range(variable.min, variable.max)}")
+        if variable.type not in ("UInt64", "UInt32", "UInt16", "UInt8", "Int64", "Int32",
+                                 "Int16", "Int8"):
+            raise BadInput(f"{name!r} is a structural parameter of type {variable.type}; "
+                           "cosim sets integer structural parameters only")
+        self._parameters[name] = int(number)
+        self._expand()
+
+    def _set_array(self, variable: Variable, value) -> None:
+        name, shape = variable.name, variable.shape
+        named = " x ".join(str(d) for d in variable.dimensions)
+        if not isinstance(value, (list, tuple, np.ndarray)):
+            hint = (f"{name}[{','.join('1' * len(shape))}]" if shape else name)
+            raise BadInput(f"{name!r} in {self.name} is a {_shape_text(shape)} array ({named}): "
+                           f"give all {math.prod(shape)} values as a (nested) array of that "
+                           f"shape, or set one element by its name such as {hint!r}")
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise BadInput(f"value of {name!r} must be a rectangular array of numbers of shape "
+                           f"{_shape_text(shape)}, not {format_value(value)}") from None
+        if array.shape != shape:
+            raise BadInput(f"{name!r} in {self.name} is {_shape_text(shape)} ({named}) with "
+                           f"{', '.join(f'{k} = {v}' for k, v in self._structure().items())}"
+                           f"; the value given is {_shape_text(array.shape) or 'a scalar'}")
+        if not np.all(np.isfinite(array)):
+            raise BadInput(f"every value of {name!r} must be finite")
+        low, high = variable.min, variable.max
+        if (low is not None and array.min() < low) or (high is not None and array.max() > high):
+            raise BadInput(f"a value of {name} is outside its declared range: "
+                           f"{name} {_range(low, high)}")
+        for other in [n for n in self._parameters
+                      if self.variables.get(n) and self.variables[n].element_of == name]:
+            del self._parameters[other]  # the whole array replaces elements set before
+        self._parameters.pop(name, None)
+        self._parameters[name] = tuple(array.ravel().tolist())
 
     @property
     def parameter_values(self) -> dict[str, float]:
@@ -506,8 +659,29 @@ class Plant:
         return RunResult(stop_time, r, states, outputs)
 
     def _start_values(self, initial: float) -> dict[int, float]:
-        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
+        values = self._parameter_values()
         values[self.input.value_reference] = float(initial)
+        return values
+
+    def _parameter_values(self) -> dict[int, float]:
+        """Value reference (element reference for an element) -> value of everything set, whole
+        arrays (flat, row-major) before elements; BadInput where a resized array has no values
+        of its new shape (cosim never writes the FMU an array of the wrong size)."""
+        for array in self.arrays:
+            shape, starts = array.shape, array.starts
+            if (array.causality == "parameter" and array.name not in self._parameters
+                    and (starts is None or len(starts) != math.prod(shape))):
+                sizes = ", ".join(f"{k} = {v}" for k, v in self._structure().items())
+                have = f"{len(starts)} start values" if starts else "no start values"
+                raise BadInput(f"with {sizes}, {array.name} in {self.name} is "
+                               f"{_shape_text(shape)} and the FMU declares {have} for it: set "
+                               f"{array.name} as well (a TOML array of that shape)")
+        values = {}
+        for later in (False, True):
+            for name, value in self._parameters.items():
+                variable = self.variables[name]
+                if (variable.element_of is not None) == later:
+                    values[variable.value_reference] = value
         return values
 
     def _ready_instance(self) -> Instance:
@@ -535,7 +709,13 @@ class Plant:
     def describe_parameters(self) -> str:
         if not self._parameters:
             return "the default parameters"
-        return ", ".join(f"{k} = {v:g}" for k, v in self._parameters.items())
+        return ", ".join(f"{k} = {self._shown(k, v)}" for k, v in self._parameters.items())
+
+    def _shown(self, name: str, value) -> str:
+        variable = self.variables.get(name)
+        if variable is not None and variable.shape is not None and isinstance(value, tuple):
+            return format_value(np.reshape(value, variable.shape).tolist())
+        return format_value(value)
 
     def _drop_instance(self) -> None:
         if self._instance is not None:
@@ -562,10 +742,10 @@ class Plant:
             )
         if energy_output is not None and energy_output not in {v.name for v in self.outputs}:
             energy_output = None
+        values = self._parameter_values()
         instance = self._new_instance("ModelExchange")
         self._log.clear()
         try:
-            values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
             for name in inputs or [self.input.name]:
                 values.setdefault(self.variables[name].value_reference, 0.0)
             instance.start(self.tolerance, None, values, continuous=True)
@@ -581,9 +761,9 @@ class Plant:
         """This plant's instance, reset and initialized for a run to ``stop_time`` with the
         parameters set so far and the real ``inputs`` at the given values, for a caller that
         steps it itself; a Model Exchange instance is left in continuous-time mode."""
+        values = self._parameter_values()
         instance = self._ready_instance()
         self._log.clear()
-        values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
         values.update({self.variables[n].value_reference: float(v) for n, v in inputs.items()})
         try:
             instance.start(self.tolerance, stop_time, values, continuous=True)
