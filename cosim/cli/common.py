@@ -7,19 +7,22 @@ from pathlib import Path
 
 import click
 
+from cosim.common.arrays import parse_value
 from cosim.common.files import check_writable_folder, shown
 from cosim.errors import BadInput
 
 
 def parse_assignments(assignments) -> dict[str, float]:
-    """``["k=0.6", "kp=5"]`` -> ``{"k": 0.6, "kp": 5.0}``; BadInput for anything else."""
+    """``["k=0.6", "kp=5", "A=[[0,1],[-4,-0.1]]", "A[2,1]=-4"]`` -> ``{"k": 0.6, "kp": 5.0,
+    "A": ArrayValue(...), "A[2,1]": -4.0}``: a number, or a whole array as TOML writes it;
+    BadInput for anything else."""
     values: dict[str, float] = {}
     for text in assignments:
         name, equals, value = text.partition("=")
         name, value = name.strip(), value.strip()
         if not equals or not name:
             raise BadInput(f"--set expects NAME=VALUE, not {text!r}")
-        values[name] = parse_number(value, f"--set {name}")
+        values[name] = parse_value(value, f"--set {name}")
     return values
 
 

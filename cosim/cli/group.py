@@ -107,6 +107,13 @@ def info(fmu):
                 click.echo(f"  {variable}")
 
         section("parameters", plant.parameters)
+        if plant.structural_parameters:
+            section("structural parameters (sizes, set in configuration mode)",
+                    plant.structural_parameters)
+        others = [v for v in plant.arrays if v.causality != "parameter"]
+        if others:
+            section("arrays of inputs, outputs and states (elements are named x[i], from 1)",
+                    others)
         if plant.calculated_parameters:
             section("calculated parameters", plant.calculated_parameters)
         section("inputs", plant.inputs)

@@ -194,7 +194,7 @@ class Plant:
                 dimensions=dimensions,
                 starts=tuple(starts) if starts is not None else None,
             )
-        self._declared: dict[str, Variable] = variables
+        self._declared: dict[str, Variable] = self._integer_ranges(variables)
         self._state_arrays = [d.variable.derivative.name for d in md.derivatives]
         self._derivative_arrays = [d.variable.name for d in md.derivatives]
         self.parameters = [v for v in variables.values() if v.causality == "parameter"]
@@ -226,6 +226,27 @@ class Plant:
             )
             if present is not None
         ]
+
+    def _integer_ranges(self, variables: dict[str, Variable]) -> dict[str, Variable]:
+        """The min and max of FMI 3 unsigned integer variables (fmpy 0.3 keeps those of signed
+        ones only), read from modelDescription.xml: they bound the structural parameters."""
+        unsigned = [v.name for v in variables.values()
+                    if v.type.startswith("UInt") and v.min is None and v.max is None]
+        if not unsigned:
+            return variables
+        import xml.etree.ElementTree as ElementTree
+
+        try:
+            root = ElementTree.parse(self._directory / "modelDescription.xml").getroot()
+        except (OSError, ElementTree.ParseError):
+            return variables
+        for element in root.iter():
+            name = element.get("name")
+            if name in unsigned and element.tag.startswith("UInt"):
+                variables[name] = dataclasses.replace(variables[name],
+                                                      min=_number(element.get("min")),
+                                                      max=_number(element.get("max")))
+        return variables
 
     def _structure(self) -> dict[str, int]:
         """The structural parameters' values: as set, else their start values."""
@@ -272,6 +293,7 @@ class Plant:
         self.outputs = [variables[n] for n in scalars(v.name for v in self._declared.values()
                                                        if v.causality == "output")]
         self.arrays = [variables[n] for n in elements]
+        self.parameters = [variables[v.name] for v in self.parameters]
 
     def _choose_interface(self, interface: str | None) -> str:
         if not self.kinds:

@@ -98,8 +98,14 @@ def _check_methods(reader: Reader, spec: Spec, plant, methods: tuple[str, ...]) 
 def _check_parameters(reader: Reader, spec: Spec, plant) -> None:
     """The fixed parameters are the plant's and take their values; the uncertain ones are its
     parameters and their ranges stay inside the min and max it declares."""
-    for name, value in spec.parameters.items():
-        _known(reader, plant, "parameters", name, name, ("parameter",))
+    variables = getattr(plant, "variables", {})
+
+    def sizes_first(item) -> bool:  # structural parameters give the arrays their shapes
+        variable = variables.get(item[0])
+        return variable is None or variable.causality != "structuralParameter"
+
+    for name, value in sorted(spec.parameters.items(), key=sizes_first):
+        _known(reader, plant, "parameters", name, name, ("parameter", "structuralParameter"))
         try:
             plant.set_parameters({name: value})
         except BadInput as error:

@@ -12,6 +12,7 @@ import difflib
 import math
 from pathlib import Path
 
+from cosim.common.arrays import array_value
 from cosim.common.expression import parse_expression
 from cosim.common.files import shown
 from cosim.control import controller as control
@@ -104,13 +105,22 @@ def check_tables(reader: Reader, document: dict) -> dict[str, dict]:
 
 
 def read_parameters(reader: Reader, fixed) -> dict[str, float]:
-    """``[parameters]``: the plant's fixed parameters, NAME = finite number."""
+    """``[parameters]``: the plant's fixed parameters, NAME = finite number, or a whole FMI 3
+    array as a TOML array (nested for matrices: a list of rows); an element is a key of its
+    own, quoted: ``"A[2,1]" = -4.0``."""
     if not isinstance(fixed, dict):
         reader.fail("parameters", None, "must be a table of NAME = VALUE")
     parameters = {}
     for key, value in fixed.items():
+        if isinstance(value, list):
+            try:
+                parameters[key] = array_value(value, "an array")
+            except BadInput as error:
+                reader.fail("parameters", key, str(error).removeprefix("an array: "))
+            continue
         if isinstance(value, bool) or not isinstance(value, NUMBER) or not finite(value):
-            reader.fail("parameters", key, f"must be a finite number, not {short(value)}")
+            reader.fail("parameters", key, f"must be a finite number or an array of them, not "
+                        f"{short(value)}")
         parameters[key] = float(value)
     return parameters
 
