@@ -9,6 +9,10 @@ physics (Kumar & Singh 2010, Eq. 8 with the collocated PD of Eq. 35).
   directional derivatives, no FMU state.
 - ``SpringChain3``: FMI 3.0, Model Exchange and Co-Simulation: the bundled oscillator's C under the
   test-only FMI 3 layer, every variable renamed, with an energy output (``stored_energy``).
+- ``StateSpace3``: FMI 3.0, Model Exchange and Co-Simulation, its own FMI 3 layer in C
+  (tests/fmus/src/StateSpace3): der(x) = A x + B u, y = C x + D u with array variables and the
+  structural parameters n, m, r; the start values are the bundled oscillator's closed loop
+  (x = [x1 x2 x3 v1 v2 v3], u = [r], y = [x3 v3]), and a scalar k scales its springs.
 
 ``NAMES`` maps each one's variables to the bundled oscillator's. Each is built on first use into
 the directory given (a session tmp folder: see the ``foreign_fmus`` fixture in conftest.py).
@@ -54,7 +58,12 @@ def _spring_chain3(path: Path) -> None:
     build_fmu(TESTS / "fmus" / "src" / "SpringChain3", path, common=common)
 
 
-_BUILDERS = {"CartChain": _cart_chain, "LoadLine": _load_line, "SpringChain3": _spring_chain3}
+def _state_space3(path: Path) -> None:
+    build_fmu(TESTS / "fmus" / "src" / "StateSpace3", path, common=[])
+
+
+_BUILDERS = {"CartChain": _cart_chain, "LoadLine": _load_line, "SpringChain3": _spring_chain3,
+             "StateSpace3": _state_space3}
 
 
 class ForeignFMUs:
