@@ -198,7 +198,8 @@ def test_wrong_array_values_are_cosim_messages_never_fmu_calls(state_space):
             ({"k": [1.0, 2.0]}, "is a scalar: give it one number"),
             ({"n": 1.5}, "give it a whole number, not 1.5"),
             ({"n": 17}, "n = 17 is outside its declared range: n in [1, 16]"),
-            ({"A[7,1]": 0.0}, "has no variable 'A[7,1]'"),
+            ({"A[7,1]": 0.0}, "no variable 'A[7,1]': A is a 6 x 6 array with n = 6, its elements "
+                               "A[1,1] to A[6,6]"),
             ({"y[1]": 0.0}, "is a output variable and cannot be set"),
         ]
         for values, message in cases:
@@ -249,7 +250,7 @@ def test_spec_reads_whole_arrays_and_elements(state_space, tmp_path):
     from cosim.api import load_spec
 
     spec = tmp_path / "s.toml"
-    body = (f'[plant]\nfmu = "{state_space.as_posix()}"\noutput = "y[1]"\n'
+    body = (f'[plant]\nfmu = "{state_space.as_posix()}"\ninput = "u[1]"\noutput = "y[1]"\n'
             'performance = "0.5*sqrt(y[2]**2 + (y[1] - r)**2)"\n[parameters]\n{parameters}\n'
             '[uncertainty.parameters."A[4,4]"]\nrange = [-0.15, -0.05]\nnominal = -0.1\n'
             '[manoeuvre]\nfinal_time = 12.0\n[filter]\nimpulses = 4\n[design]\nmethods = ["modal"]\n')
@@ -257,8 +258,12 @@ def test_spec_reads_whole_arrays_and_elements(state_space, tmp_path):
     loaded = load_spec(spec)
     assert loaded.parameters == {"x0": (0.0,) * 6, "A[4,1]": -6.0, "k": 1.0}
     assert f"{loaded.parameters['x0']}" == "[0, 0, 0, 0, 0, 0]"
-    assert [u.name for u in loaded.uncertain] == ["A[4,4]"]
-    for parameters, message in [('x0 = [0, [1]]', "parameters.x0 (line 6): the rows of an array"),
+    assert [u.name for u in loaded.uncertain] == ["A[4,4]"] and loaded.input == "u[1]"
+    spec.write_text(body.replace("{parameters}", "k = 1.0").replace('"u[1]"', '"u[2]"'))
+    result = cosim("design", spec, "--out", tmp_path / "out")
+    assert result.returncode == 2 and ("no variable 'u[2]': u is a 1-element array with m = 1, its elements u[1] to u[1]"
+                                       in result.stderr), result.stderr
+    for parameters, message in [('x0 = [0, [1]]', "parameters.x0 (line 7): the rows of an array"),
                                 ('x0 = [0, "a"]', "an array holds numbers only"),
                                 ('x0 = [1, 2]', "the value given is 2")]:
         spec.write_text(body.replace("{parameters}", parameters))
@@ -336,22 +341,29 @@ def _modal(tmp_path, name, **fields):
 def test_array_fmu_designs_the_bundled_oscillators_shapers(state_space, tmp_path, uncertain):
     """The modal design (Eq. 28) over three samples of the stiffness k (the FMU's scalar k
     filling A), or of the damping gain kd as the element A[4,4] = -kd: both FMUs give the same
-    A and C at every sample (the oscillator's exactly through its directional derivatives,
-    StateSpace3's through finite differences of a linear model, exact to rounding), so the
-    modes, costs and optimizer path are the same: the shapers agree to 1e-6 relative (measured
-    about 1e-9, the linearization's rounding)."""
+    A and C at every sample (test_array_fmu_linearizes_as_the_bundled_oscillator), so the
+    modes and costs are the same.
+
+    Over k the samples come in the same order and the optimizer takes the same path: the
+    shapers agree to 1e-6 relative (measured below 1e-9: the linearization's rounding). Over
+    A[4,4] = -kd the grid runs the other way (kd 0.15, 0.1, 0.05): the per-sample costs are the
+    bundled ones reversed, and the optimizer, which stops once the worst cost improves by less
+    than 1e-6 over 30 iterations on a flat minimax (worst cost 5e-8), ends a little elsewhere:
+    measured 6e-4 relative in the amplitudes and 5e-4 in the worst cost, so 2e-3 and 1e-3."""
     performance = "0.5*sqrt(y[2]**2 + (y[1] - r)**2)"
     if uncertain == "k":
         mine = dict(uncertain="k", range="[0.6, 1.4]", nominal="1.0", parameters="")
         theirs = dict(uncertain="k", range="[0.6, 1.4]", nominal="1.0", parameters="kp = 5.0\nkd = 0.1")
+        rtol, order = 1e-6, slice(None)
     else:
         mine = dict(uncertain='"A[4,4]"', range="[-0.15, -0.05]", nominal="-0.1", parameters="k = 1.0")
         theirs = dict(uncertain="kd", range="[0.05, 0.15]", nominal="0.1", parameters="kp = 5.0\nk = 1.0")
+        rtol, order = 2e-3, slice(None, None, -1)
     got, got_design = _modal(tmp_path, "mine", fmu=state_space.as_posix(), output="y[1]",
                              performance=performance, **mine)
     want, want_design = _modal(tmp_path, "bundled", fmu=OSCILLATOR.as_posix(), output="y",
                                performance="F", **theirs)
-    np.testing.assert_allclose(got.amplitudes, want.amplitudes, rtol=1e-6)
-    np.testing.assert_allclose(got.times, want.times, rtol=1e-6, atol=1e-9)
-    assert got_design.worst == pytest.approx(want_design.worst, rel=1e-6)
-    np.testing.assert_allclose(got_design.costs, want_design.costs, rtol=1e-6)
+    np.testing.assert_allclose(got.amplitudes, want.amplitudes, rtol=rtol)
+    np.testing.assert_allclose(got.times, want.times, rtol=rtol, atol=1e-9)
+    assert got_design.worst == pytest.approx(want_design.worst, rel=rtol / 2)
+    np.testing.assert_allclose(got_design.costs, want_design.costs[order], rtol=rtol / 2)

@@ -351,6 +351,18 @@ class Plant:
     def variable(self, name: str, causality: str | tuple[str, ...] | None = None) -> Variable:
         """The variable ``name``; BadInput with the closest names where there is none, or where
         it is not of the given causality."""
+        base = name.split("[", 1)[0]
+        array = self.variables.get(base)
+        if name not in self.variables and array is not None and array.shape is not None:
+            sizes = ", ".join(f"{k} = {v}" for k, v in self._structure().items()
+                              if k in array.dimensions)
+            first = f"{base}[{','.join('1' * len(array.shape))}]"
+            last = f"{base}[{','.join(str(n) for n in array.shape)}]"
+            described = (f"{array.shape[0]}-element" if len(array.shape) == 1
+                         else _shape_text(array.shape))
+            raise BadInput(f"{self.name} has no variable {name!r}: {base} is a {described} array"
+                           + (f" with {sizes}" if sizes else "")
+                           + f", its elements {first} to {last}")
         if name not in self.variables:
             close = difflib.get_close_matches(name, list(self.variables), n=3, cutoff=0.5)
             hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
