@@ -12,7 +12,8 @@ physics (Kumar & Singh 2010, Eq. 8 with the collocated PD of Eq. 35).
 - ``StateSpace3``: FMI 3.0, Model Exchange and Co-Simulation, its own FMI 3 layer in C
   (tests/fmus/src/StateSpace3): der(x) = A x + B u, y = C x + D u with array variables and the
   structural parameters n, m, r; the start values are the bundled oscillator's closed loop
-  (x = [x1 x2 x3 v1 v2 v3], u = [r], y = [x3 v3]), and a scalar k scales its springs.
+  (x = [x1 x2 x3 v1 v2 v3], u = [r], y = [x3 v3]), and a scalar k scales its springs;
+  directional derivatives over whole arrays, no FMU state.
 
 ``NAMES`` maps each one's variables to the bundled oscillator's. Each is built on first use into
 the directory given (a session tmp folder: see the ``foreign_fmus`` fixture in conftest.py).

@@ -274,9 +274,9 @@ def test_spec_reads_whole_arrays_and_elements(state_space, tmp_path):
 
 @pytest.mark.parametrize("mine,theirs", [({"k": 0.6}, {"k": 0.6}), ({"A[4,4]": -0.15}, {"kd": 0.15})])
 def test_array_fmu_linearizes_as_the_bundled_oscillator(state_space, mine, theirs):
-    """What the modal designs below rest on: the same A, B, C, D (the oscillator's from its
-    directional derivatives, StateSpace3's by finite differences of a linear model: exact to
-    rounding, 1e-9 here) at a sample of the uncertain parameter, k or A[4,4] = -kd."""
+    """What the modal designs below rest on: the same A, B, C, D at a sample of the uncertain
+    parameter, k or A[4,4] = -kd, both from the FMUs' directional derivatives (StateSpace3's
+    over whole arrays, FMI 3's convention, which cosim maps to elements): equal to rounding."""
     from cosim.modes.linearize import linear_model
 
     with Plant(state_space) as plant, Plant(OSCILLATOR) as bundled:
@@ -289,12 +289,14 @@ def test_array_fmu_linearizes_as_the_bundled_oscillator(state_space, mine, their
             f.close()
             g.close()
     assert got.states == [f"x[{i}]" for i in range(1, 7)] and want.states == STATES
+    assert got.jacobian_source == want.jacobian_source == "directional derivatives"
+    assert max(got.jacobian_discrepancy.values()) < 1e-9  # against finite differences
     a, b = got.system, want.system
-    np.testing.assert_allclose(a.A, b.A, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(a.B, b.B, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.A, b.A, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.B, b.B, rtol=0, atol=1e-12)
     (y,) = [i for i, name in enumerate(want.outputs) if name == "y"]
     assert got.outputs == ["y[1]", "y[2]"]
-    np.testing.assert_allclose(a.C[0], b.C[y], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.C[0], b.C[y], rtol=0, atol=1e-12)
 
 
 DESIGN_SPEC = """
@@ -341,8 +343,8 @@ def _modal(tmp_path, name, **fields):
 def test_array_fmu_designs_the_bundled_oscillators_shapers(state_space, tmp_path, uncertain):
     """The modal design (Eq. 28) over three samples of the stiffness k (the FMU's scalar k
     filling A), or of the damping gain kd as the element A[4,4] = -kd: both FMUs give the same
-    A and C at every sample (test_array_fmu_linearizes_as_the_bundled_oscillator), so the
-    modes and costs are the same.
+    A and C at every sample, to rounding (test_array_fmu_linearizes_as_the_bundled_oscillator),
+    so the modes and costs are the same.
 
     Over k the samples come in the same order and the optimizer takes the same path: the
     shapers agree to 1e-6 relative (measured below 1e-9: the linearization's rounding). Over

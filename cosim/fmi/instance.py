@@ -374,7 +374,11 @@ class Fmi3Instance(Instance):
         fmu = self.fmu
         structural = {vr: int(v) for vr, v in values.items() if vr in self.structural}
         if structural:
-            self.call(fmu.enterConfigurationMode)
+            try:
+                self.call(fmu.enterConfigurationMode)
+            except FmuFailed as failure:
+                raise FmuFailed(f"the FMU does not take new structural parameters: {failure}; "
+                                "leave them at their start values") from None
             self.call(fmu.setUInt64, list(structural), list(structural.values()))
             self.call(fmu.exitConfigurationMode)
             self.structural.update(structural)
@@ -391,6 +395,31 @@ class Fmi3Instance(Instance):
         self.call(fmu.exitInitializationMode)
         if self.interface == "ModelExchange":
             self.nx = self.fmu.getNumberOfContinuousStates()
+
+    def directional_derivative(self, unknowns, knowns, seed) -> list[float]:
+        """FMI 3 takes whole arrays here: the seed has a value per element of the knowns, the
+        sensitivity one per element of the unknowns; element references are mapped to those."""
+        refs = [split_reference(r) for r in (*unknowns, *knowns)]
+        if all(index is None for _, index in refs):
+            return super().directional_derivative(unknowns, knowns, seed)
+        known_parts = [split_reference(r) for r in knowns]
+        known_bases = list(dict.fromkeys(vr for vr, _ in known_parts))
+        offsets, at = {}, 0
+        for vr in known_bases:
+            offsets[vr] = at
+            at += self.size(vr)
+        full_seed = [0.0] * at
+        for (vr, index), value in zip(known_parts, seed):
+            full_seed[offsets[vr] + (index or 0)] = float(value)
+        unknown_parts = [split_reference(r) for r in unknowns]
+        unknown_bases = list(dict.fromkeys(vr for vr, _ in unknown_parts))
+        places, at = {}, 0
+        for vr in unknown_bases:
+            places[vr] = at
+            at += self.size(vr)
+        flat = self.call(self.fmu.getDirectionalDerivative, unknown_bases, known_bases,
+                         full_seed, at)
+        return [flat[places[vr] + (index or 0)] for vr, index in unknown_parts]
 
     def _causality(self, vr: int) -> str:
         return next(v.causality for v in self.md.modelVariables if v.valueReference == vr)

@@ -8,9 +8,9 @@
   description="der(x) = A x + B u, y = C x + D u, with the three-mass oscillator's matrices (test FMU)"
   generationTool="hand-written C (tests/fmus/src/StateSpace3)" variableNamingConvention="structured">
   <ModelExchange modelIdentifier="StateSpace3" needsCompletedIntegratorStep="false"
-    canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false"/>
+    canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="true"/>
   <CoSimulation modelIdentifier="StateSpace3" canHandleVariableCommunicationStepSize="true"
-    canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false"
+    canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="true"
     hasEventMode="false" canReturnEarlyAfterIntermediateUpdate="false"/>
   <DefaultExperiment startTime="0" stopTime="12" tolerance="1e-8"/>
   <ModelVariables>

@@ -11,7 +11,8 @@
  * scales the springs as the oscillator's k does: S is dA/dk of that closed loop, used for n = 6.
  * Co-Simulation integrates with classic Runge-Kutta in sub-steps of at most 1 ms (the input
  * held), so a step's error is far below the oscillator's 1e-8 tolerance. Every Float64 setter
- * and getter checks nValues against the arrays' current sizes. */
+ * and getter checks nValues against the arrays' current sizes; directional derivatives take
+ * whole arrays, as FMI 3 has them. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -310,9 +311,35 @@ fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance i, fmi3ValueReferenc
 fmi3Status fmi3GetVariableDependencies(fmi3Instance i, fmi3ValueReference d, size_t a[], fmi3ValueReference b[], size_t e[], fmi3DependencyKind k[], size_t n) {
     (void)d; (void)a; (void)b; (void)e; (void)k; (void)n; return unsupported(i, "fmi3GetVariableDependencies");
 }
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance i, const fmi3ValueReference u[], size_t nu, const fmi3ValueReference k[], size_t nk,
-                                        const fmi3Float64 s[], size_t ns, fmi3Float64 o[], size_t no) {
-    (void)u; (void)nu; (void)k; (void)nk; (void)s; (void)ns; (void)o; (void)no; return unsupported(i, "fmi3GetDirectionalDerivative");
+/* Whole arrays, as FMI 3 has it: the seed holds a value per element of the knowns (x, u), the
+ * sensitivity one per element of the unknowns (der(x), y): d der(x) = Ak dx + B du, dy = C dx + D du. */
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nu,
+                                        const fmi3ValueReference knowns[], size_t nk, const fmi3Float64 seed[],
+                                        size_t ns, fmi3Float64 out[], size_t no) {
+    Model *c = (Model *)instance;
+    Model d;
+    size_t i, at = 0, total = 0;
+    if (!c) return fmi3Error;
+    d = *c;
+    memset(d.x, 0, sizeof d.x);
+    memset(d.u, 0, sizeof d.u);
+    for (i = 0; i < nk; i++) {
+        size_t size = size_of(c, knowns[i]);
+        if (knowns[i] != VR_X && knowns[i] != VR_U) { fail(c, "fmi3GetDirectionalDerivative: known %u is neither x nor u", (unsigned)knowns[i]); return fmi3Error; }
+        if (at + size > ns) { fail(c, "fmi3GetDirectionalDerivative: Expected nSeed >= %zu but was %zu", at + size, ns); return fmi3Error; }
+        memcpy(knowns[i] == VR_X ? d.x : d.u, seed + at, size * sizeof(double));
+        at += size;
+    }
+    if (at != ns) { fail(c, "fmi3GetDirectionalDerivative: Expected nSeed = %zu but was %zu", at, ns); return fmi3Error; }
+    for (i = 0; i < nu; i++) total += size_of(c, unknowns[i]);
+    if (total != no) { fail(c, "fmi3GetDirectionalDerivative: Expected nSensitivity = %zu but was %zu", total, no); return fmi3Error; }
+    for (i = 0, at = 0; i < nu; i++) {
+        if (unknowns[i] == VR_DX) rhs(&d, d.x, out + at);
+        else if (unknowns[i] == VR_Y) output(&d, out + at);
+        else { fail(c, "fmi3GetDirectionalDerivative: unknown %u is neither der(x) nor y", (unsigned)unknowns[i]); return fmi3Error; }
+        at += size_of(c, unknowns[i]);
+    }
+    return fmi3OK;
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance i, const fmi3ValueReference u[], size_t nu, const fmi3ValueReference k[], size_t nk,
                                     const fmi3Float64 s[], size_t ns, fmi3Float64 o[], size_t no) {
