@@ -210,6 +210,10 @@ def test_wrong_array_values_are_cosim_messages_never_fmu_calls(state_space):
                                                      "is 1 x 1 and the FMU declares 36 start values")):
             plant.run(Shaper.step(), stop_time=1.0)
         assert not any("nValues" in line for line in plant._log)  # the FMU was never called wrong
+    with Plant(state_space, input="u") as plant:
+        with pytest.raises(BadInput, match=re.escape("'u' in StateSpace3.fmu is an array of 1 inputs; "
+                                                     "cosim drives one: name an element such as 'u[1]'")):
+            plant.run(Shaper.step(), stop_time=1.0)
 
 
 def test_cli_info_lists_dimensions_start_values_and_structural_parameters(state_space):

@@ -382,7 +382,12 @@ class Plant:
         """The input the shaper drives: the one named at construction, else the FMU's one real
         input."""
         if self.input_name is not None:
-            return self.variable(self.input_name, "input")
+            variable = self.variable(self.input_name, "input")
+            if variable.shape is not None:
+                raise BadInput(f"{variable.name!r} in {self.name} is an array of "
+                               f"{math.prod(variable.shape)} inputs; cosim drives one: name an "
+                               f"element such as '{variable.name}[{','.join('1' * len(variable.shape))}]'")
+            return variable
         reals = [v for v in self.inputs if v.type in ("Real", "Float64")]
         if len(reals) != 1:
             names = ", ".join(v.name for v in reals) or "none"
