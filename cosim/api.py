@@ -128,6 +128,13 @@ class Study:
         finally:
             bar.close()
 
+    def _repr_html_(self) -> str:
+        """How a notebook shows the study: the ranked table, which design to take and the
+        residual after T over the uncertainty, inline."""
+        from cosim.report.html import study_html
+
+        return study_html(self.result)
+
     def __repr__(self) -> str:
         methods = ", ".join(self.shapers)
         return (f"<cosim.Study of {self.spec.name}: {methods}; {self.result.runs} co-simulations "
@@ -217,6 +224,13 @@ class Evaluation:
     costs: dict[str, np.ndarray] = field(default_factory=dict)
     residual: np.ndarray | None = None
     settling_time: np.ndarray | None = None
+
+    def _repr_html_(self) -> str:
+        """How a notebook shows the evaluation: a table of the performance and the residual
+        over the samples, and both drawn inline."""
+        from cosim.report.html import evaluation_html
+
+        return evaluation_html(self)
 
     def summary(self) -> dict[str, float]:
         """Max, mean, median, quartiles and min of the performance over the samples."""

@@ -15,6 +15,62 @@ from cosim.common.expression import REFERENCE
 
 matplotlib.use("Agg")  # cosim draws to files; it never needs a screen
 
+# Units the FMU declares that say nothing on an axis (dimensionless).
+SILENT_UNITS = {"", "1", "-"}
+
+
+def study_units(study) -> dict[str, str]:
+    """The units the study's FMU declares, by variable name (``time`` in s; the reference a loop
+    cosim closes in its position's unit), read once from the FMU and kept on the study."""
+    units = getattr(study, "units", None)
+    if units is None:
+        units = _fmu_units(study.spec)
+        spec = study.spec
+        if spec.controller is not None and study.input_name not in units:
+            position = units.get(spec.controller.position)
+            if position:
+                units[study.input_name] = position
+        try:
+            study.units = units
+        except AttributeError:  # a frozen or slotted stand-in: read again next time
+            pass
+    return units
+
+
+def _fmu_units(spec) -> dict[str, str]:
+    from cosim.errors import BadInput
+    from cosim.fmi.plant import Plant
+
+    try:
+        with Plant(spec.fmu) as plant:
+            units = {v.name: v.unit for v in plant.variables.values() if v.unit}
+    except (BadInput, OSError):  # the FMU moved since the study ran: a report without units
+        units = {}
+    units["time"] = "s"
+    return units
+
+
+def unit_of(name: str, units: dict[str, str]) -> str:
+    """The unit ``name`` carries, "" where it has none or is dimensionless."""
+    unit = units.get(name, "")
+    return "" if unit in SILENT_UNITS else unit
+
+
+def with_unit(text: str, unit: str) -> str:
+    """``text [unit]``, or ``text`` alone without a unit."""
+    return f"{text} [{unit}]" if unit else text
+
+
+def performance_symbol(spec) -> str:
+    """What tables and axes call the performance index: its name where it is one variable, "F"
+    where it is an expression (the page defines F once)."""
+    return spec.performance if spec.performance.isidentifier() else "F"
+
+
+def hz_text(omega: float) -> str:
+    """An angular frequency in rad/s with the same in Hz beside it."""
+    return f"{omega:.3g} rad/s ({omega / (2 * np.pi):.3g} Hz)"
+
 
 def trajectory_figure(trajectory: np.ndarray, names: list[str], input_name: str, title: str,
                       units: dict[str, str] | None = None, step: np.ndarray | None = None,
@@ -139,15 +195,19 @@ def performance_figure(study):
     validation set as lines, design samples as markers, each mean as a horizontal line of the
     shaper's colour. With two or more uncertain parameters, one map per shaper over the first
     two instead."""
-    F = study.spec.performance
-    return _over_uncertainty(study, lambda e: e.performance, f"{F} at the final time", F)
+    F = performance_symbol(study.spec)
+    unit = unit_of(study.spec.performance, study_units(study))
+    return _over_uncertainty(study, lambda e: e.performance,
+                             with_unit(f"{F} at the final time", unit), with_unit(F, unit))
 
 
 def residual_figure(study):
     """The residual vibration after T, peak |y - y_f| over each sample's settle window, over
     the uncertain parameter for every shaper, drawn as Figs. 4 and 11 draw F."""
+    unit = unit_of(study.spec.output, study_units(study))
     return _over_uncertainty(study, lambda e: e.residual,
-                             f"peak |{study.spec.output} - y_f| after T", "residual after T")
+                             with_unit(f"peak |{study.spec.output} - y_f| after T", unit),
+                             with_unit("residual after T", unit))
 
 
 def _over_uncertainty(study, value_of, axis_label: str, name: str):
@@ -175,7 +235,7 @@ def _over_uncertainty(study, value_of, axis_label: str, name: str):
     if _needs_log(np.concatenate(everything)):
         axis.set_yscale("log")
     parameter = study.spec.uncertain[0]
-    axis.set_xlabel(parameter.name)
+    axis.set_xlabel(with_unit(parameter.name, unit_of(parameter.name, study_units(study))))
     axis.set_ylabel(axis_label)
     axis.set_title(f"{name} over {parameter.name} "
                    "(lines: validation set, markers: design samples, horizontal: means)",
@@ -218,9 +278,9 @@ def _performance_maps(study, value_of, name: str):
             axis.set_visible(False)
         elif k + columns >= len(labels):  # the lowest map of its column carries the x axis
             axis.xaxis.set_tick_params(labelbottom=True)
-            axis.set_xlabel(first.name)
+            axis.set_xlabel(with_unit(first.name, unit_of(first.name, study_units(study))))
     for axis in axes[:, 0]:
-        axis.set_ylabel(second.name)
+        axis.set_ylabel(with_unit(second.name, unit_of(second.name, study_units(study))))
     figure.colorbar(image, ax=axes, shrink=0.8, label=name)
     return figure
 
@@ -244,8 +304,10 @@ def performance_box_figure(study):
                      for label in labels], fontsize=8)
     if _needs_log(np.concatenate(data)):
         axis.set_yscale("log")
-    axis.set_ylabel(f"{study.spec.performance} at the final time")
-    axis.set_title(f"{study.spec.performance} over the validation set "
+    F = performance_symbol(study.spec)
+    axis.set_ylabel(with_unit(f"{F} at the final time",
+                              unit_of(study.spec.performance, study_units(study))))
+    axis.set_title(f"{F} over the validation set "
                    f"({len(study.sets['validation'].samples)} samples)", fontsize=10)
     axis.grid(True, axis="y", which="both", alpha=0.25)
     figure.tight_layout()
@@ -269,8 +331,9 @@ def reference_figure(study):
     spec = study.spec
     groups = _groups(study)
     end = 1.04 * max([spec.final_time] + [e.stop_time for e in shapers.values()])
-    figure, axes = plt.subplots(len(groups), 1, figsize=(9, 2.6 * len(groups) + 0.6),
-                                sharex=True, squeeze=False)
+    figure, axes = plt.subplots(len(groups), 1, figsize=(10.5, 2.6 * len(groups) + 0.6),
+                                sharex=True, squeeze=False, layout="constrained")
+    reference = with_unit(study.input_name, unit_of(study.input_name, study_units(study)))
     for axis, (group, labels) in zip(axes[:, 0], groups):
         for label in labels:
             shaper = shapers[label].shaper
@@ -278,12 +341,11 @@ def reference_figure(study):
             axis.step(t, shaper.reference(t, spec.initial, spec.final), where="post",
                       **_line(styles[label]), label=display_name(label, shapers[label].role))
         axis.axvline(spec.final_time, color="black", linewidth=0.8, alpha=0.6)
-        axis.set_ylabel(study.input_name)
+        axis.set_ylabel(reference)
         axis.set_title(group, fontsize=9, loc="left")
         axis.grid(True, alpha=0.25)
-        axis.legend(fontsize=8, loc="lower right")
+        axis.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the data
     axes[-1, 0].set_xlabel(f"time [s]  (vertical line: T = {spec.final_time:g} s)")
-    figure.tight_layout()
     return figure
 
 
@@ -320,7 +382,7 @@ def response_figure(study):
     if np.isfinite(low):
         pad = 0.1 * max(high - low, 1e-9 * max(1.0, abs(high)))
         zoom.set_ylim(low - pad, high + pad)
-    whole.set_ylabel(output)
+    whole.set_ylabel(with_unit(output, unit_of(output, study_units(study))))
     parameters = ", ".join(f"{k} = {v:g}" for k, v in spec.nominal.items())
     whole.set_title(f"{output} at the nominal plant ({parameters}); vertical line: T",
                     fontsize=10)
@@ -337,7 +399,7 @@ def after_figure(study):
     styles = shaper_styles(study)
     shapers = study.shapers()
     band = study.spec.settle_band * abs(study.spec.final - study.spec.initial)
-    figure, axes = plt.subplots(1, 2, figsize=(11, 5.0), layout="constrained", sharey=True)
+    figure, axes = plt.subplots(1, 2, figsize=(11, 6.2), layout="constrained", sharey=True)
     largest = 0.0
     for kind, axis in zip(("nominal", "worst"), axes):
         for label, views in study.after.items():
@@ -353,10 +415,12 @@ def after_figure(study):
                          alpha=0.6)
         axis.grid(True, alpha=0.25)
         axis.set_xlabel("time after T [s]")
-        axis.legend(fontsize=7, loc="upper right")
+        # below the panel, never over the oscillation it explains
+        axis.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     if largest > 0:
         axes[0].set_ylim(-1.15 * max(largest, band), 1.15 * max(largest, band))
-    axes[0].set_ylabel(f"{study.spec.output} - y_f")
+    axes[0].set_ylabel(with_unit(f"{study.spec.output} - y_f",
+                                 unit_of(study.spec.output, study_units(study))))
     nominal = ", ".join(f"{k} = {v:g}" for k, v in study.spec.nominal.items())
     axes[0].set_title(f"nominal plant ({nominal})", fontsize=10)
     axes[1].set_title("each shaper at its worst validation sample", fontsize=10)
@@ -380,14 +444,15 @@ def modal_weights_figure(study):
         for patch in boxes["boxes"]:
             patch.set_facecolor(_lighter(METHOD_COLOURS[method], 0.55))
             patch.set_edgecolor(METHOD_COLOURS[method])
-        names = [f"mode {i + 1}" + (f"\n{nominal[i]:.3g} rad/s" if nominal is not None else "")
+        names = [f"mode {i + 1}" + (f"\n{nominal[i]:.3g} rad/s\n{nominal[i] / (2 * np.pi):.3g} Hz"
+                                    if nominal is not None else "")
                  for i in range(weights.shape[1])]
         axis.set_xticks(range(1, weights.shape[1] + 1), names, fontsize=8)
         axis.set_title(title, fontsize=10)
         axis.grid(True, axis="y", which="both", alpha=0.25)
         if _needs_log(weights):
             axis.set_yscale("log")
-    axes[0].set_ylabel(f"weight over {len(models)} samples")
+    axes[0].set_ylabel(f"weight over {len(models)} samples [dimensionless]")
     figure.tight_layout()
     return figure
 
@@ -473,12 +538,12 @@ def zeros_figure(study):
     poles = np.concatenate([m.poles for m in models])
     real_range, imag_range = pole_box(poles)
     groups = _groups(study)
-    figure, axes = plt.subplots(1, len(groups), figsize=(4.4 * len(groups) + 0.8, 5.2),
-                                sharey=True, squeeze=False)
+    figure, axes = plt.subplots(1, len(groups), figsize=(4.6 * len(groups) + 1.2, 6.4),
+                                sharey=True, squeeze=False, layout="constrained")
     for axis, (group, labels) in zip(axes[0], groups):
         upper = poles[poles.imag >= 0]
-        axis.plot(upper.real, upper.imag, ".", color="black", markersize=3,
-                  label="poles over the samples")
+        axis.plot(upper.real, upper.imag, "o", color="black", markersize=4.5, zorder=3,
+                  markeredgecolor="white", markeredgewidth=0.4, label="poles over the samples")
         for label in labels:
             shaper = shapers[label].shaper
             zeros = filter_zeros(shaper.amplitudes, shaper.times, real_range, imag_range)
@@ -493,7 +558,33 @@ def zeros_figure(study):
         axis.set_title(group, fontsize=9)
         axis.set_xlabel("Re s [1/s]")
         axis.grid(True, alpha=0.25)
-        axis.legend(fontsize=7, loc="upper left")
+        axis.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12))  # below
     axes[0, 0].set_ylabel("Im s [rad/s]")
-    figure.tight_layout()
+    hertz = axes[0, -1].secondary_yaxis("right", functions=(lambda w: w / (2 * np.pi),
+                                                            lambda f: f * 2 * np.pi))
+    hertz.set_ylabel("Im s / 2 pi [Hz]")
+    return figure
+
+
+def samples_figure(samples: list[dict[str, float]], series: dict[str, np.ndarray],
+                   title: str = ""):
+    """Values per sample (``series``: name -> one value per sample, one panel each) over the
+    first uncertain parameter, or over the sample number where the samples vary more than one:
+    what a notebook shows for an evaluation."""
+    names = list(samples[0]) if samples else []
+    one = len(names) == 1
+    x = np.array([s[names[0]] for s in samples]) if one else np.arange(1, len(samples) + 1)
+    order = np.argsort(x, kind="stable")
+    figure, axes = plt.subplots(1, len(series), figsize=(4.6 * len(series), 3.0),
+                                squeeze=False, layout="constrained")
+    for axis, (name, values) in zip(axes[0], series.items()):
+        values = np.asarray(values, dtype=float)
+        axis.plot(x[order], values[order], marker="o", markersize=3.5, color="#1f4e9c")
+        if _needs_log(values):
+            axis.set_yscale("log")
+        axis.set_xlabel(names[0] if one else "sample")
+        axis.set_ylabel(name)
+        axis.grid(True, which="both", alpha=0.25)
+    if title:
+        figure.suptitle(title, fontsize=10)
     return figure

@@ -9,6 +9,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +18,7 @@ import numpy as np
 
 from cosim.common.files import write_atomically
 from cosim.report import figures
+from cosim.report.figures import performance_symbol, study_units, unit_of
 
 FIGURE_FOLDER = "figures"
 
@@ -28,10 +30,12 @@ h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #ccc; padding-
 .sub { color: #555; margin-top: 0; }
 table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.88em; }
 th, td { border: 1px solid #d0d0d0; padding: 0.25em 0.55em; text-align: right; }
-th { background: #f1f3f5; white-space: nowrap; }
+th { background: #f1f3f5; font-weight: 600; vertical-align: bottom; }
 td { white-space: nowrap; }
 td.name, th.name { text-align: left; }
-td.name { white-space: normal; }
+td.name, td.text { white-space: normal; }
+td.text { text-align: left; font-size: 0.95em; }
+.nowrap { white-space: nowrap; }
 td.best { background: #d9f2d9; font-weight: bold; }
 .wide { overflow-x: auto; }
 figure { margin: 1.5em 0; }
@@ -41,7 +45,26 @@ figcaption { font-size: 0.9em; color: #333; margin-top: 0.3em; }
           margin-right: 0.35em; vertical-align: -0.1em; }
 ul.summary li { margin: 0.25em 0; }
 .ok { color: #1b7a1b; } .no { color: #b03a00; }
+.advice { background: #fff6e0; border-left: 4px solid #e0a000; padding: 0.5em 0.9em; }
+.take { background: #e8f4ea; border-left: 4px solid #2a8a3a; padding: 0.5em 0.9em; }
 """
+
+
+def shown_path(path, out_dir=None) -> str:
+    """How the page and the shaper files name a file: relative to the output folder, so the
+    folder can move with its inputs and never tells this machine's layout; only the file's name
+    where the two share nothing but the filesystem's root (or a drive)."""
+    path = Path(path).resolve()
+    if out_dir is None:
+        return path.name
+    base = Path(out_dir).resolve()
+    try:
+        common = Path(os.path.commonpath([path, base]))
+    except ValueError:  # different drives
+        return path.name
+    if common == Path(common.anchor):
+        return path.name
+    return Path(os.path.relpath(path, base)).as_posix()
 
 
 def figure_count(study) -> int:
@@ -63,7 +86,7 @@ def write_report(study, out_dir, progress=None) -> Path:
         if progress is not None:
             progress.step(f"figure {name}")
     page = out_dir / "report.html"
-    write_atomically(page, render(study, shown))
+    write_atomically(page, render(study, shown, out_dir))
     if progress is not None:
         progress.step("report.html")
     return page
@@ -76,7 +99,7 @@ def data_uri(png: bytes) -> str:
 
 def _figure_list(study) -> list[tuple[str, Callable, str]]:
     spec = study.spec
-    F, T = spec.performance, spec.final_time
+    F, T = performance_symbol(spec), spec.final_time
     n_val = len(study.sets["validation"].samples)
     n_des = len(study.sets["design"].samples)
     two = len(spec.uncertain) >= 2
@@ -157,8 +180,10 @@ def _number(value: float, digits: int = 4) -> str:
     return _e(f"{value:.{digits}g}")
 
 
-def render(study, shown: list[tuple[str, str]]) -> str:
-    """The page's HTML, given the figures' sources (data: URIs or paths) and captions."""
+def render(study, shown: list[tuple[str, str]], out_dir=None) -> str:
+    """The page's HTML, given the figures' sources (data: URIs or paths) and captions;
+    ``out_dir``: the folder the page is written to, which the FMU's and spec's paths are
+    given relative to (default: their file names alone)."""
     spec = study.spec
     title = f"cosim report: {spec.name}"
     parts = [
@@ -167,9 +192,9 @@ def render(study, shown: list[tuple[str, str]]) -> str:
         f"<title>{_e(title)}</title>",
         f"<style>{CSS}</style></head><body>",
         f"<h1>{_e(title)}</h1>",
-        (f'<p class="sub">FMU <code>{_e(spec.fmu.name)}</code> ({_e(spec.fmu)}); spec '
-         f"<code>{_e(spec.path)}</code>. Minimax time-delay filters after Kumar &amp; Singh "
-         "(2010).</p>"),
+        (f'<p class="sub">FMU <code>{_e(shown_path(spec.fmu, out_dir))}</code>; spec '
+         f"<code>{_e(shown_path(spec.path, out_dir))}</code> (paths relative to this page's "
+         "folder). Minimax time-delay filters after Kumar &amp; Singh (2010).</p>"),
         _summary(study),
         "<h2>Figures</h2>",
     ]
@@ -178,7 +203,7 @@ def render(study, shown: list[tuple[str, str]]) -> str:
                      f"<figcaption><b>Figure {number}.</b> {_e(caption)}</figcaption></figure>")
     parts += [_shaper_table(study), _cycle_table(study), _cost_table(study),
               _controller_section(study), _design_details(study),
-              _run_details(study), "</body></html>"]
+              _run_details(study, out_dir), "</body></html>"]
     return "\n".join(parts)
 
 
@@ -220,8 +245,13 @@ def misjudged(at_T: dict[str, float], residual: dict[str, float]) -> list[str]:
             if by_T[label] <= third and by_residual[label] > len(labels) - third]
 
 
-def _settling_text(value: float) -> str:
-    return "not settled" if not math.isfinite(value) else f"{value:.3g}"
+def settling_text(value: float) -> str:
+    """A shaper's worst settling time after T as the ranking table writes it."""
+    if not math.isfinite(value):
+        return "not settled"
+    if value == 0.0:
+        return "in band at T"
+    return f"{value:.3g}"
 
 
 @dataclass
@@ -258,10 +288,33 @@ def _standing(study) -> _Standing:
         designed=[label for label, e in validation.items() if e.role == "designed"])
 
 
+@dataclass
+class _Units:
+    """The units the page writes beside the output, the index and the input ("" for none)."""
+
+    output: str
+    performance: str
+    input: str
+
+    @classmethod
+    def of(cls, study) -> _Units:
+        units = study_units(study)
+        spec = study.spec
+        return cls(unit_of(spec.output, units), unit_of(spec.performance, units),
+                   unit_of(study.input_name, units))
+
+
+def _amount(value: float, unit: str) -> str:
+    """A number with its unit after it, as running text writes it."""
+    text = _number(value)
+    return f"{text} {_e(unit)}" if unit and text != "&ndash;" else text
+
+
 def _summary(study) -> str:
     """What was designed and how it does: a paragraph, the findings, the ranked table."""
     standing = _standing(study)
     return "\n".join([*_summary_intro(study, standing), *_summary_findings(study, standing),
+                      *_take_this(study, standing), *_settle_advice(study, standing),
                       *_summary_table(study, standing)])
 
 
@@ -269,29 +322,41 @@ def _summary_intro(study, standing: _Standing) -> list[str]:
     """The heading and the paragraph saying what was designed, for what, and how it is judged."""
     spec = study.spec
     designed = standing.designed
-    parameters = "; ".join(f"{p.name} in [{p.low:g}, {p.high:g}] (nominal {p.nominal:g})"
-                           for p in spec.uncertain)
+    units = study_units(study)
+    parameters = "; ".join(
+        f"{p.name} in [{p.low:g}, {p.high:g}]{_unit_after(unit_of(p.name, units))} "
+        f"(nominal {p.nominal:g})" for p in spec.uncertain)
+    symbol = performance_symbol(spec)
+    index = (f"the performance index {_e(symbol)}" if symbol == spec.performance else
+             f"the performance index F = <code>{_e(spec.performance)}</code>")
+    u = _Units.of(study)
     return [
         "<h2>What was designed and why it is better</h2>",
         (f"<p>{len(designed)} minimax time-delay filter{'s' if len(designed) != 1 else ''} "
          f"({_e(', '.join(designed))}) of {spec.impulses} impulses for a move of "
-         f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g} in T = "
-         f"{spec.final_time:g} s, "
+         f"{_e(study.input_name)} from {spec.initial:g} to {spec.final:g}{_unit_after(u.input)} "
+         f"in T = {spec.final_time:g} s, "
          "each minimising its method's worst cost over the design samples (Eq. 18), robust "
          f"over {_e(parameters)}. Every shaper is judged by what the machine does after the "
-         f"move: the residual, the peak of |{_e(spec.output)} - y_f| over a settle window after "
-         "T with the input held (by default three periods of the slowest mode at each sample), "
+         f"move: the residual, the peak of |{_e(spec.output)} - y_f|{_unit_after(u.output)} "
+         "over a settle window after T with the input held (by default three periods of the "
+         "slowest mode at each sample), "
          f"on a validation set of {len(study.sets['validation'].samples)} samples "
          f"({spec.validation_factor} times finer than the {len(study.sets['design'].samples)} "
-         f"design samples); the performance index {_e(spec.performance)} read at the single "
+         f"design samples); {index}{_unit_after(u.performance)} read at the single "
          "instant T is shown beside it.</p>"),
     ]
+
+
+def _unit_after(unit: str) -> str:
+    return f" {_e(unit)}" if unit else ""
 
 
 def _summary_findings(study, standing: _Standing) -> list[str]:
     """The list of findings: each designed shaper's residual against the energy shaper's and
     the step's, the best, those F at T misjudges, the late ones and those that start late."""
-    F = study.spec.performance
+    F = performance_symbol(study.spec)
+    u = _Units.of(study)
     s = standing
     residual, worst, fair = s.residual, s.worst, s.fair
     lines = ['<ul class="summary">']
@@ -303,19 +368,19 @@ def _summary_findings(study, standing: _Standing) -> list[str]:
                        for name, ref in references if name != label]
         comparisons = [c for c in comparisons if c]
         lines.append(
-            f"<li><b>{_e(label)}</b>: worst-case residual {_number(residual[label])}, mean "
-            f"{_number(s.residual_mean[label])}" +
+            f"<li><b>{_e(label)}</b>: worst-case residual {_amount(residual[label], u.output)}, "
+            f"mean {_amount(s.residual_mean[label], u.output)}" +
             (f"; worst case {_e(', '.join(comparisons))}" if comparisons else "") +
-            f"; worst-case {_e(F)} at T {_number(worst[label])}.</li>")
+            f"; worst-case {_e(F)} at T {_amount(worst[label], u.performance)}.</li>")
     lines.append(f"<li>Lowest worst-case residual among shapers that end by T: "
-                 f"<b>{_e(s.best)}</b> ({_number(residual[s.best])}).</li>")
+                 f"<b>{_e(s.best)}</b> ({_amount(residual[s.best], u.output)}).</li>")
     for label in misjudged({k: worst[k] for k in fair}, {k: residual[k] for k in fair}):
         lines.append(
             f"<li><b>{_e(label)}</b> has one of the lowest worst-case {_e(F)} at T (rank "
             f"{s.by_F[label]} of {len(fair)}) but one of the highest residuals after T (rank "
-            f"{s.by_residual[label]} of {len(fair)}, {_number(residual[label])}): {_e(F)} at "
-            "the single instant T misses the vibration that follows; judge it by the "
-            "residual.</li>")
+            f"{s.by_residual[label]} of {len(fair)}, {_amount(residual[label], u.output)}): "
+            f"{_e(F)} at the single instant T misses the vibration that follows; judge it by "
+            "the residual.</li>")
     if s.late:
         lines.append(f"<li>{_e(', '.join(s.late))} end{'s' if len(s.late) == 1 else ''} after "
                      "T (classic shapers take as long as their modes need) and are read at "
@@ -330,28 +395,170 @@ def _summary_findings(study, standing: _Standing) -> list[str]:
     return lines
 
 
+def best_design(study) -> str | None:
+    """The designed method to take: the lowest worst-case residual on the validation set among
+    the designs that end by T (any design where none does)."""
+    s = _standing(study)
+    designed = [label for label in s.designed if label in s.fair] or s.designed
+    return min(designed, key=s.residual.get) if designed else None
+
+
+def _take_this(study, standing: _Standing) -> list[str]:
+    """Which file of the folder to take to the machine, and the command that exports it."""
+    method = best_design(study)
+    if method is None:
+        return []
+    name = f"shaper-{method}.toml"
+    cycle = study.spec.cycle_time
+    cycle_text = f"{cycle:g}" if cycle is not None else "TS"
+    c_command = f"cosim export {name} --format c --cycle-time {cycle_text} -o shaper-{method}.h"
+    st_command = (f"cosim export {name} --format st --cycle-time {cycle_text} "
+                  f"-o shaper-{method}.st")
+    where = ("the spec's controller cycle time" if cycle is not None else
+             "TS your controller's cycle time in seconds")
+    others = ""
+    if standing.best != method:
+        role = study.evaluations["validation"][standing.best].role
+        others = (f" The {_e(standing.best)} shaper (a {_e(role)} one) ranks above it here "
+                  f"with {_number(standing.residual[standing.best])}; it is no file of this "
+                  "folder: <code>cosim shaper</code> writes classic shapers.")
+    return [(f'<p class="take" id="take-this"><b>Which file to take:</b> <code>{_e(name)}</code> '
+             f"in this folder, the best-ranked design (lowest worst-case residual after T, "
+             f"{_number(standing.residual[method])}{_unit_after(_Units.of(study).output)}). "
+             f"Export it for the machine's controller with <code>{_e(c_command)}</code> (C) or "
+             f"<code>{_e(st_command)}</code> (IEC 61131-3 Structured Text), {_e(where)}."
+             f"{others}</p>")]
+
+
+def _slowest_modes(models) -> list[tuple[float, float]]:
+    """Each sample's slowest oscillating mode: (frequency omega [rad/s], decay rate sigma =
+    -Re(pole) [1/s]), from the poles of its linearization; (nan, nan) where it has none."""
+    found = []
+    for model in models or []:
+        poles = np.asarray(getattr(model, "poles", np.empty(0)), dtype=complex).ravel()
+        scale = float(np.max(np.abs(poles))) if poles.size else 0.0
+        oscillating = poles[poles.imag > 1e-9 * max(scale, 1.0)]
+        if oscillating.size == 0:
+            found.append((math.nan, math.nan))
+            continue
+        slowest = oscillating[np.argmin(oscillating.imag)]
+        found.append((float(slowest.imag), float(-slowest.real)))
+    return found
+
+
+def settle_estimate(residual: float, band: float, step_residual: float | None,
+                    frequencies: tuple[float, float], decay: float) -> dict[str, float]:
+    """How far a design is from settling, for the slowest mode alone: ``wait``, the seconds
+    after T its decay ``exp(-decay t)`` needs to bring ``residual`` into ``band`` (inf when it
+    does not decay); and the length of the shortest ZV shaper convolved with itself (the ZVD
+    family) that brings ``step_residual`` (the unshaped step's) into the band over the
+    frequency range ``frequencies`` [rad/s]: ``copies`` ZVs of delay ``delay`` each, ``length``
+    = copies x delay seconds, ``copies + 1`` impulses. A ZV of delay tau leaves |cos(omega
+    tau / 2)| of an undamped mode's vibration; tau = 2 pi / (low + high) makes that equal, and
+    smallest, at both ends of the range."""
+    wait = math.log(residual / band) / decay if decay > 0 and residual > band else math.inf
+    if residual <= band:
+        wait = 0.0
+    low, high = sorted(frequencies)
+    delay = 2 * math.pi / (low + high)
+    left = abs(math.cos(math.pi * low / (low + high)))  # the same at both ends of the range
+    copies = math.nan
+    if step_residual is not None and step_residual > band:
+        copies = 1 if left < 1e-12 else math.ceil(math.log(band / step_residual)
+                                                 / math.log(left) - 1e-9)
+    return {"wait": wait, "delay": delay, "copies": copies, "length": copies * delay,
+            "left": left}
+
+
+def seconds_text(value: float) -> str:
+    """A duration in seconds as running text writes it: three digits, whole seconds from 100."""
+    return f"{value:.0f}" if value >= 100 else f"{value:.3g}"
+
+
+def _settle_advice(study, standing: _Standing) -> list[str]:
+    """Said once, where no shaper that ends by T settles at every validation sample: by how much
+    the best misses the band, how long the slowest mode takes to bring it in, and about how long
+    a shaper would have to be."""
+    s = standing
+    if any(math.isfinite(s.settling[label]) for label in s.fair):
+        return []
+    spec = study.spec
+    u = _Units.of(study)
+    validation = study.sets["validation"]
+    evaluation = study.evaluations["validation"][s.best]
+    worst_sample = int(np.argmax(evaluation.residual))
+    windows = validation.windows or []
+    band = (windows[worst_sample].band if worst_sample < len(windows) else
+            spec.settle_band * abs(spec.final - spec.initial))
+    percent = f"{100 * spec.settle_band:g}% of the move"
+    text = [f"<b>No shaper of {spec.impulses} impulses in T = {spec.final_time:g} s settles.</b> "
+            f"None that ends by T brings |{_e(spec.output)} - y_f| inside the settle band "
+            f"(&plusmn;{_amount(band, u.output)}, {_e(percent)}) within the settle window at "
+            f"every validation sample; the lowest worst-case residual, "
+            f"{_amount(s.residual[s.best], u.output)} ({_e(s.best)}), is "
+            f"{s.residual[s.best] / band:.3g} times the band."]
+    modes = _slowest_modes(validation.models)
+    known = [(w, d) for w, d in modes if math.isfinite(w)]
+    if known and worst_sample < len(modes) and math.isfinite(modes[worst_sample][0]):
+        omegas = [w for w, _ in known]
+        low, high = min(omegas), max(omegas)
+        omega, decay = modes[worst_sample]
+        zeta = decay / math.hypot(omega, decay)
+        step = s.residual.get("step")
+        estimate = settle_estimate(s.residual[s.best], band, step, (low, high), decay)
+        span = (f"{low:.3g}-{high:.3g} rad/s ({low / (2 * math.pi):.3g}-"
+                f"{high / (2 * math.pi):.3g} Hz)" if high > low * (1 + 1e-6) else
+                f"{low:.3g} rad/s ({low / (2 * math.pi):.3g} Hz)")
+        if math.isfinite(estimate["wait"]):
+            wait = (f"decays from that residual into the band only about "
+                    f"{seconds_text(estimate['wait'])} s after T")
+            wait += (", so waiting is no cure." if estimate["wait"] > 3 * spec.final_time else
+                     "; accepting that wait is one way.")
+        else:
+            wait = "does not decay, so waiting is no cure."
+        text.append(f"The slowest mode, {span} over the samples with damping ratio "
+                    f"{zeta:.2g} at the worst sample, {wait}")
+        if math.isfinite(estimate["copies"]):
+            copies = int(estimate["copies"])
+            length = estimate["length"]
+            text.append(
+                f"A longer shaper is: a ZV shaper for that frequency range convolved "
+                f"{copies} times with itself ({copies + 1} impulses, {seconds_text(length)} s long) "
+                f"would bring even the unshaped step's residual ({_amount(step, u.output)}), were it "
+                "all in that mode, inside the band at every sample. As an estimate, "
+                f"set <code>[manoeuvre] final_time</code> to about {seconds_text(length)} s and "
+                f"<code>[filter] impulses</code> to at least {max(copies + 1, spec.impulses)}, "
+                "and design again (a minimax design of that length usually does better than "
+                "the ZV series); or widen <code>[manoeuvre] settle_band</code>.")
+    return [f'<p class="advice" id="settle-advice">{" ".join(text)}</p>']
+
+
 def _summary_table(study, standing: _Standing) -> list[str]:
     """The shapers ranked by worst residual on the validation set, the late ones last."""
     spec = study.spec
-    F = spec.performance
+    F = performance_symbol(spec)
+    u = _Units.of(study)
     s = standing
     validation = study.evaluations["validation"]
     design = study.evaluations["design"]
     styles = figures.shaper_styles(study)
     band = f"{100 * spec.settle_band:g}% of the move"
+    residual_unit = f" [{_e(u.output)}]" if u.output else ""
+    F_unit = f" [{_e(u.performance)}]" if u.performance else ""
     lines = [
         "<p>Ranked by the worst-case residual after T on the validation set; the settling "
-        f"time is the longest over the samples until |{_e(spec.output)} - y_f| stays within "
-        f"{_e(band)}.</p>"
+        f"time is the longest over the samples, in seconds after T, until "
+        f"|{_e(spec.output)} - y_f| stays within {_e(band)} (&ldquo;in band at T&rdquo;: "
+        "inside it from T on at every sample; &ldquo;not settled&rdquo;: outside it at the "
+        "end of the settle window at some sample).</p>"
         '<div class="wide"><table id="summary-table"><tr>'
-        '<th>rank</th><th class="name">shaper</th><th>role</th><th>impulses</th>'
+        '<th>rank</th><th class="name">shaper</th><th>role</th>'
         "<th>last impulse [s]</th>"
-        "<th>worst residual<br>validation</th><th>mean residual<br>validation</th>"
-        "<th>worst settling<br>time [s]</th>"
-        f"<th>worst {_e(F)} at T<br>validation</th><th>rank<br>by {_e(F)}</th>"
-        f"<th>worst {_e(F)}<br>design samples</th>"
-        '<th class="name">worst residual vs energy</th>'
-        '<th class="name">worst residual vs step</th></tr>']
+        f"<th>worst residual{residual_unit}</th><th>mean residual{residual_unit}</th>"
+        "<th>worst settling after T [s]</th>"
+        f"<th>worst {_e(F)} at T{F_unit}</th><th>rank by {_e(F)}</th>"
+        f"<th>worst {_e(F)}, design samples{F_unit}</th>"
+        '<th class="name">worst residual against energy, step</th></tr>']
     order = sorted(s.fair, key=s.residual.get) + [label for label in validation
                                                   if label in s.late]
     best_F = min(s.fair, key=s.worst.get)
@@ -361,23 +568,23 @@ def _summary_table(study, standing: _Standing) -> list[str]:
         dagger = " &dagger;" if label in s.late else ""
         ratios = []
         for name in ("energy", "step"):
-            text = ""
             if evaluation.role == "designed" and name in s.residual and label != name:
                 text = times_text(s.residual[name], s.residual[label])
-            ratios.append(f'<td class="name">{_e(text) or "&ndash;"}</td>')
+                if text:
+                    ratios.append(f"{_e(name)}: {_e(text)}")
         lines.append(
             f"<tr><td>{s.by_residual.get(label, '&ndash;')}</td>"
-            f'<td class="name"><span class="swatch" style="background:{colour}"></span>'
-            f"{_e(label)}{dagger}</td><td>{_e(evaluation.role)}</td>"
-            f"<td>{len(evaluation.shaper.times)}</td>"
+            f'<td class="name"><span class="nowrap"><span class="swatch" '
+            f'style="background:{colour}"></span>{_e(label)}{dagger}</span></td>'
+            f"<td>{_e(evaluation.role)}</td>"
             f"<td>{evaluation.shaper.final_time:.3f}</td>"
             f"<td{_best(label == s.best)}>{_number(s.residual[label])}</td>"
             f"<td>{_number(s.residual_mean[label])}</td>"
-            f"<td>{_settling_text(s.settling[label])}</td>"
+            f"<td>{settling_text(s.settling[label])}</td>"
             f"<td{_best(label == best_F)}>{_number(s.worst[label])}</td>"
             f"<td>{s.by_F.get(label, '&ndash;')}</td>"
             f"<td>{_number(float(np.max(design[label].performance)))}</td>"
-            + "".join(ratios) + "</tr>")
+            f'<td class="text">{"<br>".join(ratios) or "&ndash;"}</td></tr>')
     lines.append("</table></div>")
     return lines
 
@@ -412,7 +619,9 @@ def _cycle_table(study) -> str:
     if not study.at_cycle:
         return ""
     spec = study.spec
-    F = spec.performance
+    F = performance_symbol(spec)
+    u = _Units.of(study)
+    Fu, yu = (f" [{_e(unit)}]" if unit else "" for unit in (u.performance, u.output))
     validation = study.evaluations["validation"]
     lines = [f"<h2>At the controller's cycle time ({spec.cycle_time:g} s)</h2>",
              ("<p>Each designed shaper with its impulse times rounded to whole cycles of "
@@ -422,9 +631,9 @@ def _cycle_table(study) -> str:
               "and the residual, the peak of |y - y_f| over the settle window after T.</p>"),
              '<div class="wide"><table id="cycle-table"><tr><th class="name">shaper</th>'
              "<th>largest shift [s]</th><th>impulses</th>"
-             f"<th>worst {_e(F)}<br>as designed</th><th>worst {_e(F)}<br>rounded</th>"
-             f"<th>mean {_e(F)}<br>rounded</th><th>worst residual<br>as designed</th>"
-             "<th>worst residual<br>rounded</th></tr>"]
+             f"<th>worst {_e(F)} as designed{Fu}</th><th>worst {_e(F)} rounded{Fu}</th>"
+             f"<th>mean {_e(F)} rounded{Fu}</th><th>worst residual as designed{yu}</th>"
+             f"<th>worst residual rounded{yu}</th></tr>"]
     for method, (rounded, evaluation) in study.at_cycle.items():
         lines.append(
             f'<tr><td class="name">{_e(method)}</td><td>{rounded.largest_shift:.3g}</td>'
@@ -511,8 +720,9 @@ def _controller_section(study) -> str:
         law += f", clipped to |{c.actuator}| <= {c.limit:g}"
     lines = ["<h2>Controller</h2>",
              f"<p>cosim closes the bare plant with a {_e(c.kind.upper())} loop on "
-             f"<code>{_e(c.actuator)}</code>: {_e(law)}. The shaper drives its reference r; the "
-             "closed loop's energy is the plant's plus 0.5 kp (position - r)<sup>2</sup>.</p>"]
+             f"<code>{_e(c.actuator)}</code>: {_e(law)}. The shaper drives its reference r"
+             + (f"; the closed loop's energy is the plant's {_e(study.spec.energy)} plus 0.5 kp "
+                "(position - r)<sup>2</sup>" if study.spec.energy else "") + ".</p>"]
     k = study.coupling
     if k is None:
         lines.append("<p>Coupling: exact. The plant's Model Exchange equations and the "
@@ -547,11 +757,22 @@ def _controller_section(study) -> str:
     return "\n".join(lines)
 
 
-def _run_details(study) -> str:
+def modes_text(model) -> str:
+    """A sample's flexible modes as frequency in Hz and rad/s and damping ratio, lowest first."""
+    try:
+        modes = model.flexible_modes()
+    except (AttributeError, TypeError):  # no modes of either kind at this sample
+        return ""
+    return "; ".join(f"{hz:.4g} Hz ({2 * math.pi * hz:.4g} rad/s), damping {zeta:.3g}"
+                     for hz, zeta in modes)
+
+
+def _run_details(study, out_dir=None) -> str:
     spec = study.spec
     fixed = ", ".join(f"{k} = {v:g}" for k, v in spec.parameters.items()) or "none"
     rows = [
-        ("FMU", str(spec.fmu)),
+        ("FMU", shown_path(spec.fmu, out_dir)),
+        ("spec", shown_path(spec.path, out_dir)),
         ("input / output of interest / performance index",
          f"{study.input_name} / {spec.output} / {spec.performance}"),
         ("fixed parameters", fixed),
@@ -563,6 +784,8 @@ def _run_details(study) -> str:
         ("filter", (f"{spec.impulses} impulses in [0, {spec.final_time:g}] s, amplitudes in "
                     f"[{spec.amplitude_bounds[0]:g}, {spec.amplitude_bounds[1]:g}], minimum "
                     f"spacing {spec.min_spacing:g} s")),
+        *([("nominal flexible modes", modes_text(study.nominal))]
+          if study.nominal is not None and modes_text(study.nominal) else []),
         ("optimizer", (f"{spec.starts} starts, seed {spec.seed}, tolerance "
                        f"{spec.optimizer_tolerance:g}, at most {spec.max_iterations} iterations")),
         ("co-simulations", f"{study.runs}"),
@@ -581,3 +804,66 @@ def _run_details(study) -> str:
     else:
         lines.append("<p>None.</p>")
     return "\n".join(lines)
+
+
+# -- what a notebook shows (the _repr_html_ of cosim.Study and cosim.Evaluation) ---------------
+
+NOTEBOOK_CSS = """
+.cosim-view table { border-collapse: collapse; font-size: 0.9em; margin: 0.5em 0; }
+.cosim-view th, .cosim-view td { border: 1px solid #d0d0d0; padding: 0.2em 0.5em;
+  text-align: right; }
+.cosim-view th { background: #f1f3f5; }
+.cosim-view td.name, .cosim-view th.name, .cosim-view td.text { text-align: left; }
+.cosim-view td.best { background: #d9f2d9; font-weight: bold; }
+.cosim-view .swatch { display: inline-block; width: 0.9em; height: 0.9em; margin-right: 0.35em; }
+.cosim-view .nowrap { white-space: nowrap; }
+.cosim-view .advice { background: #fff6e0; border-left: 4px solid #e0a000; padding: 0.4em 0.8em; }
+.cosim-view .take { background: #e8f4ea; border-left: 4px solid #2a8a3a; padding: 0.4em 0.8em; }
+.cosim-view img { max-width: 100%; }
+"""
+
+
+def study_html(study) -> str:
+    """A study as a notebook shows it: the ranked table, which design to take, the settle
+    advice where nothing settles, and the residual over the uncertainty inline."""
+    standing = _standing(study)
+    image = data_uri(figures.png_bytes(figures.residual_figure(study)))
+    take = [line.replace(" in this folder,", " (written by <code>study.write(DIR)</code>),")
+            for line in _take_this(study, standing)]
+    return "\n".join([
+        f'<div class="cosim-view"><style>{NOTEBOOK_CSS}</style>',
+        f"<p><b>cosim study {_e(study.spec.name)}</b>: {len(standing.designed)} designs of "
+        f"{study.spec.impulses} impulses in T = {study.spec.final_time:g} s, "
+        f"{study.runs} co-simulations in {study.elapsed:.1f} s.</p>",
+        *take, *_settle_advice(study, standing), *_summary_table(study, standing),
+        f'<img alt="the residual after T over the uncertainty" src="{image}">', "</div>"])
+
+
+def evaluation_html(evaluation, title: str = "") -> str:
+    """An evaluation (cosim.Evaluation) as a notebook shows it: the performance index and the
+    residual over the samples as a table of max, mean, quartiles and min, and both drawn over
+    the samples inline."""
+    series = {"F at the final time": evaluation.performance}
+    if evaluation.residual is not None:
+        series["residual after the stop time"] = evaluation.residual
+    statistics = ("max", "mean", "median", "q1", "q3", "min")
+    head = "".join(f"<th>{name}</th>" for name in statistics)
+    rows = []
+    for name, values in series.items():
+        values = np.asarray(values, dtype=float)
+        q1, median, q3 = np.percentile(values, [25, 50, 75])
+        cells = [np.max(values), np.mean(values), median, q1, q3, np.min(values)]
+        rows.append(f'<tr><td class="name">{_e(name)}</td>'
+                    + "".join(f"<td>{_number(float(v))}</td>" for v in cells) + "</tr>")
+    if evaluation.settling_time is not None:
+        worst = float(np.max(evaluation.settling_time))
+        rows.append(f'<tr><td class="name">worst settling after the stop time [s]</td>'
+                    f'<td colspan="6" class="text">{_e(settling_text(worst))}</td></tr>')
+    image = data_uri(figures.png_bytes(figures.samples_figure(evaluation.samples, series)))
+    return "\n".join([
+        f'<div class="cosim-view"><style>{NOTEBOOK_CSS}</style>',
+        f"<p><b>{_e(title or evaluation.label)}</b>: shaper {_e(evaluation.shaper.method)} of "
+        f"{len(evaluation.shaper.times)} impulses, read at {evaluation.stop_time:g} s, over "
+        f"{len(evaluation.samples)} samples.</p>",
+        f'<table><tr><th class="name"></th>{head}</tr>{"".join(rows)}</table>',
+        f'<img alt="the evaluation over the samples" src="{image}">', "</div>"])

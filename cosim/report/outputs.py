@@ -136,7 +136,7 @@ def write_design(study, out_dir, progress=None) -> Path:
     """Write ``out_dir/shaper-<method>.toml`` for each designed method, ``out_dir/results.json``
     and ``out_dir/report.html`` (made as needed), each file whole or not at all; returns the
     report's path. ``progress`` (a cosim.common.progress.Phases) shows it as the "report" phase."""
-    from cosim.report.html import figure_count, write_report
+    from cosim.report.html import figure_count, shown_path, write_report
 
     if progress is not None:
         progress.phase("report", 1 + figure_count(study) + 1, unit="file")
@@ -150,7 +150,8 @@ def write_design(study, out_dir, progress=None) -> Path:
     for method, result in study.designs.items():
         validation = study.evaluations["validation"][method]
         write_shaper(result.shaper, out / f"shaper-{method}.toml",
-                     design={"spec": str(spec.path.resolve()), "fmu": str(spec.fmu),
+                     design={"spec": shown_path(spec.path, out),
+                             "fmu": shown_path(spec.fmu, out),
                              "final_time": spec.final_time, "worst_cost": result.worst,
                              "converged": result.success, "message": result.message},
                      performance={"index": spec.performance,

@@ -127,6 +127,39 @@ class Shaper:
         amplitudes[largest] += math.fsum(self.amplitudes) - math.fsum(amplitudes)
         return Shaper(amplitudes, [self.times[i] for i in keep], self.method, self.extra)
 
+    def _repr_html_(self) -> str:
+        """How a notebook shows the shaper: its impulses as a table and the staircase it makes
+        of a unit step, a PNG inline (a data: URI)."""
+        import base64
+        import html
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        rows = "".join(f"<tr><td>{i}</td><td>{a:.6g}</td><td>{t:.6g}</td></tr>"
+                       for i, (a, t) in enumerate(zip(self.amplitudes, self.times)))
+        figure, axis = plt.subplots(figsize=(5.2, 2.4), layout="constrained")
+        end = max(self.final_time, 1e-3) * 1.1
+        t = np.concatenate([[-0.03 * end], self.times, [end]])
+        axis.step(t, self.reference(t), where="post", color="#1f4e9c", linewidth=1.8)
+        axis.set_xlabel("time [s]")
+        axis.set_ylabel("shaped unit step")
+        axis.grid(True, alpha=0.3)
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", dpi=90)
+        plt.close(figure)
+        image = base64.b64encode(buffer.getvalue()).decode("ascii")
+        return (f"<div><p><b>Shaper {html.escape(self.method)}</b>: {len(self.times)} impulses "
+                f"over {self.final_time:.6g} s, sum A = {self.gain:.6g}</p>"
+                '<div style="display:flex;gap:1.5em;align-items:flex-start;flex-wrap:wrap">'
+                "<table><tr><th>i</th><th>A_i</th><th>t_i [s]</th></tr>"
+                f"{rows}</table>"
+                f'<img alt="the shaped unit step" src="data:image/png;base64,{image}">'
+                "</div></div>")
+
     def __str__(self) -> str:
         rows = "\n".join(f"  A={a:9.5f}  t={t:9.4f} s" for a, t in zip(self.amplitudes, self.times))
         return f"Shaper {self.method!r}, {len(self.times)} impulses, sum A = {self.gain:.6f}\n{rows}"

@@ -71,5 +71,26 @@ class StudyResult:
     # settle window at the nominal parameters and at the shaper's worst validation sample
     after: dict[str, dict[str, tuple]] = field(default_factory=dict)
 
+    # the FMU's declared units by variable name, read when a report first needs them
+    units: dict[str, str] | None = None
+
     def shapers(self) -> dict[str, ShaperEvaluation]:
         return self.evaluations["design"]
+
+    def _repr_html_(self) -> str:
+        """How a notebook shows the result: each shaper's worst residual after T and worst
+        performance index at T on the validation set, lowest residual first (cosim.Study shows
+        the full view with its figure)."""
+        import html
+
+        validation = self.evaluations.get("validation") or self.evaluations["design"]
+        rows = sorted(validation.items(), key=lambda item: float(np.max(item[1].residual)))
+        body = "".join(
+            f"<tr><td>{html.escape(label)}</td><td>{html.escape(e.role)}</td>"
+            f"<td>{e.shaper.final_time:.4g}</td><td>{float(np.max(e.residual)):.4g}</td>"
+            f"<td>{float(np.max(e.performance)):.4g}</td></tr>" for label, e in rows)
+        return (f"<p><b>cosim study {html.escape(self.spec.name)}</b>: {len(self.designs)} "
+                f"designs, {self.runs} co-simulations in {self.elapsed:.1f} s</p>"
+                "<table><tr><th>shaper</th><th>role</th><th>last impulse [s]</th>"
+                "<th>worst residual after T</th>"
+                f"<th>worst {html.escape(self.spec.performance)} at T</th></tr>{body}</table>")
