@@ -4,6 +4,7 @@ filter-zero finder of cosim.report.figures against the closed-form zeros of two-
 from __future__ import annotations
 
 import base64
+import html
 import os
 import re
 import shutil
@@ -15,8 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.report.figures import filter_zeros
-from cosim.report.html import FIGURE_FOLDER, amplitude_text, misjudged, times_text, write_report
+from cosim.common.toml import read_toml
+from cosim.control.controller import Controller
+from cosim.report.figures import filter_zeros, study_units
+from cosim.report.html import (FIGURE_FOLDER, amplitude_text, best_design, misjudged, render,
+                               settle_estimate, settling_text, shown_path, times_text)
+from cosim.report.outputs import write_design
 from cosim.spec.reader import load_spec
 from cosim.study.run import run_study
 
@@ -58,7 +63,8 @@ def study(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def report(study, tmp_path_factory):
-    return write_report(study, tmp_path_factory.mktemp("out") / "report")
+    """The design folder's page (with the shaper files and results.json beside it)."""
+    return write_design(study, tmp_path_factory.mktemp("out") / "report")
 
 
 class _Page(HTMLParser):
@@ -221,6 +227,210 @@ def test_every_image_loads_in_headless_chromium(report, tmp_path):
     assert title, result.stdout[:2000]
     assert title.group(1) == f"loaded {len(FIGURES)} of {len(FIGURES)}"
     shutil.rmtree(tmp_path / "profile", ignore_errors=True)
+
+
+def _chromium_command(chromium: Path, profile: Path, page: Path, width: int) -> list[str]:
+    return [str(chromium), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+            "--no-first-run", "--disable-background-networking", "--disable-component-update",
+            "--disable-sync", "--hide-scrollbars", f"--window-size={width},900",
+            f"--user-data-dir={profile}", "--allow-file-access-from-files",
+            "--virtual-time-budget=10000", "--dump-dom", page.as_uri()]
+
+
+# After load, the page's layout as Chromium laid it out, written into the title as JSON: the
+# document's scroll width, each table's right edge and each scroll wrapper's overflow, and the
+# swatch labels drawn on more than one line.
+LAYOUT_PROBE = """<script>window.addEventListener('load', function () {
+var d = document.documentElement, tables = [], wrappers = [], split = [];
+document.querySelectorAll('table').forEach(function (t) {
+  tables.push([t.id, Math.ceil(t.getBoundingClientRect().right)]); });
+document.querySelectorAll('.wide').forEach(function (w) {
+  wrappers.push(w.scrollWidth - w.clientWidth); });
+document.querySelectorAll('.swatch').forEach(function (s) {
+  var label = s.parentNode, a = s.getBoundingClientRect(), r = document.createRange();
+  r.selectNodeContents(label);
+  var rects = r.getClientRects(), last = rects[rects.length - 1];
+  if (Math.abs(last.top - a.top) > a.height) { split.push(label.textContent); } });
+document.title = JSON.stringify({scroll: d.scrollWidth, client: d.clientWidth,
+  tables: tables, wrappers: wrappers, split: split}); });</script>"""
+
+
+def test_the_report_fits_1280_px_in_headless_chromium(report, tmp_path):
+    """At a 1280 px wide window: no horizontal scroll of the page, no table past the window's
+    edge or scrolled inside its wrapper, no colour swatch on a line of its own."""
+    chromium = _chromium_or_skip()
+    import json
+
+    probe = tmp_path / "probe.html"
+    probe.write_text(report.read_text(encoding="utf-8").replace("</body>", LAYOUT_PROBE + "</body>"),
+                     encoding="utf-8")
+    result = subprocess.run(_chromium_command(chromium, tmp_path / "profile", probe, 1280),
+                            capture_output=True, text=True, timeout=120, check=False)
+    assert result.returncode == 0, result.stderr[-2000:]
+    title = re.search(r"<title>(.*?)</title>", result.stdout, re.S)
+    assert title, result.stdout[:2000]
+    layout = json.loads(html.unescape(title.group(1)))
+    assert layout["client"] == 1280
+    assert layout["scroll"] <= 1280, layout
+    assert {name for name, _ in layout["tables"]} >= {"summary-table", "shaper-table",
+                                                      "cost-table", "design-table"}
+    assert all(right <= 1280 for _, right in layout["tables"]), layout["tables"]
+    assert all(overflow <= 0 for overflow in layout["wrappers"]), layout["wrappers"]
+    assert len(layout["split"]) == 0, layout["split"]
+    shutil.rmtree(tmp_path / "profile", ignore_errors=True)
+
+
+def _text(report: Path) -> str:
+    return re.sub(r'src="data:[^"]*"', 'src=""', report.read_text(encoding="utf-8"))
+
+
+def test_units_from_the_fmu_label_the_tables(study, report):
+    """The oscillator FMU declares y in m and k in N/m (F is dimensionless, "1"): the ranking
+    table's residual columns say [m], the intro gives k's range in N/m, the modes are in Hz
+    beside rad/s."""
+    units = study_units(study)
+    assert units["y"] == "m" and units["k"] == "N/m" and units["r"] == "m" and units["F"] == "1"
+    page = parse(report)
+    table = page.tables["summary-table"]
+    assert "worst residual [m]" in table and "mean residual [m]" in table
+    assert "worst F at T " in table and "[1]" not in table  # a dimensionless unit says nothing
+    text = _text(report)
+    assert "k in [0.6, 1.4] N/m" in text and "from 0 to 1 m" in text
+    hz, rad = re.search(r"([\d.]+) Hz \(([\d.]+) rad/s\)", page.tables["run-table"]).groups()
+    assert float(rad) == pytest.approx(2 * np.pi * float(hz), rel=2e-3)
+
+
+def test_the_settle_verdict_is_said_once_with_an_estimate(study, report):
+    """No shaper of the shrunk oscillator settles by the end of its window: the page says so
+    once, by how much the best misses the band, and estimates the length a shaper would need."""
+    text = _text(report)
+    assert text.count('id="settle-advice"') == 1
+    advice = re.search(r'<p class="advice" id="settle-advice">(.*?)</p>', text, re.S).group(1)
+    assert "No shaper of 6 impulses in T = 12 s settles." in advice
+    residual = {label: float(np.max(e.residual)) for label, e in
+                study.evaluations["validation"].items()}
+    best = min((label for label in residual if label not in ("zvd", "ei")), key=residual.get)
+    assert f"{residual[best]:.4g} m ({best})" in advice
+    assert f"{residual[best] / 0.02:.3g} times the band" in advice
+    length = float(re.search(r"final_time</code> to about ([\d.]+) s", advice).group(1))
+    assert 12.0 < length < 60.0  # longer than T, and a few periods of the 0.46 rad/s mode
+    table = parse(report).tables["summary-table"]
+    assert table.count("not settled") == len(residual)
+
+
+def test_settling_reads_in_band_at_t_not_zero():
+    assert settling_text(0.0) == "in band at T"
+    assert settling_text(float("inf")) == "not settled"
+    assert settling_text(3.14159) == "3.14"
+
+
+@pytest.mark.parametrize("low, high", [(1.0, 1.0), (0.8, 1.2), (0.36, 0.66)])
+def test_the_zv_series_estimate_is_the_shortest_that_settles(low, high):
+    """The estimate's ZV series: n copies of a ZV of delay 2 pi / (low + high) leave
+    |cos(omega tau / 2)|^n of an undamped mode's vibration at omega, checked against the impulse
+    sums |sum_i A_i exp(i omega t_i)| of the convolved shaper itself over the range."""
+    step, band = 1.0, 0.02
+    estimate = settle_estimate(0.5, band, step, (low, high), 0.0)
+    assert estimate["wait"] == float("inf")  # an undamped mode does not decay
+    copies, delay = int(estimate["copies"]), estimate["delay"]
+
+    def worst(n):
+        amplitudes, times = np.array([1.0]), np.array([0.0])
+        for _ in range(n):  # convolve with the ZV [1/2, 1/2] at [0, delay]
+            amplitudes = np.concatenate([amplitudes, amplitudes]) / 2
+            times = np.concatenate([times, times + delay])
+        omega = np.linspace(low, high, 401)
+        return float(np.max(np.abs(np.exp(1j * np.outer(omega, times)) @ amplitudes))) * step
+
+    assert worst(copies) <= band * (1 + 1e-9)
+    if copies > 1:
+        assert worst(copies - 1) > band
+    assert estimate["length"] == pytest.approx(copies * delay)
+
+
+def test_the_wait_estimate_is_the_mode_s_decay():
+    estimate = settle_estimate(0.1, 0.02, None, (1.0, 1.0), 0.1)
+    assert estimate["wait"] == pytest.approx(np.log(5.0) / 0.1, rel=1e-12)
+    assert np.isnan(estimate["copies"])  # no step to size the series from
+    assert settle_estimate(0.01, 0.02, 1.0, (1.0, 1.0), 0.1)["wait"] == 0.0
+
+
+def test_the_report_says_which_file_to_take_and_how_to_export_it(study, report):
+    residual = {m: float(np.max(study.evaluations["validation"][m].residual))
+                for m in study.designs}
+    method = min(residual, key=residual.get)
+    assert best_design(study) == method
+    text = _text(report)
+    take = re.search(r'<p class="take" id="take-this">(.*?)</p>', text, re.S).group(1)
+    assert f"<code>shaper-{method}.toml</code> in this folder" in take
+    assert (f"cosim export shaper-{method}.toml --format c --cycle-time 0.25 "
+            f"-o shaper-{method}.h") in take
+    assert f"cosim export shaper-{method}.toml --format st --cycle-time 0.25" in take
+    assert (report.parent / f"shaper-{method}.toml").is_file()
+
+
+def test_no_absolute_path_in_the_report_nor_the_shaper_files(study, report):
+    """The FMU and spec are named relative to the output folder, or by their file names where
+    the two share nothing but the root; the shaper files' [design] table likewise."""
+    spec = study.spec
+    text = _text(report)
+    for absolute in (str(ROOT), str(spec.path.resolve().parent), str(report.parent)):
+        assert absolute not in text
+    for method in study.designs:
+        _, document = read_toml(report.parent / f"shaper-{method}.toml", "shaper")
+        design = document["design"]
+        for key, path in (("spec", spec.path), ("fmu", spec.fmu)):
+            assert not Path(design[key]).is_absolute()
+            assert design[key] == shown_path(path, report.parent)
+            if design[key] != path.name:
+                assert (report.parent / design[key]).resolve() == path.resolve()
+    # the spec shares the test session's temporary folder with the output, the FMU only the root
+    assert shown_path(spec.path, report.parent).startswith("../")
+    assert shown_path(spec.fmu, report.parent) == "ThreeMassOscillator.fmu"
+
+
+def test_a_performance_expression_is_named_f_and_no_energy_is_invented(study):
+    """A bare plant's spec: the performance an expression, no energy output, a PD closed by
+    cosim. The table headers say F, the page defines F once, the controller paragraph names no
+    energy."""
+    import dataclasses
+
+    expression = "0.5*sqrt(v3**2 + (x3 - r)**2)"
+    controller = Controller("pd", "force", "drive_pos", "drive_vel", 5.0, 0.1)
+    spec = dataclasses.replace(study.spec, performance=expression, energy=None,
+                               controller=controller)
+    bare = dataclasses.replace(study, spec=spec, actuator={}, coupling=None, units={})
+    page = _Page()
+    page.feed(render(bare, []))
+    assert expression not in page.tables["summary-table"]
+    assert "worst F at T" in page.tables["summary-table"]
+    text = render(bare, [])
+    assert text.count(f"F = <code>{expression}</code>") == 1
+    assert "energy" not in re.search(r"<h2>Controller</h2>\s*<p>(.*?)</p>", text, re.S).group(1)
+    with_energy = dataclasses.replace(bare, spec=dataclasses.replace(spec, energy="E"))
+    assert "closed loop's energy is the plant's E" in render(with_energy, [])
+
+
+def test_notebook_views_carry_a_table_and_a_figure(study):
+    """The _repr_html_ of a study (cosim.Study and its result), an evaluation and a shaper."""
+    import cosim
+    from cosim.api import Evaluation
+
+    prefix = 'src="data:image/png;base64,'
+    view = cosim.Study(study, progress=False)._repr_html_()
+    assert prefix in view and 'id="summary-table"' in view and "study.write(DIR)" in view
+    compact = study._repr_html_()
+    assert all(label in compact for label in study.evaluations["validation"])
+    shaper = study.designs["modal"].shaper
+    shown = shaper._repr_html_()
+    assert prefix in shown and all(f"{t:.6g}" in shown for t in shaper.times)
+    e = study.evaluations["validation"]["modal"]
+    samples = [dict(zip(study.sets["validation"].samples.names, row))
+               for row in study.sets["validation"].samples.values]
+    evaluation = Evaluation(e.shaper, "modal", samples, e.performance, e.stop_time,
+                            residual=e.residual, settling_time=e.settling_time)
+    shown = evaluation._repr_html_()
+    assert prefix in shown and f"{float(np.max(e.residual)):.4g}" in shown
 
 
 def zv(omega: float, zeta: float) -> tuple[list[float], list[float], float]:

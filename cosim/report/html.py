@@ -338,18 +338,22 @@ def _summary_intro(study, standing: _Standing) -> list[str]:
          f"in T = {spec.final_time:g} s, "
          "each minimising its method's worst cost over the design samples (Eq. 18), robust "
          f"over {_e(parameters)}. Every shaper is judged by what the machine does after the "
-         f"move: the residual, the peak of |{_e(spec.output)} - y_f|{_unit_after(u.output)} "
+         f"move: the residual, the peak of |{_e(spec.output)} - y_f|{_unit_in(u.output)} "
          "over a settle window after T with the input held (by default three periods of the "
          "slowest mode at each sample), "
          f"on a validation set of {len(study.sets['validation'].samples)} samples "
          f"({spec.validation_factor} times finer than the {len(study.sets['design'].samples)} "
-         f"design samples); {index}{_unit_after(u.performance)} read at the single "
+         f"design samples); {index}{_unit_in(u.performance)} read at the single "
          "instant T is shown beside it.</p>"),
     ]
 
 
 def _unit_after(unit: str) -> str:
     return f" {_e(unit)}" if unit else ""
+
+
+def _unit_in(unit: str) -> str:
+    return f" (in {_e(unit)})" if unit else ""
 
 
 def _summary_findings(study, standing: _Standing) -> list[str]:
