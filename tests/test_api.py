@@ -101,13 +101,16 @@ PHASES = ["linearizing samples", "designing", "validating", "report"]
 
 def assert_phases(stderr: str, name: str) -> None:
     """Progress on stderr: one line per phase in order, each with one total from its first
-    display to its last, and each ending full (no total that grows, no phase left short)."""
+    display to its last, and each ending full (no total that grows, no phase left short). A
+    pipe is no terminal: each phase is one plain line, printed when it ends."""
     counts: dict[str, list[tuple[int, int]]] = {}
-    for line in re.split(r"[\r\n]", stderr):
-        match = re.match(rf"{name}: ([a-z ]+?): +\d+%\|.*?\| *(\d+)/(\d+)", line)
+    assert "\r" not in stderr
+    for line in stderr.splitlines():
+        match = re.match(rf"{name}: ([a-z ]+?): (\d+)/(\d+) [a-z]+ in \d+\.\d s", line)
         if match:
             counts.setdefault(match[1], []).append((int(match[2]), int(match[3])))
     assert list(counts) == PHASES, stderr[-2000:]
+    assert all(len(seen) == 1 for seen in counts.values()), counts  # one line each
     for phase, seen in counts.items():
         totals = {total for _, total in seen}
         assert len(totals) == 1, (phase, totals)  # known up front

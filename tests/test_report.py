@@ -19,8 +19,17 @@ import pytest
 from cosim.common.toml import read_toml
 from cosim.control.controller import Controller
 from cosim.report.figures import filter_zeros, study_units
-from cosim.report.html import (FIGURE_FOLDER, amplitude_text, best_design, misjudged, render,
-                               settle_estimate, settling_text, shown_path, times_text)
+from cosim.report.html import (
+    FIGURE_FOLDER,
+    amplitude_text,
+    best_design,
+    misjudged,
+    render,
+    settle_estimate,
+    settling_text,
+    shown_path,
+    times_text,
+)
 from cosim.report.outputs import write_design
 from cosim.spec.reader import load_spec
 from cosim.study.run import run_study
@@ -277,6 +286,43 @@ def test_the_report_fits_1280_px_in_headless_chromium(report, tmp_path):
     assert all(right <= 1280 for _, right in layout["tables"]), layout["tables"]
     assert all(overflow <= 0 for overflow in layout["wrappers"]), layout["wrappers"]
     assert len(layout["split"]) == 0, layout["split"]
+    shutil.rmtree(tmp_path / "profile", ignore_errors=True)
+
+
+def crowded(study, copies: int = 2):
+    """The study with each shaper twice more under long labels, as a spec with the paper's
+    given shapers and every classic baseline has them: fourteen or more columns of shapers."""
+    import dataclasses
+
+    def more(evaluations):
+        out = dict(evaluations)
+        for k in range(copies):
+            for label, e in evaluations.items():
+                name = f"paper-{label}-observability-{k}"
+                out[name] = dataclasses.replace(e, label=name, role="given")
+        return out
+
+    evaluations = {name: more(set_) for name, set_ in study.evaluations.items()}
+    return dataclasses.replace(study, evaluations=evaluations)
+
+
+def test_a_report_of_many_shapers_fits_1280_px(study, tmp_path):
+    chromium = _chromium_or_skip()
+    import json
+
+    page = tmp_path / "crowded.html"
+    big = crowded(study)
+    assert len(big.shapers()) == 3 * len(study.shapers())
+    page.write_text(render(big, []).replace("</body>", LAYOUT_PROBE + "</body>"),
+                    encoding="utf-8")
+    result = subprocess.run(_chromium_command(chromium, tmp_path / "profile", page, 1280),
+                            capture_output=True, text=True, timeout=120, check=False)
+    layout = json.loads(html.unescape(re.search(r"<title>(.*?)</title>", result.stdout,
+                                                re.S).group(1)))
+    assert layout["scroll"] <= 1280, layout
+    assert all(right <= 1280 for _, right in layout["tables"]), layout["tables"]
+    assert all(overflow <= 0 for overflow in layout["wrappers"]), layout["wrappers"]
+    assert layout["split"] == []
     shutil.rmtree(tmp_path / "profile", ignore_errors=True)
 
 

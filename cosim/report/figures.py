@@ -38,13 +38,12 @@ def study_units(study) -> dict[str, str]:
 
 
 def _fmu_units(spec) -> dict[str, str]:
-    from cosim.errors import BadInput
     from cosim.fmi.plant import Plant
 
     try:
         with Plant(spec.fmu) as plant:
             units = {v.name: v.unit for v in plant.variables.values() if v.unit}
-    except (BadInput, OSError):  # the FMU moved since the study ran: a report without units
+    except Exception:  # the FMU moved or changed since the study ran: a report without units
         units = {}
     units["time"] = "s"
     return units

@@ -593,28 +593,37 @@ def _summary_table(study, standing: _Standing) -> list[str]:
     return lines
 
 
+# Shapers per table of impulses: more go to a further table below, so the page never scrolls
+# sideways (a spec with the paper's shapers and every classic baseline has eleven).
+SHAPER_COLUMNS = 7
+
+
 def _shaper_table(study) -> str:
-    """Amplitude and time of each impulse, one column per shaper (Tables 1, 3)."""
-    shapers = study.shapers()
-    rows = max(len(e.shaper.times) for e in shapers.values())
-    head = "".join(f"<th>{_e(label)}</th>" for label in shapers)
+    """Amplitude and time of each impulse, one column per shaper (Tables 1, 3), at most
+    ``SHAPER_COLUMNS`` shapers to a table."""
+    shapers = list(study.shapers().items())
     lines = ["<h2>Shaper parameters</h2>",
              ("<p>A_i, t_i [s] of each impulse (paper: Tables 1 and 3); the last row is the "
-              "sum of the amplitudes, G(0).</p>"),
-             '<div class="wide"><table id="shaper-table">',
-             f'<tr><th class="name">A_i, t_i</th>{head}</tr>']
-    for i in range(rows):
-        cells = []
-        for evaluation in shapers.values():
-            shaper = evaluation.shaper
-            if i < len(shaper.times):
-                cells.append(f"<td>{amplitude_text(shaper.amplitudes[i])}, "
-                             f"{shaper.times[i]:.3f}</td>")
-            else:
-                cells.append("<td></td>")
-        lines.append(f'<tr><td class="name">A_{i}, t_{i}</td>{"".join(cells)}</tr>')
-    sums = "".join(f"<td>{amplitude_text(e.shaper.gain)}</td>" for e in shapers.values())
-    lines.append(f'<tr><td class="name">sum A_i</td>{sums}</tr></table></div>')
+              "sum of the amplitudes, G(0).</p>")]
+    for part, first in enumerate(range(0, len(shapers), SHAPER_COLUMNS)):
+        chunk = shapers[first:first + SHAPER_COLUMNS]
+        rows = max(len(e.shaper.times) for _, e in chunk)
+        head = "".join(f"<th>{_e(label).replace('-', '-<wbr>')}</th>" for label, _ in chunk)
+        suffix = "" if part == 0 else f"-{part + 1}"
+        lines += [f'<div class="wide"><table id="shaper-table{suffix}">',
+                  f'<tr><th class="name">A_i, t_i</th>{head}</tr>']
+        for i in range(rows):
+            cells = []
+            for _, evaluation in chunk:
+                shaper = evaluation.shaper
+                if i < len(shaper.times):
+                    cells.append(f"<td>{amplitude_text(shaper.amplitudes[i])}, "
+                                 f"{shaper.times[i]:.3f}</td>")
+                else:
+                    cells.append("<td></td>")
+            lines.append(f'<tr><td class="name">A_{i}, t_{i}</td>{"".join(cells)}</tr>')
+        sums = "".join(f"<td>{amplitude_text(e.shaper.gain)}</td>" for _, e in chunk)
+        lines.append(f'<tr><td class="name">sum A_i</td>{sums}</tr></table></div>')
     return "\n".join(lines)
 
 
