@@ -418,8 +418,8 @@ def _take_this(study, standing: _Standing) -> list[str]:
     c_command = f"cosim export {name} --format c --cycle-time {cycle_text} -o shaper-{method}.h"
     st_command = (f"cosim export {name} --format st --cycle-time {cycle_text} "
                   f"-o shaper-{method}.st")
-    where = ("the spec's controller cycle time" if cycle is not None else
-             "TS your controller's cycle time in seconds")
+    where = ("at the spec's controller cycle time" if cycle is not None else
+             "with TS your controller's cycle time in seconds")
     others = ""
     if standing.best != method:
         role = study.evaluations["validation"][standing.best].role
