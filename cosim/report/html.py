@@ -676,7 +676,10 @@ def _cost_table(study) -> str:
     if not methods:
         return ""
     validation, design = study.evaluations["validation"], study.evaluations["design"]
-    head = "".join(f"<th>{_e(m)}<br>design</th><th>{_e(m)}<br>validation</th>" for m in methods)
+    output = _Units.of(study).output
+    unit = {"direct": f" [{_e(output)}]" if output else ""}  # direct's cost is the residual
+    head = "".join(f"<th>{_e(m)}<br>design{unit.get(m, '')}</th>"
+                   f"<th>{_e(m)}<br>validation{unit.get(m, '')}</th>" for m in methods)
     lines = ["<h2>Worst design cost of each method</h2>",
              ("<p>max over the samples of each method's cost (Eqs. 17, 28, 31; direct: the "
               "residual after T) for every shaper; lowest per column among shapers that end "

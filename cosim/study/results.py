@@ -89,8 +89,9 @@ class StudyResult:
             f"<tr><td>{html.escape(label)}</td><td>{html.escape(e.role)}</td>"
             f"<td>{e.shaper.final_time:.4g}</td><td>{float(np.max(e.residual)):.4g}</td>"
             f"<td>{float(np.max(e.performance)):.4g}</td></tr>" for label, e in rows)
+        symbol = self.spec.performance if self.spec.performance.isidentifier() else "F"
         return (f"<p><b>cosim study {html.escape(self.spec.name)}</b>: {len(self.designs)} "
                 f"designs, {self.runs} co-simulations in {self.elapsed:.1f} s</p>"
                 "<table><tr><th>shaper</th><th>role</th><th>last impulse [s]</th>"
                 "<th>worst residual after T</th>"
-                f"<th>worst {html.escape(self.spec.performance)} at T</th></tr>{body}</table>")
+                f"<th>worst {html.escape(symbol)} at T</th></tr>{body}</table>")
