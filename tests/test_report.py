@@ -364,6 +364,27 @@ def test_the_settle_verdict_is_said_once_with_an_estimate(study, report):
     assert table.count("not settled") == len(residual)
 
 
+def test_shapers_inside_the_band_at_t_read_so_and_no_advice_is_given(study):
+    """The crane's case: classic shapers inside the band from T on at every sample (settling
+    time 0), a design settling 12.3 s after T. The table says "in band at T", never 0, and the
+    page gives no settle advice, since a shaper settles."""
+    import dataclasses
+
+    validation = dict(study.evaluations["validation"])
+    for label, seconds in (("zv", 0.0), ("modal", 12.3)):
+        e = validation[label]
+        validation[label] = dataclasses.replace(e, settling_time=np.full_like(e.residual, seconds))
+    settled = dataclasses.replace(study, evaluations={**study.evaluations,
+                                                      "validation": validation})
+    text = render(settled, [])
+    table = text.split('id="summary-table"')[1].split("</table>")[0]
+    rows = {label: re.search(rf"^<tr>[^\n]*</span>{label}</span>[^\n]*$", table, re.M).group(0)
+            for label in ("zv", "modal")}
+    assert "<td>in band at T</td>" in rows["zv"] and "<td>0</td>" not in rows["zv"]
+    assert "<td>12.3</td>" in rows["modal"]
+    assert 'id="settle-advice"' not in text
+
+
 def test_settling_reads_in_band_at_t_not_zero():
     assert settling_text(0.0) == "in band at T"
     assert settling_text(float("inf")) == "not settled"
