@@ -150,12 +150,16 @@ def test_the_shaper_table_lists_every_shaper(study, report):
 
 def test_the_summary_ranks_by_the_residual_with_f_beside_it(study, report):
     """The summary table: every shaper's worst residual after T and worst F at T on the
-    validation set, rows in ascending worst residual (the late-ending classic shapers last,
-    unranked), the designs' residuals against the energy shaper's and the step's in words."""
+    validation set (the worst searched for between its samples, cosim.study.worst), rows in
+    ascending worst residual (the late-ending classic shapers last, unranked), the designs'
+    residuals against the energy shaper's and the step's in words."""
     table = parse(report).tables["summary-table"]
     validation = study.evaluations["validation"]
-    worst = {label: float(np.max(e.performance)) for label, e in validation.items()}
-    residual = {label: float(np.max(e.residual)) for label, e in validation.items()}
+    worst = {label: e.worst_value("performance") for label, e in validation.items()}
+    residual = {label: e.worst_value("residual") for label, e in validation.items()}
+    for label, e in validation.items():  # never below the samples' own worst
+        assert worst[label] >= float(np.max(e.performance))
+        assert residual[label] >= float(np.max(e.residual))
     for label in validation:
         assert f"{worst[label]:.4g}" in table and f"{residual[label]:.4g}" in table
     assert times_text(residual["energy"], residual["modal"]) in table
