@@ -562,3 +562,28 @@ def test_no_zero_is_missed_up_the_strip():
         contour = np.concatenate([x, x[-1] + 1j * y, x[::-1] + 1j * height, x[0] + 1j * y[::-1]])
         phase = np.unwrap(np.angle(np.exp(-np.multiply.outer(contour, times)) @ amplitudes))
         assert zeros.size == round((phase[-1] - phase[0]) / (2 * np.pi))
+
+
+def test_the_figures_star_the_worst_found_between_the_samples(study):
+    """Where the search between the validation samples (cosim.study.worst) found a worse point
+    than the samples hold, the residual and F figures mark it with a star in the shaper's
+    colour at (k, the worst found); none is drawn where the samples' own worst stands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from cosim.report import figures
+
+    for quantity, make in (("residual", figures.residual_figure),
+                           ("performance", figures.performance_figure)):
+        figure = make(study)
+        stars = {(float(line.get_xdata()[0]), float(line.get_ydata()[0]))
+                 for line in figure.axes[0].get_lines() if line.get_marker() == "*"}
+        expected = set()
+        for e in study.evaluations["validation"].values():
+            worst = e.worst[quantity]
+            if worst.value > np.max(getattr(e, quantity)):
+                expected.add((worst.parameters["k"], worst.value))
+        assert stars == expected
+        assert ("stars: worst between the samples" in figure.axes[0].get_title()) == bool(stars)
+    assert any(e.worst["performance"].value > np.max(e.performance)
+               for e in study.evaluations["validation"].values())  # the test marks something

@@ -197,7 +197,8 @@ def performance_figure(study):
     F = performance_symbol(study.spec)
     unit = unit_of(study.spec.performance, study_units(study))
     return _over_uncertainty(study, lambda e: e.performance,
-                             with_unit(f"{F} at the final time", unit), with_unit(F, unit))
+                             with_unit(f"{F} at the final time", unit), with_unit(F, unit),
+                             "performance")
 
 
 def residual_figure(study):
@@ -206,10 +207,13 @@ def residual_figure(study):
     unit = unit_of(study.spec.output, study_units(study))
     return _over_uncertainty(study, lambda e: e.residual,
                              with_unit(f"peak |{study.spec.output} - y_f| after T", unit),
-                             with_unit("residual after T", unit))
+                             with_unit("residual after T", unit), "residual")
 
 
-def _over_uncertainty(study, value_of, axis_label: str, name: str):
+def _over_uncertainty(study, value_of, axis_label: str, name: str, quantity: str):
+    """One line per shaper over the validation set, its design samples as markers, its mean
+    as a horizontal line, and a star where the worst found between the samples
+    (cosim.study.worst) lies above the samples' own."""
     if len(study.spec.uncertain) >= 2:
         return _performance_maps(study, value_of, name)
     styles = shaper_styles(study)
@@ -219,7 +223,7 @@ def _over_uncertainty(study, value_of, axis_label: str, name: str):
     x_des = study.sets["design"].samples.values[:, 0]
     order = np.argsort(x_val)
     figure, axis = plt.subplots(figsize=(10.5, 5.2), layout="constrained")
-    everything = []
+    everything, stars = [], 0
     for label, evaluation in validation.items():
         style = styles[label]
         y = value_of(evaluation)
@@ -231,14 +235,20 @@ def _over_uncertainty(study, value_of, axis_label: str, name: str):
                   markeredgewidth=0.5)
         axis.axhline(np.mean(y), color=style["color"], linewidth=0.9, alpha=0.8,
                      linestyle=style["linestyle"])
+        worst = evaluation.worst.get(quantity)
+        if worst is not None and worst.value > np.max(y):
+            stars += 1
+            axis.plot([worst.parameters[study.spec.uncertain[0].name]], [worst.value],
+                      linestyle="none", marker="*", markersize=11, color=style["color"],
+                      markeredgecolor="black", markeredgewidth=0.6)
     if _needs_log(np.concatenate(everything)):
         axis.set_yscale("log")
     parameter = study.spec.uncertain[0]
     axis.set_xlabel(with_unit(parameter.name, unit_of(parameter.name, study_units(study))))
     axis.set_ylabel(axis_label)
-    axis.set_title(f"{name} over {parameter.name} "
-                   "(lines: validation set, markers: design samples, horizontal: means)",
-                   fontsize=10)
+    axis.set_title(f"{name} over {parameter.name} (lines: validation set, markers: design "
+                   "samples, horizontal: means" + (", stars: worst between the samples" if stars
+                                                   else "") + ")", fontsize=10)
     axis.grid(True, which="both", alpha=0.25)
     axis.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return figure

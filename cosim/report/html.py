@@ -112,7 +112,8 @@ def _figure_list(study) -> list[tuple[str, Callable, str]]:
            "design samples." if two else
            f"Lines: the {n_val} validation samples; markers: the {n_des} design samples; "
            "horizontal lines of the same colour and dash: each shaper's mean over the "
-           "validation set."))),
+           "validation set; stars: a worst found between the validation samples, where it "
+           "lies above theirs."))),
         ("residual", figures.residual_figure,
          (f"The residual vibration after T, the peak of |{spec.output} - y_f| over each "
           "sample's settle window with the input held, over "
@@ -120,7 +121,8 @@ def _figure_list(study) -> list[tuple[str, Callable, str]]:
           (f"One map per shaper over the {n_val} validation samples; crosses mark the {n_des} "
            "design samples." if two else
            f"Lines: the {n_val} validation samples; markers: the {n_des} design samples; "
-           "horizontal lines: each shaper's mean over the validation set."))),
+           "horizontal lines: each shaper's mean over the validation set; stars: a worst "
+           "found between the validation samples, where it lies above theirs."))),
         ("after", figures.after_figure,
          (f"{spec.output} - y_f over the settle window after T for every shaper: at the "
           f"nominal parameters ({_nominal_text(spec)}), left, and at each shaper's own worst "
@@ -550,7 +552,8 @@ def _summary_table(study, standing: _Standing) -> list[str]:
     residual_unit = f" [{_e(u.output)}]" if u.output else ""
     F_unit = f" [{_e(u.performance)}]" if u.performance else ""
     lines = [
-        "<p>Ranked by the worst-case residual after T on the validation set; the settling "
+        "<p>Ranked by the worst-case residual after T on the validation set (searched for "
+        "between its samples too); the settling "
         f"time is the longest over the samples, in seconds after T, until "
         f"|{_e(spec.output)} - y_f| stays within {_e(band)} (&ldquo;in band at T&rdquo;: "
         "inside it from T on at every sample; &ldquo;not settled&rdquo;: outside it at the "
