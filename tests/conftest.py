@@ -48,12 +48,13 @@ def _show_on_stderr(message, category, filename, lineno, file=None, line=None):
 def _as_a_fresh_process(cwd):
     """What a new ``cosim`` process would have, for one command in this one: the folder, the
     interpreter's default warning filters with warnings printed on (the command's) stderr, and
-    the command's own process-wide settings (its SIGTERM handler, numerical libraries on one
+    the command's own process-wide settings (its SIGTERM and SIGINT handlers, numerical libraries on one
     thread) undone after, so that no other test sees them."""
     from cosim.runtime import threads
 
     old = os.getcwd()
     handler = signal.getsignal(signal.SIGTERM)
+    interrupt = signal.getsignal(signal.SIGINT)
     pin = threads.pin_to_one_thread
     with warnings.catch_warnings(), threads.one_thread():
         warnings.resetwarnings()  # Python's defaults (-W default less the ignored categories)
@@ -71,6 +72,7 @@ def _as_a_fresh_process(cwd):
             os.chdir(old)
             threads.pin_to_one_thread = pin
             signal.signal(signal.SIGTERM, handler)
+            signal.signal(signal.SIGINT, interrupt)
 
 
 def cosim(*args, cwd=None, input=None):

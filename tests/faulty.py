@@ -22,7 +22,7 @@ TEST_SRC = Path(__file__).resolve().parent / "fmus" / "src"
 BUNDLED_COMMON = REPO / "fmus" / "src" / "common"
 OSCILLATOR_C = REPO / "fmus" / "src" / "ThreeMassOscillator" / "sources" / "ThreeMassOscillator.c"
 
-#: the threshold above which the faults of FaultyError/NaN/Crash/Hang fire
+#: the threshold above which the faults fire (all but FaultyReset's, and FaultyPrint's printing)
 K_LIMIT = 1.2
 
 #: name -> what goes wrong
@@ -32,6 +32,12 @@ FAULTS = {
     "FaultyCrash": "fmi2DoStep raises SIGSEGV when k > 1.2",
     "FaultyHang": "fmi2DoStep never returns when k > 1.2",
     "FaultyReset": "fmi2Reset always returns fmi2Error",
+    "FaultyPrint": "fmi2DoStep prints 4 KiB to stdout and a line to stderr at every step, and "
+                   "prints its last words and aborts when k > 1.2",
+    "FaultyLeak": "fmi2DoStep allocates and touches 16 MiB it never frees, at every step when k > 1.2",
+    "FaultyFork": "fmi2DoStep forks (once per process) a helper that writes its pid into the "
+                  "folder $COSIM_TEST_PID_DIR and sleeps 10 minutes, when k > 1.2",
+    "FaultyStubborn": "fmi2DoStep ignores SIGTERM and never returns when k > 1.2",
 }
 
 _SOURCES = {

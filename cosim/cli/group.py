@@ -71,17 +71,27 @@ def _quiet_broken_pipe() -> None:
         pass
 
 
-def _terminated(signum, frame):
-    raise KeyboardInterrupt  # SIGTERM ends a command as cleanly as Ctrl-C does
+def _interrupted(signum, frame):
+    """Ctrl-C or SIGTERM: end the command as cleanly as Ctrl-C does, once. A second signal
+    while it cleans up (ending its workers takes well under two seconds) changes nothing, so
+    that the exit is status 130 and one line, never a traceback from the cleanup."""
+    for name in ("SIGINT", "SIGTERM"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    raise KeyboardInterrupt
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="cosim")
 def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
+    import threading
+
     from cosim.runtime.threads import pin_to_one_thread
 
-    signal.signal(signal.SIGTERM, _terminated)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _interrupted)
+        signal.signal(signal.SIGINT, _interrupted)
     pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
 
 

@@ -210,7 +210,7 @@ def design_table(spec: Spec, final_times: Sequence[float],
     if not scheduler:  # no more processes than the starts that go out at once, or the CPUs
         requested = workload.useful_workers(requested, len(final_times) * len(distances)
                                             * len(methods) * spec.starts)
-    executor, capacity = make_executor(requested, scheduler)
+    executor, capacity = make_executor(requested, scheduler, spec.max_worker_memory, spec.fmu.name)
     progress = progress or Quiet()
     sessions: dict[float, Session] = {}
     try:

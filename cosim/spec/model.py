@@ -88,6 +88,7 @@ class Spec:
     max_samples: int = workload.MAX_SAMPLES
     max_work: int = workload.MAX_WORK
     max_memory: int = workload.MAX_MEMORY
+    max_worker_memory: int | None = None  # MiB per worker; None: from the machine's memory
     extra: dict = field(default_factory=dict, repr=False, compare=False)
     cycle_time: float | None = None  # the machine controller's cycle [s], where it runs shapers
 

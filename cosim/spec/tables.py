@@ -16,6 +16,7 @@ from cosim.common.expression import parse_expression
 from cosim.common.files import shown
 from cosim.control import controller as control
 from cosim.errors import BadInput
+from cosim.runtime.status import MIN_WORKER_MEMORY
 from cosim.shapers.export import MAX_HISTORY
 from cosim.shapers.filter import read_shaper
 from cosim.spec import workload
@@ -82,6 +83,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "max_samples": (int, False, workload.MAX_SAMPLES),
         "max_work": (int, False, workload.MAX_WORK),
         "max_memory": (int, False, workload.MAX_MEMORY),
+        "max_worker_memory": (int, False, None),
     },
     "controller": {},  # cosim.control.controller.read_controller checks it
 }
@@ -405,7 +407,7 @@ def check_work(reader: Reader, uncertainty: dict, design: dict, impulses: int, d
 
 def read_execution(reader: Reader, execution: dict) -> dict:
     """``[execution]``: the workers, the time limit of a run, whether a sample whose run fails is
-    skipped, and whether superposition may stand in for runs."""
+    skipped, whether superposition may stand in for runs, and each worker's memory bound."""
     reader.at_least("execution", "workers", execution["workers"])
     if execution["superposition"] not in ("auto", "off"):
         reader.fail("execution", "superposition", 'must be "auto" (use it where the plant passes '
@@ -413,6 +415,9 @@ def read_execution(reader: Reader, execution: dict) -> dict:
     if not execution["time_limit"] > 0:
         reader.fail("execution", "time_limit", "must be a positive number of seconds")
     reader.between("execution", "time_limit", execution["time_limit"], 0.0, MAX_SECONDS, " s")
+    memory = execution["max_worker_memory"]
+    if memory is not None:  # MiB; None: from the machine's memory and the worker count
+        reader.at_least("execution", "max_worker_memory", memory, MIN_WORKER_MEMORY)
     return {"workers": execution["workers"], "time_limit": float(execution["time_limit"]),
             "skip_failed_samples": execution["skip_failed_samples"],
-            "superposition": execution["superposition"]}
+            "superposition": execution["superposition"], "max_worker_memory": memory}

@@ -87,8 +87,8 @@ class Session:
                                             time_limit=spec.time_limit,
                                             input=spec.input, controller=spec.controller,
                                             energy=spec.energy)
-            self.executor, self.capacity = executor or make_executor(workers or spec.workers,
-                                                                     scheduler)
+            self.executor, self.capacity = executor or make_executor(
+                workers or spec.workers, scheduler, spec.max_worker_memory, spec.fmu.name)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
         except BaseException:
             self.close()

@@ -9,10 +9,15 @@
  *   FAULTY_KIND        one of the FAULT_* below
  *
  * and the FMU behaves like the oscillator except for its fault, which fires when k > FAULTY_K
- * (1.2) for FAULT_ERROR, FAULT_NAN, FAULT_CRASH, FAULT_HANG, and always for FAULT_RESET.
+ * (1.2) for all but FAULT_RESET (always) and FAULT_PRINT (whose printing is at every step; at
+ * k > 1.2 it also aborts).
  */
 #include <math.h>
 #include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 #include "model.h"
@@ -22,6 +27,12 @@
 #define FAULT_CRASH 3 /* fmi2DoStep raises SIGSEGV */
 #define FAULT_HANG 4  /* fmi2DoStep never returns */
 #define FAULT_RESET 5 /* fmi2Reset always fails */
+#define FAULT_PRINT 6 /* fmi2DoStep prints 4 KiB to stdout and a line to stderr at every step;
+                         at k > 1.2 it prints its last words and aborts */
+#define FAULT_LEAK 7  /* fmi2DoStep allocates (and touches) 16 MiB it never frees */
+#define FAULT_FORK 8  /* fmi2DoStep forks (once per process) a helper that writes its pid into
+                         the folder $COSIM_TEST_PID_DIR and sleeps for 10 minutes */
+#define FAULT_STUBBORN 9 /* fmi2DoStep ignores SIGTERM and never returns */
 
 #define FAULTY_K 1.2
 
@@ -66,6 +77,53 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     if (faulty) {
         volatile unsigned long spin = 0;
         for (;;) spin++;
+    }
+#elif FAULTY_KIND == FAULT_STUBBORN
+    if (faulty) {
+        volatile unsigned long spin = 0;
+        signal(SIGTERM, SIG_IGN);
+        for (;;) spin++;
+    }
+#elif FAULTY_KIND == FAULT_PRINT
+    if (c && c->mode == MODE_RUN) {
+        int line;
+        for (line = 0; line < 64; line++)
+            printf("FaultyPrint chatter %02d at t = %-12g .................................\n", line,
+                   currentCommunicationPoint);
+        fprintf(stderr, "FaultyPrint stderr at t = %g\n", currentCommunicationPoint);
+        if (faulty) {
+            printf("FaultyPrint last words: k = %g is too stiff\n", c->v[K]);
+            fflush(stdout);
+            abort();
+        }
+    }
+#elif FAULTY_KIND == FAULT_LEAK
+    if (faulty) {
+        size_t size = (size_t)16 << 20;
+        char *leak = (char *)malloc(size);
+        if (leak) memset(leak, 1, size); /* resident, not only reserved */
+    }
+#elif FAULTY_KIND == FAULT_FORK
+    {
+        static int forked = 0;
+        const char *folder = getenv("COSIM_TEST_PID_DIR");
+        if (faulty && folder && !forked) {
+            pid_t child;
+            forked = 1;
+            child = fork();
+            if (child == 0) {
+                char path[4096];
+                FILE *file;
+                snprintf(path, sizeof path, "%s/%d", folder, (int)getpid());
+                file = fopen(path, "w");
+                if (file) {
+                    fprintf(file, "%d\n", (int)getpid());
+                    fclose(file);
+                }
+                sleep(600);
+                _exit(0);
+            }
+        }
     }
 #elif FAULTY_KIND == FAULT_NAN
     /* a step that "succeeds" with NaN states, so NaN outputs (the integrator is not run: it
