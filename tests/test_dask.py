@@ -2,6 +2,7 @@
 worker`` processes on loopback) give exactly what local worker processes give."""
 
 import json
+import os
 import re
 
 import pytest
@@ -78,3 +79,59 @@ def test_a_crash_or_hang_on_dask_is_diagnosed_naming_the_sample(tmp_path, cluste
     assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
     assert re.search(message, lines[0]), lines[0]
     assert not (tmp_path / "out" / "results.json").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
+def test_a_scheduler_lost_mid_design_is_one_line_and_the_checkpoint_stays(tmp_path):
+    """A cluster of its own, whose scheduler is killed once the first start is saved."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec = tmp_path / "small.toml"
+    spec.write_text(small_spec(OSCILLATOR, starts=6, iterations=40))
+    out = tmp_path / "out"
+    folder = tmp_path / "dask"
+    folder.mkdir()
+    with dask_cluster(folder, workers=1) as address:
+        design = subprocess.Popen([sys.executable, "-m", "cosim.cli", "design", str(spec),
+                                   "--out", str(out), "--scheduler", address],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 600
+            while not (out / "checkpoint.json").exists():
+                assert design.poll() is None and time.monotonic() < deadline
+                time.sleep(0.2)
+            for scheduler in _processes_naming(f"{folder}/scheduler.json"):
+                os.kill(scheduler, signal.SIGKILL)
+            _, stderr = design.communicate(timeout=120)
+        finally:
+            if design.poll() is None:
+                design.kill()
+                design.wait()
+    assert design.returncode == 1, stderr[-3000:]
+    lines = [line for line in stderr.splitlines() if line.strip()
+             and "|" not in line]  # the progress bar's lines hold "|"
+    assert lines == [f"cosim: error: lost the Dask scheduler at {address} (it stopped, or the "
+                     "connection to it broke); start it again and run the command once more: "
+                     "a design continues from its checkpoint with --resume"], stderr[-3000:]
+    assert "Traceback" not in stderr and "distributed" not in stderr
+    assert json.loads((out / "checkpoint.json").read_text())["starts"]
+
+
+def _processes_naming(text: str) -> list[int]:
+    """The pids of the processes whose command line holds ``text``."""
+    from pathlib import Path
+
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and text in (entry / "cmdline").read_bytes().decode(
+                    errors="replace").replace("\0", " "):
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    assert found, f"no process names {text}"
+    return found

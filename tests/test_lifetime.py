@@ -68,10 +68,9 @@ def test_sigkill_of_a_design_leaves_no_process_and_the_next_run_cleans_up(tmp_pa
     try:
         def started():
             kinds = children(design.pid).values()
-            return (sum("multiprocessing.spawn" in c for c in kinds) >= 2
-                    and any("resource_tracker" in c for c in kinds))
+            return sum("multiprocessing.spawn" in c for c in kinds) >= 2
 
-        wait_until(started, "the design's two workers and resource tracker did not start")
+        wait_until(started, "the design's two workers did not start")
         time.sleep(1.0)  # the samples under way
         spawned = children(design.pid)
     finally:

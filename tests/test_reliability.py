@@ -194,3 +194,175 @@ def test_no_temporary_folder_is_left_after_normal_and_error_exits(tmp_path):
     bad = cosim("simulate", ROOT / "fmus" / "ThreeMassOscillator.fmu", "--set", "m3=0", tmp=tmp)
     assert bad.returncode == 2
     assert_nothing_left(tmp)
+
+
+# -- the FMU kept out of cosim: output, memory, process groups, signals, the time limit ------
+
+SHAPER = ROOT / "specs" / "paper" / "table1-modal.toml"
+
+
+def evaluate_spec(tmp_path, fmus, name, high, limit=60, extra=""):
+    """A spec over a faulty FMU for ``cosim evaluate``, k from 0.8 to ``high``."""
+    fmu = faulty_fmu(name, fmus) if name.startswith("Faulty") else ROOT / "fmus" / f"{name}.fmu"
+    path = tmp_path / f"{name}.toml"
+    text = small_spec(fmu, low=0.8, high=high, methods=("direct",), time_limit=limit,
+                      settle_window=6.0)
+    path.write_text(text.replace("[execution]\n", f"[execution]\n{extra}"))
+    return path
+
+
+def test_what_the_fmu_prints_never_reaches_cosims_output(tmp_path, fmus):
+    spec = evaluate_spec(tmp_path, fmus, "FaultyPrint", high=1.1)
+    result = cosim("evaluate", spec, SHAPER, "--samples", "2", "--json")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "FaultyPrint" not in result.stdout and "FaultyPrint" not in result.stderr
+    evaluation = json.loads(result.stdout)  # the whole of stdout is the one JSON object
+    assert list(evaluation["shapers"]) and result.stderr.strip() == ""
+
+
+def test_a_crash_names_the_sample_and_quotes_the_fmus_last_output(tmp_path, fmus):
+    spec = evaluate_spec(tmp_path, fmus, "FaultyPrint", high=1.4)
+    result = cosim("evaluate", spec, SHAPER, "--samples", "2", "--json")
+    assert result.returncode == 1 and result.stdout == ""
+    line = last_line(result)
+    assert "crashed its worker process while identifying its modes at k = 1.4" in line
+    # its last words (flushed to stdout) and the line before them (on stderr)
+    assert line.endswith("the FMU's last output: FaultyPrint stderr at t = 0 / "
+                         "FaultyPrint last words: k = 1.4 is too stiff"), line
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_leaking_fmu_is_stopped_at_the_memory_bound_naming_the_sample(tmp_path, fmus):
+    # a warm worker holds about 140 MiB; the FMU's runs at k = 1.4 pass 200 within a task
+    spec = evaluate_spec(tmp_path, fmus, "FaultyLeak", high=1.4, extra="max_worker_memory = 200\n")
+    started = time.monotonic()
+    result = cosim("evaluate", spec, SHAPER, "--samples", "2")
+    assert result.returncode == 1, result.stderr[-2000:]
+    line = last_line(result)
+    import re
+
+    found = re.search(r"FaultyLeak.fmu used ([\d,]+) MiB in its worker process while identifying "
+                      r"its modes at k = 1.4, more than \[execution\] max_worker_memory = 200 "
+                      r"MiB; the worker was stopped", line)
+    assert found, line
+    # seen within the watchdog's look (every 50 ms) past the bound
+    assert 200 < int(found.group(1).replace(",", "")) < 2000
+    assert time.monotonic() - started < 120
+
+
+def test_the_memory_bound_is_read_and_checked(tmp_path, fmus):
+    from cosim.errors import BadInput
+    from cosim.runtime.status import MEMORY_SHARE, default_worker_memory, machine_memory
+    from cosim.spec.reader import load_spec
+
+    spec = evaluate_spec(tmp_path, fmus, "ThreeMassOscillator", high=1.4,
+                         extra="max_worker_memory = 400\n")
+    assert load_spec(spec).max_worker_memory == 400
+    spec.write_text(spec.read_text().replace("max_worker_memory = 400\n", ""))
+    assert load_spec(spec).max_worker_memory is None  # the machine's, at the pool
+    assert default_worker_memory(2) == int(MEMORY_SHARE * machine_memory() / 2) >> 20
+    spec.write_text(spec.read_text().replace("[execution]\n", "[execution]\nmax_worker_memory = 8\n"))
+    with pytest.raises(BadInput, match=r"execution.max_worker_memory \(line \d+\): must be at "
+                                       r"least 64"):
+        load_spec(spec)
+
+
+def _hold(mebibytes_below_bound):
+    """In a worker: hold memory up to a little below its bound (past the recycling mark)."""
+    from cosim.runtime.status import WORKER_STATUS, resident_memory
+
+    global HELD
+    HELD = b"\1" * max(0, WORKER_STATUS.memory - resident_memory() - (mebibytes_below_bound << 20))
+    return os.getpid()
+
+
+def _warm():
+    return os.getpid(), all(name in sys.modules for name in ("control", "scipy.signal", "fmpy"))
+
+
+def test_a_worker_past_the_recycling_mark_is_replaced_between_tasks():
+    from cosim.runtime.executors import WorkerPool
+
+    with WorkerPool(1, max_memory=1024) as pool:
+        [(first, warm)] = pool.run_tasks([(_warm, ())])
+        assert warm  # imported before its first task: no time limit counts them
+        assert pool.run_tasks([(_warm, ())])[0][0] == first  # kept while below the mark
+        assert pool.run_tasks([(_hold, (100,))]) == [first]  # 924 MiB: past 75% of the bound
+        [(second, warm)] = pool.run_tasks([(_warm, ())])
+        assert second != first and warm
+
+
+def _pids(folder):
+    return [int(p.name) for p in folder.iterdir() if p.name.isdigit()]
+
+
+def test_helpers_the_fmu_forks_end_with_the_command(tmp_path, fmus):
+    from test_lifetime import running
+
+    spec = evaluate_spec(tmp_path, fmus, "FaultyFork", high=1.4)
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    env = dict(os.environ, COSIM_TEST_PID_DIR=str(pids))
+    result = cosim_process("evaluate", spec, SHAPER, "--samples", "2", env=env, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    helpers = _pids(pids)
+    assert helpers, "the FMU forked no helper"
+    deadline = time.monotonic() + 10
+    while any(running(p) for p in helpers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(running(p) for p in helpers)
+
+
+def _hung_worker(tmp):
+    """The pid of the worker whose status says it runs at k = 1.4, once there is one."""
+    from cosim.runtime.status import read_status
+
+    for path in tmp.glob("cosim-workers-*/worker-*"):
+        status = read_status(path)
+        if status and status.get("state") == "running" and "k = 1.4" in status.get("what", ""):
+            return int(path.name.split("-")[1])
+    return None
+
+
+@pytest.mark.parametrize("interrupts", [1, 2])
+def test_ctrl_c_ends_a_hung_fmu_that_ignores_sigterm_within_seconds(tmp_path, fmus, interrupts):
+    from test_lifetime import running
+
+    spec = evaluate_spec(tmp_path, fmus, "FaultyStubborn", high=1.4, limit=600)
+    tmp = private_tmp(tmp_path)
+    env = dict(os.environ, TMPDIR=str(tmp))
+    process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "evaluate", str(spec),
+                                str(SHAPER), "--samples", "2"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 240
+        while (worker := _hung_worker(tmp)) is None:
+            assert process.poll() is None and time.monotonic() < deadline, process.poll()
+            time.sleep(0.1)
+        time.sleep(0.5)  # well inside fmi2DoStep, SIGTERM ignored
+        process.send_signal(signal.SIGINT)
+        interrupted = time.monotonic()
+        for _ in range(interrupts - 1):  # again, while it cleans up
+            time.sleep(0.05)
+            process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=30)
+        took = time.monotonic() - interrupted
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 130, stderr
+    assert stderr.strip() == "cosim: interrupted", stderr
+    assert took < 2.5, took
+    assert not running(worker)
+    assert_nothing_left(tmp)
+
+
+def test_a_healthy_fmu_meets_a_short_time_limit_cosims_imports_not_counted(tmp_path, fmus):
+    """The bundled oscillator linearizes in milliseconds; the workers import python-control
+    (seconds on a loaded machine) before any clock starts."""
+    spec = tmp_path / "oscillator.toml"
+    spec.write_text(small_spec(ROOT / "fmus" / "ThreeMassOscillator.fmu", time_limit=5))
+    result = cosim("evaluate", spec, SHAPER, "--samples", "2", "--json")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert json.loads(result.stdout)["shapers"]

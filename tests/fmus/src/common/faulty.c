@@ -98,10 +98,17 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
         }
     }
 #elif FAULTY_KIND == FAULT_LEAK
-    if (faulty) {
-        size_t size = (size_t)16 << 20;
-        char *leak = (char *)malloc(size);
-        if (leak) memset(leak, 1, size); /* resident, not only reserved */
+    {
+        static void *volatile leaked = NULL; /* a chain the compiler cannot prove unused */
+        if (faulty) {
+            size_t size = (size_t)16 << 20;
+            char *leak = (char *)malloc(size);
+            if (leak) {
+                memset(leak, 1, size); /* resident, not only reserved */
+                *(void **)leak = leaked;
+                leaked = leak;
+            }
+        }
     }
 #elif FAULTY_KIND == FAULT_FORK
     {
