@@ -351,6 +351,7 @@ def test_ctrl_c_ends_a_hung_fmu_that_ignores_sigterm_within_seconds(tmp_path, fm
         if process.poll() is None:
             process.kill()
             process.wait()
+    print(f"{interrupts} Ctrl-C: exit after {took:.2f} s")
     assert process.returncode == 130, stderr
     assert stderr.strip() == "cosim: interrupted", stderr
     assert took < 2.5, took

@@ -15,7 +15,6 @@ code, so it neither dies nor hangs with an FMU.
 
 from __future__ import annotations
 
-import asyncio
 import atexit
 import collections
 import concurrent.futures
@@ -29,6 +28,7 @@ import shutil
 import signal
 import threading
 import time
+import traceback
 from collections.abc import Callable
 from concurrent.futures import Executor
 from pathlib import Path
@@ -204,9 +204,11 @@ class WorkerPool(Executor):
                         queue.appendleft(i)
                         idle.append(self._spawn())
                         continue
-                    kind, value, recycle = outcome
+                    kind, value, trace, recycle = outcome
                     idle.append(self._renew(worker) if recycle else worker)
                     if kind == "failed":
+                        if trace:  # where it failed in the worker, for COSIM_DEBUG=1
+                            value.__cause__ = WorkerTraceback(trace)
                         raise value
                     results[i] = value
                     if on_done:
@@ -346,7 +348,7 @@ atexit.register(end_all_workers)  # before multiprocessing's own exit handler, w
 
 def _finished(busy: dict[_Worker, int]) -> list[tuple[_Worker, tuple | None]]:
     """The busy workers that have an outcome, waiting up to POLL seconds for one: (worker,
-    (kind, value, recycle)) for a task's outcome, (worker, None) for a worker that died."""
+    (kind, value, traceback, recycle)) for a task's outcome, (worker, None) for a worker that died."""
     from multiprocessing.connection import wait
 
     owners = {}
@@ -366,7 +368,7 @@ def _finished(busy: dict[_Worker, int]) -> list[tuple[_Worker, tuple | None]]:
             found.append((worker, None))
             continue
         except Exception as error:  # an outcome that cannot be unpickled here
-            found.append((worker, ("failed", error, True)))
+            found.append((worker, ("failed", error, None, True)))
             continue
         if worker.exited():
             found.append((worker, None))
@@ -388,24 +390,37 @@ def _serve(connection, status: str, parent: int, main: bool, memory: int) -> Non
         except (EOFError, OSError):
             return
         except Exception as error:  # a task that cannot be unpickled here
-            connection.send(("failed", error, False))
+            connection.send(("failed", error, None, False))
             continue
         if message is None:
             return
         fn, args = message
         try:
-            outcome = ("done", fn(*args))
+            outcome = ("done", fn(*args), None)
         except BaseException as error:
             said = output.CAPTURED.lines() if output.CAPTURED else ""
-            outcome = ("failed", _with_output(error, said))
+            trace = "".join(traceback.format_exception(error))
+            outcome = ("failed", _with_output(error, said), trace)
         recycle = worker.WORKER_STATUS.past_recycle_mark()
         try:
             connection.send((*outcome, recycle))
         except Exception as error:  # an outcome that cannot be pickled
-            connection.send(("failed", RuntimeError(f"{type(error).__name__}: {error}"), recycle))
+            connection.send(("failed", RuntimeError(f"{type(error).__name__}: {error}"), None,
+                             recycle))
         del outcome
         if recycle:
             return
+
+
+class WorkerTraceback(Exception):
+    """The traceback of an exception raised in a worker, shown as its cause."""
+
+    def __init__(self, trace: str):
+        super().__init__(trace)
+        self.trace = trace
+
+    def __str__(self) -> str:
+        return f"\n\"\"\"\n{self.trace}\"\"\""
 
 
 def _with_output(error: BaseException, said: str) -> BaseException:
@@ -509,6 +524,8 @@ class DaskExecutor(Executor):
         cancelled under us), not of the task."""
         if isinstance(error, (KeyboardInterrupt, CosimError)):
             return False
+        import asyncio
+
         from distributed.client import FutureCancelledError, FuturesCancelledError
 
         if isinstance(error, (FutureCancelledError, FuturesCancelledError,
