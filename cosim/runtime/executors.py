@@ -110,25 +110,24 @@ class WorkerPool(Executor):
         return worker
 
     def _lease(self, most: int) -> list[_Worker]:
-        """Up to ``most`` workers for one caller (at least one): idle ones first, then new ones
-        up to the pool's size; waits while other callers hold them all."""
+        """Up to ``most`` workers for one caller (at least one), idle ones first; waits while
+        other callers hold them all. The pool's first lease starts all its workers at once, so
+        that they warm up side by side (cosim.runtime.status.warm_up)."""
         with self._condition:
+            try:  # started under the lock, so that two callers never start too many
+                while len(self._live) < self.workers:
+                    self._idle.append(self._spawn())
+            except BaseException:
+                if not self._live:
+                    raise
             while True:
                 if self._closed:
                     raise RuntimeError("the worker pool is shut down")
                 taken = self._idle[:most]
                 del self._idle[:most]
-                fresh = min(most - len(taken), self.workers - len(self._live))
-                if taken or fresh > 0:
-                    break
+                if taken:
+                    return taken
                 self._condition.wait()
-            try:  # started under the lock, so that two callers never start too many
-                for _ in range(max(0, fresh)):
-                    taken.append(self._spawn())
-            except BaseException:
-                self._idle.extend(taken)
-                raise
-        return taken
 
     def _give_back(self, workers) -> None:
         with self._condition:
