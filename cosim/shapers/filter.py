@@ -29,6 +29,10 @@ MAX_IMPULSES = 10_000
 # An impulse below this fraction of the move moves nothing a plant or a controller could tell.
 NEGLIGIBLE = 1e-9
 
+# Impulses closer than this fraction of the final time are one impulse: no plant can tell them
+# apart, and an integrator would have to take a step of a few ulps between them.
+COINCIDENT = 1e-9
+
 
 @dataclass(frozen=True)
 class Shaper:
@@ -127,6 +131,21 @@ class Shaper:
         amplitudes[largest] += math.fsum(self.amplitudes) - math.fsum(amplitudes)
         return Shaper(amplitudes, [self.times[i] for i in keep], self.method, self.extra)
 
+    def merged(self, tolerance: float = COINCIDENT) -> Shaper:
+        """This shaper with impulses closer than ``tolerance`` of its final time made one, at
+        the first one's time with their amplitudes summed."""
+        gap = tolerance * self.times[-1]
+        amplitudes, times = [self.amplitudes[0]], [self.times[0]]
+        for a, t in zip(self.amplitudes[1:], self.times[1:]):
+            if t - times[-1] < gap:
+                amplitudes[-1] += a
+            else:
+                amplitudes.append(a)
+                times.append(t)
+        if len(times) == len(self.times):
+            return self
+        return Shaper(amplitudes, times, self.method, self.extra)
+
     def __str__(self) -> str:
         rows = "\n".join(f"  A={a:9.5f}  t={t:9.4f} s" for a, t in zip(self.amplitudes, self.times))
         return f"Shaper {self.method!r}, {len(self.times)} impulses, sum A = {self.gain:.6f}\n{rows}"
@@ -149,7 +168,8 @@ def _problem(amplitudes: tuple[float, ...], times: tuple[float, ...]) -> str | N
 
 def read_shaper(path: str | os.PathLike) -> Shaper:
     """Read a shaper file (a ``[shaper]`` table with ``method``, ``amplitudes``,
-    ``times``); tables other than ``[shaper]`` are kept in ``extra`` and otherwise ignored."""
+    ``times``); tables other than ``[shaper]`` are kept in ``extra`` and otherwise ignored.
+    Impulses closer than COINCIDENT of the final time are merged (``Shaper.merged``)."""
     path = Path(path)
     _, document = read_toml(path, "shaper")
     table = document.get("shaper")
@@ -173,7 +193,7 @@ def read_shaper(path: str | os.PathLike) -> Shaper:
     if problem:
         raise BadInput(f"{shown(path)}: {problem}")
     extra = {k: v for k, v in document.items() if k != "shaper"}
-    return Shaper(tuple(table["amplitudes"]), tuple(table["times"]), method, extra)
+    return Shaper(tuple(table["amplitudes"]), tuple(table["times"]), method, extra).merged()
 
 
 def write_shaper(shaper: Shaper, path: str | os.PathLike, **tables: dict) -> None:

@@ -184,7 +184,11 @@ static int me_segment(Loop *L, double r, double t_end, double *x) {
     if (t_end <= t) return LOOP_OK;
     if (rhs(L, r, t, x, k[0], &u_start, &sat_old)) return LOOP_FMI_ERROR;
     if (fabs(u_start) > L->peak) L->peak = fabs(u_start); /* the force right after r jumps */
-    if (!(L->h > 0.0)) {
+    /* the smallest step is relative to this segment (and to the time's own resolution); a step
+     * carried over from a shorter segment before it (two nearly coincident impulses) that falls
+     * below it is estimated anew */
+    double hmin = 1e-14 * fmax(fabs(t_end), t_end - t);
+    if (!(L->h > 0.0) || L->h < hmin) {
         L->h = initial_step(L, n, r, t, x, k[0], t_end - t, tmp, err);
         if (L->h < 0) return LOOP_FMI_ERROR;
     }
@@ -201,7 +205,7 @@ static int me_segment(Loop *L, double r, double t_end, double *x) {
             hstep = t_end - t;
             last = 1;
         }
-        if (hstep < 1e-14 * fmax(1.0, fabs(t)) && !last) {
+        if (hstep < hmin && !last) {
             snprintf(L->message, sizeof L->message, "step size %g too small at t = %g", hstep, t);
             return LOOP_INTEGRATOR;
         }

@@ -1,0 +1,4 @@
+/* EulerOscillatorCS: the three-mass oscillator, Co-Simulation by fixed-step Euler (see euler.c). */
+#define EULER_IDENTIFIER "EulerOscillatorCS"
+#define EULER_GUID "{e0e0e0e0-1e57-4c0d-9a1e-0000000000017}"
+#include "euler.c"
