@@ -68,7 +68,10 @@ def open_plant(fmu, controller: Controller | None = None, energy: str | None = "
     """The plant a run drives: the FMU's ``Plant`` (``options`` are its keyword arguments), closed
     by ``controller`` into a ``ClosedLoop`` that owns it where one is given. ``check`` is first
     called with the bare plant (and may refuse it); the plant is closed if anything fails."""
-    plant = Plant(fmu, **options)
+    from cosim.control.plain import CompiledPlant
+
+    # a bare plant's Model Exchange runs go through the compiled loop too (cosim.control.plain)
+    plant = Plant(fmu, **options) if controller is not None else CompiledPlant(fmu, **options)
     try:
         if check is not None:
             check(plant)

@@ -46,6 +46,7 @@ class Loop(ctypes.Structure):
         ("velocity_index", ctypes.c_int),
         ("pid", ctypes.c_int),
         ("filtered", ctypes.c_int),
+        ("plain", ctypes.c_int),
         ("kp", ctypes.c_double),
         ("kd", ctypes.c_double),
         ("ki", ctypes.c_double),
@@ -134,7 +135,9 @@ def library() -> ctypes.CDLL | None:
                                  double_p, double_p, int_p]
     lib.cosim_rhs.argtypes = [pointer(Loop), ctypes.c_double, ctypes.c_double, double_p, double_p,
                               double_p]
-    for function in (lib.cosim_me_run, lib.cosim_cs_run, lib.cosim_rhs):
+    lib.cosim_read.argtypes = [pointer(Loop), ctypes.c_double, double_p,
+                               pointer(ctypes.c_uint), ctypes.c_int, double_p]
+    for function in (lib.cosim_me_run, lib.cosim_cs_run, lib.cosim_rhs, lib.cosim_read):
         function.restype = ctypes.c_int
     return lib
 

@@ -12,6 +12,7 @@
  *
  * u = kp (r - position) - kd velocity + ki integral, clipped to +-limit (limit <= 0: none);
  * the velocity is a plant variable, or the filter s / (1 + tau s)^2 applied to the position.
+ * A plain plant (Loop.plain, Model Exchange only) has no controller: u = r, its own input.
  */
 #include <math.h>
 #include <stddef.h>
@@ -50,8 +51,9 @@ typedef struct {
     int nx;             /* plant states (Model Exchange), 0 for Co-Simulation */
     fmi2ValueReference actuator_vr, position_vr, velocity_vr;
     int position_index, velocity_index; /* index among the plant states, -1: read by value ref. */
-    /* the controller */
-    int pid, filtered;
+    /* the controller; plain: none, the reference drives actuator_vr itself (a bare plant's
+     * input) and nothing is measured */
+    int pid, filtered, plain;
     double kp, kd, ki, limit, tau;
     /* the integrator */
     double rtol, h;
@@ -120,9 +122,15 @@ static int rhs(Loop *L, double r, double t, const double *x, double *dx, double 
     L->evaluations++;
     if (fmi_failed(L, L->set_time(L->component, t), "fmi2SetTime")) return 1;
     if (fmi_failed(L, L->set_states(L->component, x, (size_t)n), "fmi2SetContinuousStates")) return 1;
-    if (measure(L, x, &p, &v)) return 1;
-    *u = force(L, r, p, v, L->pid ? x[n] : 0.0, sat);
-    if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, u), "fmi2SetReal")) return 1;
+    if (L->plain) { /* the input r, set once per segment (me_segment) */
+        *u = r;
+        *sat = 0;
+        p = v = 0.0;
+    } else {
+        if (measure(L, x, &p, &v)) return 1;
+        *u = force(L, r, p, v, L->pid ? x[n] : 0.0, sat);
+        if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, u), "fmi2SetReal")) return 1;
+    }
     if (fmi_failed(L, L->get_derivatives(L->component, dx, (size_t)n), "fmi2GetDerivatives")) return 1;
     if (L->pid) dx[n] = r - p;
     if (L->filtered) {
@@ -182,6 +190,8 @@ static int me_segment(Loop *L, double r, double t_end, double *x) {
     double t = L->time, u, u_start, errold = 1e-4;
     int sat, sat_old, reject = 0;
     if (t_end <= t) return LOOP_OK;
+    if (L->plain && fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &r), "fmi2SetReal"))
+        return LOOP_FMI_ERROR;
     if (rhs(L, r, t, x, k[0], &u_start, &sat_old)) return LOOP_FMI_ERROR;
     if (fabs(u_start) > L->peak) L->peak = fabs(u_start); /* the force right after r jumps */
     /* the smallest step is relative to this segment (and to the time's own resolution); a step
@@ -343,4 +353,16 @@ int cosim_cs_run(Loop *L, int npoints, const double *points, const double *level
 int cosim_rhs(Loop *L, double r, double t, const double *x, double *dx, double *u) {
     int sat;
     return rhs(L, r, t, x, dx, u, &sat) ? LOOP_FMI_ERROR : LOOP_OK;
+}
+
+/* A plain plant's values of vrs[0..nvr) at (L->time, x) with the input at r, in one call: the
+ * reading at T and at each point of the settle window. */
+int cosim_read(Loop *L, double r, const double *x, const unsigned int *vrs, int nvr,
+               double *values) {
+    if (fmi_failed(L, L->set_time(L->component, L->time), "fmi2SetTime") ||
+        fmi_failed(L, L->set_states(L->component, x, (size_t)L->nx), "fmi2SetContinuousStates") ||
+        fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &r), "fmi2SetReal") ||
+        fmi_failed(L, L->get_real(L->component, vrs, (size_t)nvr, values), "fmi2GetReal"))
+        return LOOP_FMI_ERROR;
+    return LOOP_OK;
 }

@@ -1,0 +1,159 @@
+"""A bare Model Exchange plant (no controller of cosim's) integrated by the compiled loop of
+cosim.control.native: the same Dormand-Prince 5(4) pair, step control and per-step FMI calls in C
+that run closed loops, with the shaper's staircase driving the plant's own input. It is as fast as
+the bundled FMUs' own Co-Simulation (bench/closedloop.py) where fmpy's CVode, called step by step
+from Python, is several times slower.
+
+``CompiledPlant`` is a cosim.fmi.plant.Plant whose runs through Model Exchange go this way; where
+the loop cannot (FMI 3, event indicators, no states, no compiler, a recorded trajectory) they are
+Plant's own.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+
+from cosim.common.expression import REFERENCE, parse_expression
+from cosim.control.runs import MAX_STEPS, TOLERANCE_FACTOR, native_library
+from cosim.errors import SimulationFailed
+from cosim.fmi.plant import Plant
+from cosim.run.schedule import RunResult, run_schedule
+from cosim.run.settle import Window, continue_over
+from cosim.shapers.filter import Shaper
+
+_FUNCTIONS = ["fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2SetReal",
+              "fmi2GetReal", "fmi2CompletedIntegratorStep"]
+
+
+class CompiledPlant(Plant):
+    """A Plant whose Model Exchange runs the compiled loop integrates (see the module)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.loop_structs: dict[int, object] = {}
+
+    def compiled(self) -> bool:
+        """Whether this plant's runs go through the compiled loop."""
+        md = self.model_description
+        return (self.interface == "ModelExchange" and self.fmi_version == "2.0"
+                and not (md.numberOfEventIndicators or 0) and len(self.states) > 0
+                and native_library() is not None)
+
+    def run(self, shaper: Shaper | None = None, stop_time: float | None = None,
+            initial: float = 0.0, final: float = 1.0, trajectory=None,
+            window: Window | None = None) -> RunResult:
+        """As Plant.run, integrated in compiled code (without ``trajectory``)."""
+        if trajectory is not None or not self.compiled():
+            return super().run(shaper, stop_time, initial, final, trajectory, window)
+        shaper, stop_time, points, _ = run_schedule(
+            shaper, stop_time, None, self.default_experiment.get("stop_time", 1.0))
+        run = PlainRun(self, stop_time + (window.duration if window else 0.0), initial)
+        run.advance(points, [shaper.level(t, initial, final) for t in [0.0, *points[:-1]]])
+        result = run.result(stop_time, shaper.level(points[-1], initial, final))
+        if window is not None:
+            result.residual = run.settle(window, result)
+        return result
+
+
+class PlainRun:
+    """One run of a CompiledPlant: its instance, its states, the compiled loop's settings."""
+
+    def __init__(self, plant: CompiledPlant, stop_time: float, initial: float):
+        from cosim.control import native
+
+        self.plant, self.native = plant, native_library()
+        self.input_vr = plant.input.value_reference
+        self.fmu = plant.loop_instance(stop_time, {plant.input.name: initial})
+        self.nx = self.fmu.nx
+        self.x = self.fmu.continuous_states()
+        self.time = 0.0
+        component, pointers = self.fmu.addresses(_FUNCTIONS)
+        loop = plant.loop_structs.get(component)
+        if loop is None:
+            loop = native.Loop()
+            plant.loop_structs = {component: loop}  # earlier runs' instance is this one, or gone
+            loop.component = component
+            for field_name, function in (("set_time", "fmi2SetTime"),
+                                         ("set_states", "fmi2SetContinuousStates"),
+                                         ("get_derivatives", "fmi2GetDerivatives"),
+                                         ("set_real", "fmi2SetReal"),
+                                         ("get_real", "fmi2GetReal"),
+                                         ("completed_step", "fmi2CompletedIntegratorStep")):
+                setattr(loop, field_name, pointers[function] or 0)
+            md = plant.model_description.modelExchange
+            loop.call_completed = int(not md.completedIntegratorStepNotNeeded)
+            loop.nx = self.nx
+            loop.actuator_vr = self.input_vr
+            loop.position_index = loop.velocity_index = -1
+            loop.plain = 1
+            loop.max_steps = MAX_STEPS
+        loop.rtol = plant.tolerance * TOLERANCE_FACTOR
+        loop.h, loop.steps, loop.rejected, loop.evaluations = 0.0, 0, 0, 0
+        loop.peak = loop.saturated = 0.0
+        self.loop = loop
+
+    def advance(self, points: list[float], levels: list[float]) -> None:
+        """Integrate through ``points``, the input at ``levels[k]`` up to ``points[k]``."""
+        from cosim.control import native
+
+        x = (ctypes.c_double * self.nx)(*self.x)
+        done = ctypes.c_int(0)
+        loop = self.loop
+        loop.time = self.time
+        pts = (ctypes.c_double * len(points))(*points)
+        lvl = (ctypes.c_double * len(levels))(*levels)
+        while True:
+            status = self.native.cosim_me_run(ctypes.byref(loop), len(points), pts, lvl, x, None,
+                                              ctypes.byref(done))
+            if status != native.EVENT:
+                break
+            self.fmu.handle_event()  # a step event: the FMU may reinitialize its states
+            x[:] = list(self.fmu.continuous_states())
+            loop.h = 0.0
+        self.time = loop.time
+        self.x = np.array(x[:])
+        if status != native.OK:
+            raise self.fmu.failure(loop.message.decode(errors="replace"))
+
+    def read(self, r: float, vrs: list[int]) -> list[float]:
+        """The values of ``vrs`` now, the FMU at the run's states and the input at ``r``."""
+        values = (ctypes.c_double * len(vrs))()
+        status = self.native.cosim_read(ctypes.byref(self.loop), r,
+                                        (ctypes.c_double * self.nx)(*self.x),
+                                        (ctypes.c_uint * len(vrs))(*vrs), len(vrs), values)
+        if status:
+            raise self.fmu.failure(self.loop.message.decode(errors="replace"))
+        return values[:]
+
+    def result(self, stop_time: float, r: float) -> RunResult:
+        plant = self.plant
+        outputs = [v.name for v in plant.outputs]
+        values = self.read(r, [plant.variables[n].value_reference for n in outputs]
+                           + [plant.variables[n].value_reference for n in plant.states])
+        named = dict(zip(outputs + plant.states, values))
+        bad = [n for n, v in named.items() if not math.isfinite(v)]
+        if bad:
+            raise SimulationFailed(f"{plant.name} returned non-finite values for {', '.join(bad)} "
+                                   f"at t = {self.time:g} with {plant.describe_parameters()}")
+        return RunResult(stop_time, r, {n: named[n] for n in plant.states},
+                         {n: named[n] for n in outputs})
+
+    def settle(self, window: Window, result: RunResult):
+        """The run continued over ``window`` with the input held (as Plant's runs do)."""
+        expression = parse_expression(window.output)
+        names = expression.plant_names
+        vrs = [self.plant.variable(n).value_reference for n in names]
+        r = result.reference
+
+        def output(readings) -> float:
+            return float(expression.evaluate({**dict(zip(names, readings)), REFERENCE: r}))
+
+        def step(end: float) -> tuple[float, np.ndarray]:
+            self.advance([end], [r])
+            return output(self.read(r, vrs)), self.x.copy()
+
+        return continue_over(window, result.time, output([result[n] for n in names]),
+                             self.x.copy(), step, self.plant)
