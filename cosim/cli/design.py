@@ -127,6 +127,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
     _late_note([e.shaper for e in study.evaluations["validation"].values()], spec)
     for note in notes:
         click.echo(note)
+    click.echo(f"  interface: {study.interface_reason}")
     if study.coupling is not None:
         k = study.coupling
         click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
@@ -202,7 +203,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
     found = evaluate_shapers(spec, labelled, count, costs=costs, cycle_time=seconds,
                              workers=workers, scheduler=scheduler, samples_option="--samples")
     evaluations, rounded, samples = found.evaluations, found.rounded, found.samples
-    document = {"shapers": []}
+    document = {"shapers": [], "interface": found.interface,
+                "interface_reason": found.interface_reason}
     for path, evaluation in zip(shaper_files, evaluations):
         document["shapers"].append({
             "file": str(path),
@@ -221,6 +223,7 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         return
     names = ", ".join(samples.names)
     click.echo(f"{spec.performance} at the final time over {len(samples)} samples of {names}")
+    click.echo(f"  interface: {found.interface_reason}")
     for path, r in zip(shaper_files, rounded):
         click.echo(f"  {Path(path).name}: {r.describe()}")
     click.echo(f"  {'shaper':<32} {'max':>10} {'mean':>10} {'median':>10} {'q1':>10} {'q3':>10}")

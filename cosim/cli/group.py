@@ -120,6 +120,21 @@ def info(fmu):
             click.echo("  (none)")
         for key, value in plant.default_experiment.items():
             click.echo(f"  {key.replace('_', ' ')}: {value:g}")
+        _co_simulation_section(plant)
+
+
+def _co_simulation_section(plant) -> None:
+    """What the FMU's Co-Simulation interface declares it can do (cosim.control.interface)."""
+    from cosim.control.interface import cs_capabilities
+
+    capabilities = cs_capabilities(plant)
+    if capabilities is None:
+        return
+    click.echo("\nCo-Simulation:")
+    for key, value in capabilities.items():
+        shown = (("not declared" if value is None else f"{value:g} s") if key ==
+                 "fixed internal step" else "yes" if value else "no")
+        click.echo(f"  {key}: {shown}")
 
 
 @main.command()

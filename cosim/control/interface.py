@@ -10,11 +10,12 @@ Also what a Co-Simulation interface declares it can do (``cs_capabilities``), fo
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.errors import BadInput
+from cosim.errors import BadInput, SimulationFailed
 from cosim.fmi.plant import Plant
 from cosim.shapers.filter import Shaper
 
@@ -24,8 +25,8 @@ CO_SIMULATION, MODEL_EXCHANGE = "CoSimulation", "ModelExchange"
 AGREEMENT = 1e-4
 #: the window after T the comparison watches, as a fraction of T
 WINDOW_FRACTION = 0.5
-#: recorded points over [0, T + window]
-POINTS = 31
+#: the times after T compared, evenly over the window
+WINDOW_POINTS = 4
 
 
 @dataclass(frozen=True)
@@ -46,11 +47,15 @@ def choose_interface(fmu, interface: str | None, parameters: dict[str, float],
     with Plant(fmu, tolerance=tolerance, input=input) as plant:
         kinds, name = list(plant.kinds), plant.name
     if interface is not None:
-        return InterfaceChoice(interface, f"{_spoken(interface)}, as [plant] interface says")
+        return InterfaceChoice(interface, f"{spoken(interface)}, as [plant] interface says")
     if len(kinds) == 1:
-        return InterfaceChoice(kinds[0], f"{_spoken(kinds[0])}, the only interface {name} has")
-    difference, where = compare_interfaces(fmu, parameters, stop_time, initial, final,
-                                           tolerance, input)
+        return InterfaceChoice(kinds[0], f"{spoken(kinds[0])}, the only interface {name} has")
+    try:
+        difference, where = compare_interfaces(fmu, parameters, stop_time, initial, final,
+                                               tolerance, input)
+    except SimulationFailed as failure:
+        return InterfaceChoice(CO_SIMULATION, f"Co-Simulation: the FMU's Model Exchange could "
+                               f"not be compared with it ({failure})")
     if difference > AGREEMENT:
         return InterfaceChoice(
             MODEL_EXCHANGE, f"the FMU's Co-Simulation differs from its Model Exchange by "
@@ -65,36 +70,34 @@ def compare_interfaces(fmu, parameters: dict[str, float], stop_time: float,
                        input: str | None = None) -> tuple[float, str]:
     """The largest difference between the FMU's Co-Simulation and Model Exchange runs of the
     unshaped step and of a two-impulse move (half at 0, half at T/2), over every output and
-    state, relative to the move (or to the variable's peak where larger); and where it is
-    ("at T" or "after T")."""
+    state at T and at WINDOW_POINTS more times over the window after it, relative to the move
+    (or to the variable's value where larger); and where it is ("at T" or "after T")."""
+    from cosim.control.loop import open_plant
+
     move = abs(final - initial) or 1.0
     stop_time = float(stop_time)
-    end = stop_time * (1.0 + WINDOW_FRACTION)
-    times = np.unique(np.concatenate([np.linspace(0.0, end, POINTS), [stop_time]]))
-    at_t = int(np.searchsorted(times, stop_time))
+    ends = stop_time * (1.0 + WINDOW_FRACTION * np.arange(WINDOW_POINTS + 1) / WINDOW_POINTS)
     shapers = [Shaper.step(), Shaper([0.5, 0.5], [0.0, 0.5 * stop_time], "two-impulse")]
     runs = {}
     for kind in (CO_SIMULATION, MODEL_EXCHANGE):
-        with Plant(fmu, interface=kind, tolerance=tolerance, input=input) as plant:
+        with open_plant(fmu, interface=kind, tolerance=tolerance, input=input) as plant:
             plant.set_parameters(parameters)
-            runs[kind] = [plant.run(s, end, initial, final, trajectory=times).trajectory
-                          for s in shapers]
+            runs[kind] = [plant.run(s, float(end), initial, final) for s in shapers
+                          for end in ends]
             names = [v.name for v in plant.outputs] + list(plant.states)
     worst, where = 0.0, "at T"
-    for cs, me in zip(runs[CO_SIMULATION], runs[MODEL_EXCHANGE]):
+    for k, (cs, me) in enumerate(zip(runs[CO_SIMULATION], runs[MODEL_EXCHANGE])):
         for name in names:
-            scale = max(move, float(np.max(np.abs(me[name]))))
-            gap = np.abs(cs[name] - me[name]) / scale
-            if not np.all(np.isfinite(gap)):
-                return float("inf"), "(non-finite values)"
-            if gap[at_t] > worst:
-                worst, where = float(gap[at_t]), "at T"
-            if float(np.max(gap[at_t:])) > worst:
-                worst, where = float(np.max(gap[at_t:])), "after T"
+            gap = abs(cs[name] - me[name]) / max(move, abs(me[name]))
+            if not math.isfinite(gap):
+                return math.inf, "(non-finite values)"
+            if gap > worst:
+                worst, where = gap, "at T" if k % len(ends) == 0 else "after T"
     return worst, where
 
 
-def _spoken(interface: str) -> str:
+def spoken(interface: str) -> str:
+    """The interface's name in a sentence: "Co-Simulation", "Model Exchange"."""
     return {CO_SIMULATION: "Co-Simulation", MODEL_EXCHANGE: "Model Exchange"}.get(interface,
                                                                                interface)
 
@@ -122,3 +125,56 @@ def cs_capabilities(plant: Plant) -> dict[str, object] | None:
         "directional derivatives": flag("providesDirectionalDerivative",
                                         "providesDirectionalDerivatives"),
     }
+
+
+#: the first probe's shift of an impulse time, as a fraction of T
+PROBE_SHIFT = 1e-6
+#: the grid step is found to this fraction of T
+PROBE_RESOLUTION = 1e-10
+
+
+def fixed_step(fmu, parameters: dict[str, float], stop_time: float, initial: float = 0.0,
+               final: float = 1.0, tolerance: float | None = None,
+               input: str | None = None) -> float | None:
+    """The fixed internal step of the FMU's Co-Simulation where its output is piecewise constant
+    in an impulse's time (the FMU advances in whole steps of it), else None: FMI 3's declared
+    fixedInternalStepSize, or found by probing. The probe moves the second impulse of a
+    two-impulse move by PROBE_SHIFT of T; where nothing at T changes, it finds two successive
+    times at which the run does change (bisection), whose distance is the step."""
+    stop_time = float(stop_time)
+    with Plant(fmu, interface=CO_SIMULATION, tolerance=tolerance, input=input) as plant:
+        declared = cs_capabilities(plant)["fixed internal step"]
+        if declared:
+            return declared
+        plant.set_parameters(parameters)
+        names = [v.name for v in plant.outputs] + list(plant.states)
+
+        def end(t: float) -> tuple:
+            result = plant.run(Shaper([0.5, 0.5], [0.0, t]), stop_time, initial, final)
+            return tuple(result[n] for n in names)
+
+        t0 = 0.371 * stop_time  # a time on no round grid
+        here = end(t0)
+        if end(t0 + PROBE_SHIFT * stop_time) != here:
+            return None  # the run follows the impulse's time: no grid
+
+        def next_change(t: float, value: tuple) -> float | None:
+            """The first time after t at which the run differs from ``value``."""
+            shift = PROBE_SHIFT * stop_time
+            while end(t + shift) == value:
+                shift *= 2.0
+                if t + shift >= 0.5 * stop_time + t0:
+                    return None
+            low, high = t + shift / 2.0, t + shift
+            while high - low > PROBE_RESOLUTION * stop_time:
+                middle = 0.5 * (low + high)
+                low, high = (middle, high) if end(middle) == value else (low, middle)
+            return high
+
+        first = next_change(t0, here)
+        if first is None:
+            return None
+        second = next_change(first, end(first))
+        if second is None:
+            return None
+        return float(f"{second - first:.6g}")  # the step as declared: 0.001, not 0.00099999976

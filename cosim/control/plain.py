@@ -5,8 +5,7 @@ the bundled FMUs' own Co-Simulation (bench/closedloop.py) where fmpy's CVode, ca
 from Python, is several times slower.
 
 ``CompiledPlant`` is a cosim.fmi.plant.Plant whose runs through Model Exchange go this way; where
-the loop cannot (FMI 3, event indicators, no states, no compiler, a recorded trajectory) they are
-Plant's own.
+the loop cannot (FMI 3, event indicators, no states, no compiler) they are Plant's own.
 """
 
 from __future__ import annotations
@@ -45,14 +44,30 @@ class CompiledPlant(Plant):
     def run(self, shaper: Shaper | None = None, stop_time: float | None = None,
             initial: float = 0.0, final: float = 1.0, trajectory=None,
             window: Window | None = None) -> RunResult:
-        """As Plant.run, integrated in compiled code (without ``trajectory``)."""
-        if trajectory is not None or not self.compiled():
+        """As Plant.run, integrated in compiled code."""
+        if not self.compiled():
             return super().run(shaper, stop_time, initial, final, trajectory, window)
-        shaper, stop_time, points, _ = run_schedule(
-            shaper, stop_time, None, self.default_experiment.get("stop_time", 1.0))
+        shaper, stop_time, points, record = run_schedule(
+            shaper, stop_time, trajectory, self.default_experiment.get("stop_time", 1.0))
         run = PlainRun(self, stop_time + (window.duration if window else 0.0), initial)
-        run.advance(points, [shaper.level(t, initial, final) for t in [0.0, *points[:-1]]])
+        levels = [shaper.level(t, initial, final) for t in [0.0, *points[:-1]]]
+        rows = None
+        if record is None:
+            run.advance(points, levels)
+        else:  # point by point, each recorded point read with the input set anew there
+            wanted = {float(t) for t in record}
+            names = [v.name for v in self.outputs] + list(self.states)
+            vrs = [self.variables[n].value_reference for n in names]
+            rows = [(0.0, levels[0], *run.read(levels[0], vrs))] if 0.0 in wanted else []
+            for point, level in zip(points, levels):
+                run.advance([point], [level])
+                if point in wanted:
+                    r = shaper.level(point, initial, final)
+                    rows.append((point, r, *run.read(r, vrs)))
         result = run.result(stop_time, shaper.level(points[-1], initial, final))
+        if rows is not None:
+            columns = ["time", self.input.name, *names]
+            result.trajectory = np.array(rows, dtype=[(n, float) for n in columns])
         if window is not None:
             result.residual = run.settle(window, result)
         return result

@@ -568,6 +568,8 @@ def _run_details(study) -> str:
         ("co-simulations", f"{study.runs}"),
         ("elapsed", f"{study.elapsed:.1f} s"),
     ]
+    if getattr(study, "interface_reason", None):  # which FMI interface ran, and why
+        rows.append(("interface", study.interface_reason))
     lines = ["<h2>Run</h2>", '<table id="run-table">']
     lines += [f'<tr><th class="name">{_e(k)}</th><td class="name">{_e(v)}</td></tr>'
               for k, v in rows]

@@ -99,6 +99,8 @@ def results_document(study) -> dict:
         "elapsed_seconds": study.elapsed,
         "co_simulations": study.runs,
         "notes": study.notes,
+        "interface": study.interface,
+        "interface_reason": study.interface_reason,
         "cycle_time": spec.cycle_time,
         "at_cycle_time": {
             method: {"amplitudes": list(rounded.shaper.amplitudes),

@@ -153,6 +153,10 @@ class Problem:
     # each sample's settle window: direct minimises the residual in it, and the modal method on
     # identified modes fits its cost to the output there
     windows: tuple[Window, ...] | None = None
+    # the fixed internal step of a Co-Simulation whose output is piecewise constant in the
+    # impulse times (cosim.control.interface.fixed_step): impulse times are put on its grid and
+    # their differences taken over one whole step
+    time_grid: float | None = None
 
     def __post_init__(self):
         if self.stop_time is None:
@@ -227,7 +231,8 @@ class _Problem:
         self._costs: np.ndarray | None = None
         self._jacobian_point: bytes | None = None
         self._jacobian: np.ndarray | None = None
-        steps = [AMPLITUDE_STEP] * filt.impulses + [TIME_STEP] * (filt.impulses - 2)
+        self.grid = problem.time_grid
+        steps = [AMPLITUDE_STEP] * filt.impulses + [self.grid or TIME_STEP] * (filt.impulses - 2)
         self.steps = np.array(steps)
 
     def costs_of(self, xs: list[np.ndarray], shapers: list[Shaper] | None = None) -> np.ndarray:
@@ -247,7 +252,8 @@ class _Problem:
         return np.concatenate([w * np.abs(t) for w, t in zip(self.weights, traces)], axis=1)
 
     def _shaper(self, x: np.ndarray) -> Shaper:
-        return Shaper(self.filter.amplitudes(x), _strictly_ascending(self.filter.times(x)))
+        return Shaper(self.filter.amplitudes(x),
+                      _strictly_ascending(on_grid(self.filter.times(x), self.grid)))
 
     def scaled(self, x: np.ndarray) -> np.ndarray:
         key = x.tobytes()
@@ -300,6 +306,16 @@ class _Problem:
         t = self.filter.times(x)
         k = i - n + 1
         return t[k] + h < t[k + 1]
+
+
+def on_grid(times: np.ndarray, grid: float | None) -> np.ndarray:
+    """The impulse times but the last (T) rounded to whole multiples of ``grid`` (None: as
+    they are)."""
+    if not grid:
+        return np.asarray(times, dtype=float)
+    t = np.array(times, dtype=float)
+    t[:-1] = np.minimum(np.round(t[:-1] / grid) * grid, t[-1])
+    return t
 
 
 def _strictly_ascending(t: np.ndarray) -> np.ndarray:
@@ -356,6 +372,9 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
     bounds = [(low, high)] * n + [(0.0, filt.final_time)] * (n - 2) + [(0.0, None)]
     x0 = filt.repair(filt.vector(start))
     z0 = np.concatenate([x0, [float(np.max(costs.scaled(x0)))]])
+    # a start whose costs do not move with any impulse time (an FMU stepping in whole fixed
+    # steps, its grid unknown) cannot be said to have converged in them
+    frozen = n > 2 and not np.any(costs.scaled_jacobian(x0)[:, n:])
     history = []
 
     def stall(z):
@@ -378,7 +397,15 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
         success = True
         message = (f"worst cost settled: less than {STALL_FRACTION:g} lower over the last "
                    f"{STALL_ITERATIONS} iterations")
+    if frozen:
+        success = False
+        message = ("the costs did not change with any impulse time at the start: the plant's "
+                   "output is piecewise constant in them (a fixed-step Co-Simulation?), so the "
+                   "times were not optimised")
     x = filt.repair(solution.x[:-1])
+    if costs.grid:  # the design as it was optimised: its times on the grid
+        x[n:] = on_grid(np.concatenate([filt.times(x)[1:-1], [filt.final_time]]),
+                        costs.grid)[:-1]
     end_costs = costs.costs_of([x])[0]
     worst = float(np.max(costs.weights * end_costs))
     if not math.isfinite(worst):

@@ -47,6 +47,8 @@ class GivenEvaluation:
     evaluations: list[ShaperEvaluation]
     methods: tuple[str, ...]
     rounded: list[Rounded]
+    interface: str | None = None  # the FMI interface the runs went through, and why
+    interface_reason: str | None = None
 
     @property
     def samples(self) -> Samples:
@@ -80,7 +82,7 @@ def evaluate_shapers(spec: Spec, labelled: list[tuple[str, Shaper]], samples=Non
         evaluations = [session.evaluate([(label, "given", shaper)], sample_set, methods)[label]
                        for label, shaper in labelled]
     return GivenEvaluation(spec, sample_set, [label for label, _ in labelled], evaluations,
-                           methods, rounded)
+                           methods, rounded, session.interface, session.interface_reason)
 
 
 def _checked_samples(spec: Spec, samples, option: str) -> int:

@@ -70,6 +70,9 @@ class StudyResult:
     # label -> {"nominal" | "worst": (parameters, times after the stop time, y - y_f)}: the
     # settle window at the nominal parameters and at the shaper's worst validation sample
     after: dict[str, dict[str, tuple]] = field(default_factory=dict)
+    # the FMI interface the runs went through ("ModelExchange" or "CoSimulation") and why
+    interface: str | None = None
+    interface_reason: str | None = None
 
     def shapers(self) -> dict[str, ShaperEvaluation]:
         return self.evaluations["design"]

@@ -178,7 +178,8 @@ def _problems(session: Session, design: SampleSet, nominal: SampleModel | None,
                                    tolerance=spec.optimizer_tolerance,
                                    superposition=superpose,
                                    windows=design_windows(method, design.windows,
-                                                          session.route))
+                                                          session.route),
+                                   time_grid=session.time_grid)
         starts[method] = design_starts(spec, filt, nominal, rng)
     return problems, starts
 
@@ -235,7 +236,8 @@ def _validated(session: Session, designs: dict[str, DesignResult],
     study = StudyResult(spec, sets, designs, evaluations, responses, nominal,
                         output_names=[v.name for v in session.plant.outputs],
                         input_name=session.plant.input.name, notes=notes, at_cycle=at_cycle,
-                        actuator=actuator, coupling=coupling, after=after)
+                        actuator=actuator, coupling=coupling, after=after,
+                        interface=session.interface, interface_reason=session.interface_reason)
     study.runs = session.evaluator.runs + sum(d.runs for d in designs.values())
     return study
 

@@ -10,6 +10,7 @@ from concurrent.futures import Executor
 import numpy as np
 
 from cosim.common.files import shown
+from cosim.control.interface import choose_interface, fixed_step, spoken
 from cosim.control.loop import loop_interface, open_plant
 from cosim.errors import BadInput
 from cosim.evaluation.runner import (
@@ -80,21 +81,64 @@ class Session:
             self._check_memory(samples, shapers)
             if executor is None and not scheduler:
                 workers = self._useful_workers(workers or spec.workers)
-            self.setup = RunSetup.from_file(spec.fmu, interface=interface,
+            self.executor, self.capacity = executor or make_executor(workers or spec.workers,
+                                                                     scheduler)
+            self.interface, self.interface_reason = self._interface(interface)
+            self.time_grid = self._time_grid()
+            self.setup = RunSetup.from_file(spec.fmu, interface=self.interface,
                                             tolerance=spec.tolerance,
                                             parameters=dict(spec.parameters),
                                             initial=spec.initial, final=spec.final,
                                             time_limit=spec.time_limit,
                                             input=spec.input, controller=spec.controller,
                                             energy=spec.energy)
-            self.executor, self.capacity = executor or make_executor(workers or spec.workers,
-                                                                     scheduler)
             self.evaluator = Evaluator(self.setup, self.executor, self.capacity)
         except BaseException:
             self.close()
             raise
         self._models: dict[tuple, SampleModel] = {}
         self._windows: dict[tuple, Window] = {}
+
+    def _interface(self, interface: str | None) -> tuple[str, str]:
+        """The interface the runs go through and why (cosim.control.interface): a plain plant
+        that offers both is compared through both at the nominal sample, in a worker; a loop
+        cosim closes runs through Model Exchange where there is one (exact coupling)."""
+        spec = self.spec
+        if spec.controller is not None:
+            chosen = interface or self.plant.interface
+            why = ("as [plant] interface says" if spec.interface else
+                   "exact coupling of the loop cosim closes" if chosen == "ModelExchange" else
+                   f"the only interface {self.plant.name} has")
+            return chosen, f"{spoken(chosen)}: {why}"
+        if spec.interface is not None or len(self.plant.kinds) == 1:
+            choice = choose_interface(spec.fmu, spec.interface, {}, spec.final_time)
+        else:
+            parameters = {**spec.parameters, **spec.nominal}
+            choice = self.executor.run_tasks([(choose_interface, (
+                spec.fmu, None, parameters, spec.final_time, spec.initial, spec.final,
+                spec.tolerance, spec.input))])[0]
+            if choice.interface == "ModelExchange":
+                self.notes.append(choice.reason)
+        self.plant.interface = choice.interface
+        return choice.interface, choice.reason
+
+    def _time_grid(self) -> float | None:
+        """The fixed internal step of a plain plant's Co-Simulation whose output is piecewise
+        constant in the impulse times (cosim.control.interface.fixed_step), probed in a worker;
+        None where the runs follow the impulse times (or a loop cosim closes runs)."""
+        spec = self.spec
+        if spec.controller is not None or self.interface != "CoSimulation":
+            return None
+        parameters = {**spec.parameters, **spec.nominal}
+        step = self.executor.run_tasks([(fixed_step, (
+            spec.fmu, parameters, spec.final_time, spec.initial, spec.final, spec.tolerance,
+            spec.input))])[0]
+        if step is not None:
+            self.notes.append(
+                f"the FMU's Co-Simulation advances in whole fixed steps of {step:g} s (its output "
+                "is piecewise constant in the impulse times): impulse times are put on that grid "
+                "and optimised in whole steps")
+        return step
 
     def _check_memory(self, samples: int | None, shapers: int | None) -> None:
         spec = self.spec
