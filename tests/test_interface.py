@@ -11,9 +11,12 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from cosim.control.interface import AGREEMENT, choose_interface, fixed_step
 from cosim.control.loop import ClosedLoop, open_plant
 from cosim.control.plain import CompiledPlant
 from cosim.fmi.plant import Plant
@@ -21,8 +24,10 @@ from cosim.modes.model import settle_model
 from cosim.run.settle import window_for
 from cosim.shapers.filter import Shaper, read_shaper
 from cosim.spec.reader import load_spec
-from conftest import ROOT
+from conftest import ROOT, cosim
 from euler import STEP, euler_fmu
+from exact_oscillator import worst_residual
+from small_spec import small_spec
 
 SPECS, FMUS = ROOT / "specs", ROOT / "fmus"
 #: an impulse a few ulps after the first: what an optimizer's iterate may put there
@@ -93,3 +98,85 @@ def test_bare_compiled_plant_runs_a_shaper_with_nearly_coincident_impulses():
         tiny, merged = plant.run(TINY, T), plant.run(MERGED, T)
     for name in merged.states:
         assert tiny[name] == pytest.approx(merged[name], abs=1e-9)
+
+
+# -- the interface chosen by evidence -------------------------------------------------------
+
+def test_a_fixed_step_co_simulation_is_caught_and_model_exchange_used(euler):
+    fmu = euler("EulerOscillator")
+    choice = choose_interface(fmu, None, {"k": 1.0}, 12.0)
+    assert choice.interface == "ModelExchange"
+    # forward Euler at 1 ms over 18 s of a mode near 2 rad/s: amplitudes off by about
+    # (w h)^2 / 2 per step, 18000 steps: ~1e-2 of the move, far beyond a residual's accuracy
+    assert 1e-3 < choice.difference < 0.2
+    assert choice.reason.startswith("the FMU's Co-Simulation differs from its Model Exchange by")
+    assert choice.reason.endswith(": using Model Exchange")
+    forced = choose_interface(fmu, "CoSimulation", {"k": 1.0}, 12.0)
+    assert forced.interface == "CoSimulation" and "[plant] interface" in forced.reason
+
+
+def test_an_accurate_co_simulation_is_kept():
+    # the bundled FMU's Co-Simulation is the same Dormand-Prince pair as the compiled loop
+    choice = choose_interface(FMUS / "ThreeMassOscillator.fmu", None, {"k": 1.0}, 12.0)
+    assert choice.interface == "CoSimulation" and choice.difference < AGREEMENT
+
+
+def test_the_fixed_step_is_found_by_probing(euler):
+    assert fixed_step(euler("EulerOscillatorCS"), {"k": 1.0}, 12.0) == pytest.approx(STEP,
+                                                                                     rel=1e-6)
+    assert fixed_step(FMUS / "ThreeMassOscillator.fmu", {"k": 1.0}, 12.0) is None
+
+
+def test_info_shows_the_co_simulation_capabilities(euler):
+    from click.testing import CliRunner
+
+    from cosim.cli import main
+
+    done = CliRunner().invoke(main, ["info", str(euler("EulerOscillatorCS"))])
+    assert done.exit_code == 0, done.output
+    section = done.output.split("Co-Simulation:\n")[1]
+    assert "fixed internal step: not declared" in section  # FMI 2 cannot declare it
+    assert "variable step sizes: yes" in section and "can get/set state: yes" in section
+
+
+# -- designs on the fixed-step FMUs, judged by the exact reference ---------------------------
+
+def _design(tmp_path, fmu, name, extra="", interface=None):
+    spec = tmp_path / f"{name}.toml"
+    text = small_spec(fmu, methods=("modal",), starts=2, iterations=10)
+    if interface:
+        text = text.replace('energy = "E"\n', f'energy = "E"\ninterface = "{interface}"\n')
+    spec.write_text(text.replace("final_time = 12.0\n", f"final_time = 12.0\n{extra}")
+                    .replace("[execution]\n", "[execution]\nworkers = 1\n"))
+    out = tmp_path / name
+    done = cosim("design", spec, "--out", out)
+    assert done.returncode == 0, done.stderr
+    return json.loads((out / "results.json").read_text()), done.stdout
+
+
+@pytest.mark.slow
+def test_designs_on_the_fixed_step_fmus_match_the_model_exchange_route(euler, tmp_path):
+    ks = np.linspace(0.7, 1.3, 13)
+    default, shown = _design(tmp_path, euler("EulerOscillator"), "default")
+    assert default["interface"] == "ModelExchange"
+    assert default["interface_reason"].startswith("the FMU's Co-Simulation differs")
+    assert "interface: the FMU's Co-Simulation differs" in shown
+    forced, _ = _design(tmp_path, euler("EulerOscillator"), "forced",
+                        interface="ModelExchange")
+    assert forced["interface_reason"] == "Model Exchange, as [plant] interface says"
+    stepped, _ = _design(tmp_path, euler("EulerOscillatorCS"), "stepped", "settle_window = 20.0\n")
+    assert stepped["interface"] == "CoSimulation"
+    assert any("whole fixed steps of 0.001 s" in n for n in stepped["notes"])
+
+    def designed(results):
+        [entry] = [s for s in results["shapers"] if s["role"] == "designed"]
+        return entry
+
+    reference = {name: worst_residual(designed(r)["amplitudes"], designed(r)["times"], ks)
+                 for name, r in (("default", default), ("forced", forced),
+                                 ("stepped", stepped))}
+    assert reference["default"] == pytest.approx(reference["forced"], rel=0.01)
+    assert reference["stepped"] == pytest.approx(reference["forced"], rel=0.01)
+    # the stepped design's times are on the FMU's grid
+    times = np.array(designed(stepped)["times"][:-1])
+    assert np.allclose(times / STEP, np.round(times / STEP), atol=1e-6)

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from cosim.common.expression import REFERENCE, parse_expression
+from cosim.control import native
 from cosim.control.runs import MAX_STEPS, TOLERANCE_FACTOR, native_library
 from cosim.errors import SimulationFailed
 from cosim.fmi.plant import Plant
@@ -77,8 +78,6 @@ class PlainRun:
     """One run of a CompiledPlant: its instance, its states, the compiled loop's settings."""
 
     def __init__(self, plant: CompiledPlant, stop_time: float, initial: float):
-        from cosim.control import native
-
         self.plant, self.native = plant, native_library()
         self.input_vr = plant.input.value_reference
         self.fmu = plant.loop_instance(stop_time, {plant.input.name: initial})
@@ -112,8 +111,6 @@ class PlainRun:
 
     def advance(self, points: list[float], levels: list[float]) -> None:
         """Integrate through ``points``, the input at ``levels[k]`` up to ``points[k]``."""
-        from cosim.control import native
-
         x = (ctypes.c_double * self.nx)(*self.x)
         done = ctypes.c_int(0)
         loop = self.loop
