@@ -180,3 +180,28 @@ def test_designs_on_the_fixed_step_fmus_match_the_model_exchange_route(euler, tm
     # the stepped design's times are on the FMU's grid
     times = np.array(designed(stepped)["times"][:-1])
     assert np.allclose(times / STEP, np.round(times / STEP), atol=1e-6)
+
+
+def test_a_declared_fixed_internal_step_is_read_and_shown(tmp_path):
+    """FMI 3 declares the step (fixedInternalStepSize): read, not probed, and shown by info."""
+    import shutil
+
+    from click.testing import CliRunner
+
+    from cosim.cli import main
+    from cosim.fmi.build import build_fmu
+    from faulty import BUNDLED_COMMON, OSCILLATOR_C, TEST_SRC
+
+    source = tmp_path / "ThreeMassOscillator3"
+    shutil.copytree(TEST_SRC / "ThreeMassOscillator3", source)
+    description = source / "modelDescription.xml"
+    text = description.read_text()
+    description.write_text(text.replace('<CoSimulation modelIdentifier="ThreeMassOscillator3"',
+                                        '<CoSimulation modelIdentifier="ThreeMassOscillator3" '
+                                        'fixedInternalStepSize="0.002"', 1))
+    fmu = build_fmu(source, tmp_path / "Declared.fmu", common=(BUNDLED_COMMON, OSCILLATOR_C,
+                                                                TEST_SRC / "common" / "fmi3common.c"))
+    assert fixed_step(fmu, {"k": 1.0}, 12.0) == 0.002
+    done = CliRunner().invoke(main, ["info", str(fmu)])
+    assert done.exit_code == 0, done.output
+    assert "fixed internal step: 0.002 s" in done.output.split("Co-Simulation:\n")[1]
