@@ -25,7 +25,10 @@ from cosim.run.settle import Window, continue_over
 from cosim.shapers.filter import Shaper
 
 _FUNCTIONS = ["fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2SetReal",
-              "fmi2GetReal", "fmi2CompletedIntegratorStep"]
+              "fmi2GetReal", "fmi2CompletedIntegratorStep", "fmi2GetContinuousStates"]
+# fmi2GetContinuousStates(component, x, nx), called directly: a run starts from its states
+_GET_STATES = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_double),
+                               ctypes.c_size_t)
 
 
 class CompiledPlant(Plant):
@@ -34,6 +37,7 @@ class CompiledPlant(Plant):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.loop_structs: dict[int, object] = {}
+        self.reads: dict[str, object] = {}  # what every run reads, worked out once
 
     def compiled(self) -> bool:
         """Whether this plant's runs go through the compiled loop."""
@@ -79,12 +83,18 @@ class PlainRun:
 
     def __init__(self, plant: CompiledPlant, stop_time: float, initial: float):
         self.plant, self.native = plant, native_library()
-        self.input_vr = plant.input.value_reference
-        self.fmu = plant.loop_instance(stop_time, {plant.input.name: initial})
+        if not plant.reads:
+            names = [v.name for v in plant.outputs] + list(plant.states)
+            plant.reads.update(input=plant.input, names=names,
+                               vrs=[plant.variables[n].value_reference for n in names])
+        self.input_vr = plant.reads["input"].value_reference
+        self.fmu = plant.loop_instance(stop_time, {plant.reads["input"].name: initial})
         self.nx = self.fmu.nx
-        self.x = self.fmu.continuous_states()
         self.time = 0.0
         component, pointers = self.fmu.addresses(_FUNCTIONS)
+        self.xc = (ctypes.c_double * self.nx)()  # the run's states, which the loop advances
+        if _GET_STATES(pointers["fmi2GetContinuousStates"])(component, self.xc, self.nx) > 1:
+            raise self.fmu.failure("fmi2GetContinuousStates failed")
         loop = plant.loop_structs.get(component)
         if loop is None:
             loop = native.Loop()
@@ -111,7 +121,7 @@ class PlainRun:
 
     def advance(self, points: list[float], levels: list[float]) -> None:
         """Integrate through ``points``, the input at ``levels[k]`` up to ``points[k]``."""
-        x = (ctypes.c_double * self.nx)(*self.x)
+        x = self.xc
         done = ctypes.c_int(0)
         loop = self.loop
         loop.time = self.time
@@ -126,32 +136,29 @@ class PlainRun:
             x[:] = list(self.fmu.continuous_states())
             loop.h = 0.0
         self.time = loop.time
-        self.x = np.array(x[:])
         if status != native.OK:
             raise self.fmu.failure(loop.message.decode(errors="replace"))
 
     def read(self, r: float, vrs: list[int]) -> list[float]:
         """The values of ``vrs`` now, the FMU at the run's states and the input at ``r``."""
         values = (ctypes.c_double * len(vrs))()
-        status = self.native.cosim_read(ctypes.byref(self.loop), r,
-                                        (ctypes.c_double * self.nx)(*self.x),
+        status = self.native.cosim_read(ctypes.byref(self.loop), r, self.xc,
                                         (ctypes.c_uint * len(vrs))(*vrs), len(vrs), values)
         if status:
             raise self.fmu.failure(self.loop.message.decode(errors="replace"))
         return values[:]
 
     def result(self, stop_time: float, r: float) -> RunResult:
-        plant = self.plant
-        outputs = [v.name for v in plant.outputs]
-        values = self.read(r, [plant.variables[n].value_reference for n in outputs]
-                           + [plant.variables[n].value_reference for n in plant.states])
-        named = dict(zip(outputs + plant.states, values))
+        plant, reads = self.plant, self.plant.reads
+        values = self.read(r, reads["vrs"])
+        named = dict(zip(reads["names"], values))
         bad = [n for n, v in named.items() if not math.isfinite(v)]
         if bad:
             raise SimulationFailed(f"{plant.name} returned non-finite values for {', '.join(bad)} "
                                    f"at t = {self.time:g} with {plant.describe_parameters()}")
-        return RunResult(stop_time, r, {n: named[n] for n in plant.states},
-                         {n: named[n] for n in outputs})
+        n = len(values) - self.nx
+        return RunResult(stop_time, r, dict(zip(reads["names"][n:], values[n:])),
+                         dict(zip(reads["names"][:n], values[:n])))
 
     def settle(self, window: Window, result: RunResult):
         """The run continued over ``window`` with the input held (as Plant's runs do)."""
@@ -165,7 +172,7 @@ class PlainRun:
 
         def step(end: float) -> tuple[float, np.ndarray]:
             self.advance([end], [r])
-            return output(self.read(r, vrs)), self.x.copy()
+            return output(self.read(r, vrs)), np.array(self.xc[:])
 
         return continue_over(window, result.time, output([result[n] for n in names]),
-                             self.x.copy(), step, self.plant)
+                             np.array(self.xc[:]), step, self.plant)
