@@ -205,3 +205,37 @@ def test_a_declared_fixed_internal_step_is_read_and_shown(tmp_path):
     done = CliRunner().invoke(main, ["info", str(fmu)])
     assert done.exit_code == 0, done.output
     assert "fixed internal step: 0.002 s" in done.output.split("Co-Simulation:\n")[1]
+
+
+# -- the optimizer on a plant that steps in whole fixed steps --------------------------------
+
+def _start_on_stepped_plant(euler, grid):
+    from cosim.evaluation.runner import Runner, RunSetup
+    from cosim.modes.model import sample_model
+    from cosim.robust.minimax import Filter, Problem, solve_start
+
+    fmu = euler("EulerOscillator")
+    setup = RunSetup.from_file(fmu, interface="CoSimulation", parameters={"kp": 5.0, "kd": 0.1})
+    runner = Runner(setup, fmu)
+    samples = ({"k": 0.8}, {"k": 1.2})
+    models = tuple(sample_model(runner.plant, s, "y", 1.0, "E") for s in samples)
+    problem = Problem("modal", Filter(4, 12.0), samples, np.ones(2), models, max_iterations=4,
+                      time_grid=grid)
+    start = Shaper([0.25, 0.25, 0.25, 0.25], [0.0, 4.0004, 8.0004, 12.0])
+    return solve_start(runner, problem, "start", start)
+
+
+def test_a_start_frozen_by_the_fixed_step_is_not_reported_converged(euler):
+    # differences of 1e-5 s inside one 1 ms step: the costs do not move with any impulse time
+    result = _start_on_stepped_plant(euler, None)
+    assert not result.success
+    assert "piecewise constant" in result.message
+
+
+def test_impulse_times_on_the_fixed_step_grid_move_in_whole_steps(euler):
+    result = _start_on_stepped_plant(euler, STEP)
+    assert "piecewise constant" not in result.message
+    times = np.array(result.shaper.times)
+    assert np.allclose(times / STEP, np.round(times / STEP), atol=1e-9)
+    # the times left the start's (whole steps of the gradient see the modes)
+    assert np.max(np.abs(times[1:3] - [4.0, 8.0])) > STEP

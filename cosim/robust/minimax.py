@@ -49,6 +49,9 @@ TIME_STEP = 1e-5
 # iterations; past that SLSQP only creeps (seen on both bundled plants).
 STALL_ITERATIONS = 30
 STALL_FRACTION = 1e-6
+# A start's costs do not move with the impulse times where their differences are below this
+# fraction of the amplitudes' (a plant stepping in whole fixed steps, see Problem.time_grid)
+QUANTIZED = 1e-6
 
 
 @dataclass(frozen=True)
@@ -373,8 +376,11 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
     x0 = filt.repair(filt.vector(start))
     z0 = np.concatenate([x0, [float(np.max(costs.scaled(x0)))]])
     # a start whose costs do not move with any impulse time (an FMU stepping in whole fixed
-    # steps, its grid unknown) cannot be said to have converged in them
-    frozen = n > 2 and not np.any(costs.scaled_jacobian(x0)[:, n:])
+    # steps, its grid unknown) cannot be said to have converged in them: their differences are
+    # rounding, a millionth of the amplitudes' at most
+    jacobian = np.abs(costs.scaled_jacobian(x0))
+    frozen = n > 2 and bool(np.max(jacobian[:, n:], initial=0.0)
+                            <= QUANTIZED * np.max(jacobian[:, :n], initial=0.0))
     history = []
 
     def stall(z):
