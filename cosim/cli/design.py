@@ -10,8 +10,6 @@ import click
 from cosim.common.files import check_writable_folder, read_json, shown
 from cosim.common.progress import Phases
 from cosim.errors import BadInput
-from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
-
 CHECKPOINT_FILE = "checkpoint.json"
 
 
@@ -21,6 +19,8 @@ def _check_out_dir(out: Path, spec, digest: str, force: bool, explicit: bool = T
     design would destroy: another spec's results, another spec's interrupted design (its
     checkpoint; with ``resume`` the checkpoint is judged by cosim.study.checkpoint.Checkpoint), files that
     are not cosim's. ``--force`` overrides the latter three."""
+    from cosim.report.outputs import RESULTS_FILE
+
     where = f"--out {shown(out)}"
     if out.exists() and not out.is_dir():
         raise BadInput(f"{where}: exists and is not a folder")
@@ -76,6 +76,7 @@ def _cosim_document(path: Path, what: str) -> dict | None:
               "(an error or non-finite values) instead of stopping; the report lists them.")
 def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_failed_samples):
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
+    from cosim.report.outputs import RESULTS_FILE, write_design
     from cosim.spec.reader import load_spec
     from cosim.study.checkpoint import Checkpoint
     from cosim.study.run import run_study
@@ -192,6 +193,7 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
                      scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
     from cosim.cli.common import parse_number
+    from cosim.report.outputs import jsonable, sample_rows
     from cosim.shapers.filter import read_shaper
     from cosim.spec.reader import load_spec
     from cosim.study.evaluate import evaluate_shapers

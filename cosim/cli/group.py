@@ -21,6 +21,9 @@ class Group(click.Group):
         # an argument that is not UTF-8 (a path in another encoding) is refused before any
         # command runs: cosim prints and writes the paths it is given
         ctx.meta["cosim.not_utf8"] = next((a for a in args if not is_utf8(a)), None)
+        # a command's --help starts as fast as cosim --help (see main)
+        options = args[:args.index("--")] if "--" in args else args
+        ctx.meta["cosim.help"] = any(a in HELP_OPTIONS for a in options)
         return super().parse_args(ctx, args)
 
     def invoke(self, ctx):
@@ -75,14 +78,24 @@ def _terminated(signum, frame):
     raise KeyboardInterrupt  # SIGTERM ends a command as cleanly as Ctrl-C does
 
 
-@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
+HELP_OPTIONS = ("-h", "--help")
+
+
+@click.group(cls=Group, context_settings={"help_option_names": list(HELP_OPTIONS)})
 @click.version_option(package_name="cosim")
 def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
-    from cosim.runtime.threads import pin_to_one_thread
-
     signal.signal(signal.SIGTERM, _terminated)
-    pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
+    ctx = click.get_current_context()
+    if ctx.invoked_subcommand not in _NO_ALGEBRA and not ctx.meta.get("cosim.help"):
+        from cosim.runtime.threads import pin_to_one_thread
+
+        pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
+
+
+# Commands that do no linear algebra: they start without loading BLAS and LAPACK (scipy.linalg
+# alone takes a quarter of a second), which pinning them to one thread would need.
+_NO_ALGEBRA = frozenset({"info"})
 
 
 def _open(fmu: str, interface: str | None = None):

@@ -12,7 +12,6 @@ import json
 import warnings
 
 import click
-import numpy as np
 
 from cosim.cli.common import parse_assignments, parse_number
 from cosim.errors import BadInput
@@ -34,6 +33,8 @@ _ENERGY = click.option(
 def _linear_model(fmu: str, assignments, reference: str, energy: str | None,
                   with_outputs: bool = False):
     # python-control takes a second to import: only the commands that need it pay for it
+    import numpy as np
+
     from cosim.fmi.plant import Plant
     from cosim.modes.linearize import linear_model
 
@@ -76,6 +77,8 @@ def _linear_model(fmu: str, assignments, reference: str, energy: str | None,
 def linearize_command(fmu, assignments, reference, energy, as_json):
     """State-space model of FMU at the equilibrium of its reference: eigenvalues, frequencies,
     damping ratios; with --json the matrices A, B, C, D (and M, K from the energy output)."""
+    import numpy as np
+
     from cosim.modes.linearize import eigenvalues, json_document
 
     lin = _linear_model(fmu, assignments, reference, energy)
@@ -121,6 +124,8 @@ def modes_command(fmu, output, assignments, reference, energy):
     """Modes of FMU at the equilibrium of the reference, seen from output NAME: each mode's
     frequency and damping; with --energy also its modal weight alpha_i (Eq. 27) and
     observability gamma_i^2 (Eq. 30), which need M."""
+    import numpy as np
+
     from cosim.common.expression import parse_expression
     from cosim.modes.modal import modal_analysis
     from cosim.modes.model import output_row

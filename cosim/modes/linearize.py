@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-import control
 import numpy as np
-import scipy.optimize
 
 from cosim.errors import BadInput, SimulationFailed
+
+if TYPE_CHECKING:  # python-control and scipy.optimize take seconds to import: only when used
+    import control
 
 EPS = np.finfo(float).eps
 
@@ -200,6 +201,8 @@ def equilibrium(model: ModelFunctions, u: np.ndarray | None = None) -> Equilibri
         x, how = x0, "the start states are an equilibrium"
     else:
         x, how = None, ""
+        import scipy.optimize
+
         for method in ("hybr", "lm"):
             sol = scipy.optimize.root(residual, x0 / scale, method=method)
             candidate = sol.x * scale
@@ -335,6 +338,8 @@ def linear_model(
         eq = equilibrium(model, u)
         x = eq.x
     x = np.asarray(x, dtype=float)
+    import control
+
     A, B, C, D, source, discrepancy = _jacobians(model, x, u)
     system = control.StateSpace(
         A, B, C, D, states=list(model.states), inputs=list(model.inputs),

@@ -19,8 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 
 from cosim.errors import BadInput
 
@@ -150,6 +148,8 @@ def mode_shapes(M: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     """
     M = np.asarray(M, dtype=float)
     K = np.asarray(K, dtype=float)
+    import scipy.linalg
+
     try:
         omega2, Phi = scipy.linalg.eigh(K, M)
     except np.linalg.LinAlgError as err:
@@ -198,6 +198,8 @@ def match_eigenvalues(eigenvalues: np.ndarray, frequencies: np.ndarray) -> np.nd
             f"A has {len(candidates)} modes for {len(frequencies)} second-order modes"
         )
     cost = np.abs(np.abs(eigenvalues[candidates])[None, :] - np.asarray(frequencies)[:, None])
+    import scipy.optimize
+
     rows, cols = scipy.optimize.linear_sum_assignment(cost)
     matched = np.empty(len(frequencies), dtype=int)
     matched[rows] = candidates[cols]

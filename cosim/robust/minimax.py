@@ -31,7 +31,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import OptimizeWarning, minimize
 
 from cosim.errors import BadInput
 from cosim.evaluation.runner import Runner, RunSetup, superposed_runner, worker_runner
@@ -366,6 +365,8 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
             before = min(history[:-STALL_ITERATIONS])
             if min(history[-STALL_ITERATIONS:]) > before * (1 - STALL_FRACTION):
                 raise StopIteration
+
+    from scipy.optimize import OptimizeWarning, minimize  # a design's workers alone need it
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OptimizeWarning)

@@ -7,8 +7,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
-from scipy.stats import qmc
 
 from cosim.common.files import shown
 from cosim.errors import BadInput
@@ -48,15 +46,20 @@ def make_samples(parameters: tuple[UncertainParameter, ...], sampling: str, coun
         axes = [np.linspace(0.0, 1.0, count) for _ in parameters]
         unit = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
     elif sampling == "lhs":
+        from scipy.stats import qmc  # scipy.stats takes a large part of a second to import
+
         unit = qmc.LatinHypercube(d=d, seed=seed).random(count)
     elif sampling == "sobol":
+        from scipy.stats import qmc
+
         with warnings.catch_warnings():  # a count that is no power of two is still a good spread
             warnings.simplefilter("ignore", UserWarning)
             unit = qmc.Sobol(d=d, scramble=True, seed=seed).random(count)
     else:
         raise ValueError(f"unknown sampling {sampling!r}")
     # low + 1*(high - low) can miss high by an ulp; the grid's far edge is high itself
-    values = np.where(unit == 1.0, high, qmc.scale(unit, low, high))
+    # (the arithmetic of scipy.stats.qmc.scale, without importing scipy.stats for a grid)
+    values = np.where(unit == 1.0, high, unit * (high - low) + low)
     return Samples(tuple(p.name for p in parameters), values, _weights(parameters, values))
 
 
@@ -65,6 +68,8 @@ def _weights(parameters, values: np.ndarray) -> np.ndarray:
     logarithms, so that densities too small for a double (a mean outside the range) still
     compare."""
     log_density = np.zeros(len(values))
+    if any(p.distribution == "normal" for p in parameters):
+        from scipy import stats
     for i, p in enumerate(parameters):
         if p.distribution == "normal":
             log_density += stats.norm.logpdf(values[:, i], loc=p.mean, scale=p.std)
