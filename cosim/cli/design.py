@@ -187,10 +187,13 @@ def _late_note(shapers, spec) -> None:
 @click.option("--cycle-time", "cycle_time", metavar="TS", help="Evaluate each shaper as a "
               "controller of cycle time TS seconds runs it: impulse times rounded to whole "
               "cycles (as cosim export --cycle-time writes them).")
+@click.option("--no-residual", "no_residual", is_flag=True, help="F at T (and the costs) only: "
+              "each run ends at T, without the settle window; the residual after T is not "
+              "computed (null in --json).")
 @click.option("--workers", type=click.IntRange(1, 256), help="Worker processes.")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster.")
-def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time, workers,
-                     scheduler):
+def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time, no_residual,
+                     workers, scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
     from cosim.cli.common import parse_number
     from cosim.report.outputs import jsonable, sample_rows
@@ -202,7 +205,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
     labelled = [(path, read_shaper(path)) for path in shaper_files]
     seconds = None if cycle_time is None else parse_number(cycle_time, "--cycle-time")
     found = evaluate_shapers(spec, labelled, count, costs=costs, cycle_time=seconds,
-                             workers=workers, scheduler=scheduler, samples_option="--samples")
+                             workers=workers, scheduler=scheduler, samples_option="--samples",
+                             residual=not no_residual)
     evaluations, rounded, samples = found.evaluations, found.rounded, found.samples
     document = {"shapers": []}
     for path, evaluation in zip(shaper_files, evaluations):
@@ -211,8 +215,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             "method": evaluation.shaper.method,
             "performance_max": float(evaluation.performance.max()),
             "performance_mean": float(evaluation.performance.mean()),
-            "residual_max": float(evaluation.residual.max()),
-            "residual_mean": float(evaluation.residual.mean()),
+            "residual_max": None if no_residual else float(evaluation.residual.max()),
+            "residual_mean": None if no_residual else float(evaluation.residual.mean()),
             "samples": sample_rows(evaluation, found.sample_set, costs),
         })
     for entry, r in zip(document["shapers"], rounded):
@@ -231,9 +235,13 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         name = Path(path).name + (LATE_MARK if _late(evaluation.shaper, spec) else "")
         click.echo(f"  {name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
-        r = evaluation.summary(evaluation.residual)
-        click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
-                   f"{r['median']:>10.5g} {r['q1']:>10.5g} {r['q3']:>10.5g}")
+        if no_residual:
+            click.echo(f"    {'residual after T':<30} not computed (--no-residual: the runs "
+                       "end at T)")
+        else:
+            r = evaluation.summary(evaluation.residual)
+            click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
+                       f"{r['median']:>10.5g} {r['q1']:>10.5g} {r['q3']:>10.5g}")
         for method, values in evaluation.costs.items():
             c = evaluation.summary(values)
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "

@@ -56,13 +56,15 @@ class GivenEvaluation:
 def evaluate_shapers(spec: Spec, labelled: list[tuple[str, Shaper]], samples=None, *,
                      costs: bool = False, cycle_time: float | None = None,
                      workers: int | None = None, scheduler: str | None = None,
-                     samples_option: str = "samples") -> GivenEvaluation:
+                     samples_option: str = "samples", residual: bool = True) -> GivenEvaluation:
     """Evaluate each (label, shaper) of ``labelled`` over ``samples`` of ``spec``'s uncertainty.
 
     ``samples``: None for the spec's design samples, a count N for N samples spread over the box
     (as the validation set is), or a sequence of ``{parameter: value}`` points. ``cycle_time``:
     each shaper's impulse times are first rounded to whole cycles of it. ``samples_option`` is how
-    the caller names the samples in a refusal (``--samples`` on the command line)."""
+    the caller names the samples in a refusal (``--samples`` on the command line).
+    ``residual=False``: each run ends at T (F at T and the costs read there), with no settle
+    window, no residual after T (nan) and no direct cost, which is that residual."""
     rounded = []
     if cycle_time is not None:
         rounded = [round_to_cycles(shaper, cycle_time) for _, shaper in labelled]
@@ -71,11 +73,15 @@ def evaluate_shapers(spec: Spec, labelled: list[tuple[str, Shaper]], samples=Non
         samples = list(samples)  # read once: it may be an iterator
     points = _checked_samples(spec, samples, samples_option)
     wanted = COST_METHODS if costs else ()
+    checked = ("modal",) if costs else ()
+    if residual:
+        checked += ("direct",)
+    else:
+        wanted = tuple(m for m in wanted if m != "direct")
     with Session(spec, workers, need_modes=costs, scheduler=scheduler, samples=points,
-                 shapers=len(labelled),
-                 methods=("modal", "direct") if costs else ("direct",)) as session:
+                 shapers=len(labelled), methods=checked) as session:
         methods = session.available(wanted)
-        sample_set = session.sample_set("evaluate", _samples(spec, samples))
+        sample_set = session.sample_set("evaluate", _samples(spec, samples), windows=residual)
         # two shapers may carry the same label; evaluate them one by one, in order
         evaluations = [session.evaluate([(label, "given", shaper)], sample_set, methods)[label]
                        for label, shaper in labelled]

@@ -213,8 +213,11 @@ class Session:
             return None
         return lambda i, result: progress.step(what)
 
-    def sample_set(self, name: str, samples: Samples) -> SampleSet:
-        return SampleSet(name, samples, self.models(samples), self.windows(samples))
+    def sample_set(self, name: str, samples: Samples, windows: bool = True) -> SampleSet:
+        """The samples with their models (where needed) and, unless ``windows`` is False (runs
+        that end at T, no residual), their settle windows."""
+        return SampleSet(name, samples, self.models(samples),
+                         self.windows(samples) if windows else None)
 
     def cost_model(self, models: list[SampleModel] | None) -> CostModel:
         return CostModel(self.evaluator.names, models, self.spec.performance, self.spec.final)
