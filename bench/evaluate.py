@@ -67,6 +67,7 @@ class Case:
     def __init__(self, name: str, spec_path: Path, shaper_path: Path, candidates: int):
         spec = tomllib.loads(spec_path.read_text())
         self.name = name
+        self.spec_path = spec_path
         self.fmu = (spec_path.parent / spec["plant"]["fmu"]).resolve()
         self.base = {k: float(v) for k, v in spec.get("parameters", {}).items()}
         (self.uncertain, table), = spec["uncertainty"]["parameters"].items()
@@ -403,6 +404,101 @@ def bench_case(case: Case, rounds: int, profile: bool) -> dict:
         bare.close()
 
 
+# -- (c) the command: evaluate_shapers (cosim evaluate's pipeline) against bare loops -----------
+
+
+def bare_with_window(bare: Bare, shaper: Shaper, samples, windows) -> float:
+    """Seconds for the bare loop over ``samples``: each run to T, then, where ``windows`` gives
+    one, on over the sample's window with one doStep and one getReal of the states and output
+    per communication point (the co-simulated work of cosim's window)."""
+    case, fmu = bare.case, bare.fmu
+    stop = case.stop_time
+    points = [t for t in shaper.times if 0.0 < t < stop] + [stop]
+    levels = np.cumsum(shaper.amplitudes)
+    r = [case.initial + (case.final - case.initial)
+         * levels[np.searchsorted(shaper.times, p, side="right") - 1] for p in [0.0] + points[:-1]]
+    base_vrs = [bare.vr[n] for n in case.base]
+    read = bare.state_vrs + [bare.vr["y"]]
+    start = time.perf_counter()
+    for j, sample in enumerate(samples):
+        fmu.reset()
+        fmu.setupExperiment(tolerance=bare.tolerance, startTime=0.0)
+        fmu.setReal(base_vrs + [bare.vr[k] for k in sample] + [bare.input_vr],
+                    list(case.base.values()) + list(sample.values()) + [case.initial])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        t = 0.0
+        for point, level in zip(points, r):
+            fmu.setReal([bare.input_vr], [float(level)])
+            fmu.doStep(t, point - t)
+            t = point
+        fmu.getReal(read)
+        if windows is not None:
+            w = windows[j]
+            h = w.duration / w.intervals
+            for _ in range(w.intervals):
+                fmu.doStep(t, h)
+                t += h
+                fmu.getReal(read)
+    return time.perf_counter() - start
+
+
+def bench_command(case: Case, count: int, rounds: int) -> dict:
+    """``evaluate_shapers`` of the case's shaper over ``count`` validation samples on one worker
+    (what ``cosim evaluate SPEC SHAPER --samples N --workers 1`` runs, session and worker start
+    included), with and without the residual, against the bare loop doing the same runs (to T,
+    and to T and over each sample's window), in interleaved rounds."""
+    import inspect
+
+    from cosim.robust.sampling import validation_samples
+    from cosim.spec.reader import load_spec
+    from cosim.study.evaluate import evaluate_shapers
+    from cosim.study.session import Session
+
+    spec = load_spec(case.spec_path)
+    samples = validation_samples(spec, count)
+    points = [dict(zip(samples.names, map(float, row))) for row in samples.values]
+    with Session(spec, 1, need_modes=False) as session:  # the windows, to give the bare loop
+        windows = session.windows(samples)
+    has_option = "residual" in inspect.signature(evaluate_shapers).parameters
+    bare = Bare(case)
+    labelled = [(str(case.shaper_file), case.shaper)]
+    times: dict[str, list[float]] = {}
+    try:
+        methods = ["bare to T", "bare with window", "cosim", "cosim --no-residual"]
+        for r in range(rounds):
+            for name in methods[r % 4:] + methods[:r % 4]:
+                if name == "bare to T":
+                    elapsed = bare_with_window(bare, case.shaper, points, None)
+                elif name == "bare with window":
+                    elapsed = bare_with_window(bare, case.shaper, points, windows)
+                else:
+                    if name.endswith("residual") and not has_option:
+                        continue
+                    extra = {"residual": False} if name.endswith("residual") else {}
+                    start = time.perf_counter()
+                    evaluate_shapers(spec, labelled, count, workers=1, **extra)
+                    elapsed = time.perf_counter() - start
+                times.setdefault(name, []).append(elapsed)
+    finally:
+        bare.close()
+    ms = {k: 1e3 * statistics.median(v) / count for k, v in times.items()}
+    row = {"case": case.name, "count": count, "per_sample_ms": ms,
+           "cosim/bare with window": statistics.median(
+               a / b for a, b in zip(times["cosim"], times["bare with window"]))}
+    if "cosim --no-residual" in times:
+        row["no-residual/bare to T"] = statistics.median(
+            a / b for a, b in zip(times["cosim --no-residual"], times["bare to T"]))
+    print(f"  {case.name}: {count} samples, per sample " + ", ".join(
+        f"{k} {v:.3f} ms" for k, v in ms.items()))
+    print(f"    cosim / bare with window {row['cosim/bare with window']:.2f}x "
+          f"[{verdict(row['cosim/bare with window'] <= TARGET_BARE)}]"
+          + (f"; --no-residual / bare to T {row['no-residual/bare to T']:.2f}x "
+             f"[{verdict(row['no-residual/bare to T'] <= TARGET_BARE)}]"
+             if "no-residual/bare to T" in row else "; (no --no-residual in this tree)"))
+    return row
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="2 rounds of 10 candidates")
@@ -410,7 +506,16 @@ def main(argv=None) -> int:
     parser.add_argument("--candidates", type=int, help="shapers per call (default 50, quick 10)")
     parser.add_argument("--profile", action="store_true", help="cProfile one bare and one runner batch")
     parser.add_argument("--case", choices=[c[0] for c in CASES], action="append")
+    parser.add_argument("--command", type=int, metavar="N", help="instead: cosim evaluate's "
+                        "pipeline over N samples against bare loops with the same work")
     options = parser.parse_args(argv)
+    if options.command:
+        print(f"bench/evaluate.py --command {options.command}: {os.popen('uptime').read().strip()}")
+        for name, spec, shaper in CASES:
+            if not options.case or name in options.case:
+                bench_command(Case(name, spec, shaper, 1), options.command, options.rounds or 3)
+        print(f"  {os.popen('uptime').read().strip()}")
+        return 0
     rounds = options.rounds or (2 if options.quick else 9)
     candidates = options.candidates or (10 if options.quick else 50)
     import platform

@@ -19,6 +19,13 @@ def settle_model_task(setup, parameters: dict[str, float], output: str) -> Settl
         return settle_model(plant, {**setup.parameters, **parameters}, output, setup.final)
 
 
+def settle_models_task(setup, samples: list[dict[str, float]], output: str) -> list[SettleModel]:
+    """A task for an executor: the settle models of several samples in one worker, each under
+    the time limit and named by its sample as ``settle_model_task`` (one task per sample costs
+    more in scheduling than the model itself)."""
+    return [settle_model_task(setup, parameters, output) for parameters in samples]
+
+
 def sample_model_task(setup, parameters: dict[str, float], output: str) -> SampleModel:
     """A task for an executor: one sample's linear model, made in a worker (the FMU's code
     runs there, not in the directing process)."""

@@ -123,6 +123,9 @@ class Plant:
         self._parameters: dict[str, float] = {}
         self._instance: Instance | None = None
         self._warned_reset = False
+        # the Model Exchange instance a closed ModelFunctions handed back, reset for the next
+        # (instantiating costs more than a linearization's model evaluations)
+        self._spare_model: Instance | None = None
         self._log: list[str] = []  # the FMU's log lines since the current run started
 
     # -- what the FMU is ---------------------------------------------------------------------
@@ -562,7 +565,12 @@ class Plant:
             )
         if energy_output is not None and energy_output not in {v.name for v in self.outputs}:
             energy_output = None
-        instance = self._new_instance("ModelExchange")
+        instance, self._spare_model = self._spare_model, None
+        if instance is not None and not instance.reset():
+            instance.discard()
+            instance = None
+        if instance is None:
+            instance = self._new_instance("ModelExchange")
         self._log.clear()
         try:
             values = {self.variables[n].value_reference: v for n, v in self._parameters.items()}
@@ -595,8 +603,18 @@ class Plant:
 
     # -- lifetime ----------------------------------------------------------------------------
 
+    def _keep_model_instance(self, instance: Instance) -> None:
+        """Keep a closed ModelFunctions' instance for the next ``model_functions``."""
+        if self._spare_model is None:
+            self._spare_model = instance
+        else:
+            instance.discard()
+
     def close(self) -> None:
         self._drop_instance()
+        spare, self._spare_model = self._spare_model, None
+        if spare is not None:
+            spare.discard()
 
     def __enter__(self) -> Plant:
         return self
@@ -676,7 +694,10 @@ class ModelFunctions:
         self._instance.set_continuous_states(x)
 
     def close(self) -> None:
-        self._finalizer()
+        """Done with the functions: the instance goes back to the plant, which resets it for
+        its next ``model_functions`` (or frees it, with the plant)."""
+        if self._finalizer.detach() is not None:
+            self._plant._keep_model_instance(self._instance)
 
 
 class LoopInstance:

@@ -87,7 +87,8 @@ class Equilibrium:
     """The result of `equilibrium`: states `x` with dx/dt = 0 at inputs `u`.
 
     `residual` is max|dx/dt| at `x`; `nfev` the number of derivative evaluations; `message` says
-    how it was found.
+    how it was found. `A` is the state Jacobian by central differences that the solve ended with
+    (at the root before its last Newton polish, which moves it by about the root's tolerance).
     """
 
     x: np.ndarray
@@ -95,6 +96,7 @@ class Equilibrium:
     residual: float
     nfev: int
     message: str
+    A: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -237,7 +239,16 @@ def equilibrium(model: ModelFunctions, u: np.ndarray | None = None) -> Equilibri
             f"; not isolated (rank of A is {rank} of {len(x)}, e.g. a rigid-body mode): "
             "one of a continuum of equilibria"
         )
-    return Equilibrium(x=np.array(x, dtype=float), u=u, residual=res, nfev=nfev, message=message)
+    return Equilibrium(x=np.array(x, dtype=float), u=u, residual=res, nfev=nfev, message=message,
+                       A=A)
+
+
+def output_jacobian(model: ModelFunctions, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """C = d outputs / d x at states x and inputs u, by central differences with the step
+    `linearize` uses (the settle window's output row, without the rest of a linearization)."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    return _central_jacobian(lambda xx: model.output_values(xx, u), x, _steps(model, x))
 
 
 def linearize(

@@ -6,7 +6,8 @@ co-simulated responses where the FMU has no Model Exchange.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -18,26 +19,47 @@ from cosim.run.settle import SettleModel, flexible_periods
 
 
 def settle_model(plant, parameters: dict[str, float], output: str, final: float) -> SettleModel:
-    """Linearize ``plant`` (a cosim.fmi.plant.Plant with Model Exchange) at ``parameters`` about the
-    equilibrium of the final reference ``final``; no energy output is needed."""
-    from cosim.modes.linearize import linear_model
-    from cosim.modes.model import output_row
+    """The settle window's view of ``plant`` (a cosim.fmi.plant.Plant with Model Exchange) at
+    ``parameters`` about the equilibrium of the final reference ``final``: the equilibrium solve
+    alone gives x, y_f and A (the central differences it ends with), and central differences of
+    the outputs the output's row of C; no energy output, no check of directional derivatives, no
+    state-space object (what the window needs, in a fraction of a linearization's evaluations)."""
+    from cosim.modes.linearize import equilibrium, output_jacobian
 
     expression = parse_expression(output)  # a variable, or an expression over them and r
     plant.set_parameters(parameters)
     functions = plant.model_functions(energy_output=None)
     try:
-        lin = linear_model(functions, u=np.array([final]), energy=False)
-        y0 = functions.output_values(lin.x, lin.u)
+        u = np.array([final])
+        found = equilibrium(functions, u)
+        y0 = functions.output_values(found.x, u)
+        C = output_jacobian(functions, found.x, u)
     finally:
         functions.close()
+    view = _PointView(list(functions.states), list(functions.outputs), found.x, C)
+    return settle_from(view, expression, y0, final, parameters, found.A)
+
+
+class _PointView:
+    """What ``output_row`` reads of a linearization: the names, the states and C."""
+
+    def __init__(self, states, outputs, x, C):
+        self.states, self.outputs, self.x = states, outputs, x
+        self.system = SimpleNamespace(C=C)
+
+
+def settle_from(lin, expression: Expression, y0: np.ndarray, final: float,
+                parameters: dict[str, float], A: np.ndarray) -> SettleModel:
+    """The SettleModel of a linear view ``lin`` (states, outputs, x and C, as ``output_row``
+    reads them) with outputs ``y0`` at x and state matrix ``A``."""
     point = {**dict(zip(lin.states, lin.x)), **dict(zip(lin.outputs, y0)), REFERENCE: final}
     y_f = float(expression.evaluate(point))
-    A = np.asarray(lin.system.A, dtype=float)
+    A = np.asarray(A, dtype=float)
     c = output_row(lin, expression, y0, final)
     slowest, fastest = flexible_periods(np.linalg.eigvals(A))
-    return SettleModel(dict(parameters), lin.states, np.asarray(lin.x, dtype=float), y_f, A, c,
-                       slowest, fastest)
+    return SettleModel(dict(parameters), list(lin.states), np.asarray(lin.x, dtype=float), y_f,
+                       A, c, slowest, fastest)
+
 
 # Central differences on an expression: truncation ~h^2 against rounding ~eps/h.
 EXPRESSION_STEP = np.finfo(float).eps ** (1 / 3)
@@ -62,6 +84,8 @@ class SampleModel:
     equilibrium: np.ndarray | None = None  # the state at rest at the final reference
     linearized: OutputModes | None = None  # beside identified modes, where Model Exchange allows
     output_final: float | None = None  # identified: the output's value at the final equilibrium
+    # the settle window's view from the same linearization (one per sample for both)
+    settle: SettleModel | None = field(default=None, repr=False, compare=False)
 
     @property
     def route(self) -> str:
@@ -126,14 +150,16 @@ def sample_model(plant, parameters: dict[str, float], output: str, final: float,
     seen = from_linearization(A, row, lin.states, output)
     poles = np.linalg.eigvals(A)
     x = np.asarray(lin.x, dtype=float)
+    settle = settle_from(lin, expression, y0, final, parameters, A)
     if energy is None:
         return SampleModel(dict(parameters), None, [], np.zeros(0), poles, seen,
-                           tuple(lin.states), x)
+                           tuple(lin.states), x, settle=settle)
     modes = modal_analysis(lin, output, row=row)
     index = {name: i for i, name in enumerate(lin.states)}
     target = np.array([lin.x[index[n]] for n in modes.positions])
     rates = [lin.rates[lin.positions.index(p)] for p in modes.positions]
-    return SampleModel(dict(parameters), modes, rates, target, poles, seen, tuple(lin.states), x)
+    return SampleModel(dict(parameters), modes, rates, target, poles, seen, tuple(lin.states), x,
+                       settle=settle)
 
 
 def identified_model(plant, parameters: dict[str, float], output: str, initial: float,

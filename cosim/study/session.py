@@ -24,7 +24,7 @@ from cosim.evaluation.tasks import (
     identified_model_task,
     identified_or_failure_task,
     sample_model_task,
-    settle_model_task,
+    settle_models_task,
 )
 from cosim.modes.identify import window_for_modes
 from cosim.modes.model import SampleModel
@@ -160,9 +160,13 @@ class Session:
                                                           spec.settle_window, model.output_final)
             return [self._windows[key] for key in keys]
         if "ModelExchange" in self.plant.kinds:
-            models = self.executor.run_tasks([(settle_model_task, (self.setup, dict(key),
-                                                                   spec.output))
-                                              for key in missing], self._tick("settle windows"))
+            # a sample already linearized for its modes gives its window too; the others need
+            # only the equilibrium and the output's row (cosim.modes.model.settle_model)
+            shared = {key: self._models[key].settle for key in missing
+                      if key in self._models and self._models[key].settle is not None}
+            todo = [key for key in missing if key not in shared]
+            found = dict(zip(todo, self._settle_models(todo)))
+            models = [shared[key] if key in shared else found[key] for key in missing]
         else:
             models = [None] * len(missing)
         for key, model in zip(missing, models):
@@ -171,6 +175,19 @@ class Session:
             except BadInput as error:
                 raise BadInput(f"{spec.path}: {error}") from None
         return [self._windows[key] for key in keys]
+
+    def _settle_models(self, keys: list[tuple]) -> list:
+        """The settle models at the parameter points ``keys``, in a few tasks of up to
+        SETTLE_CHUNK samples each (at least four per worker where there are enough)."""
+        size = max(1, min(SETTLE_CHUNK, -(-len(keys) // (4 * self.capacity))))
+        chunks = [keys[i:i + size] for i in range(0, len(keys), size)]
+        tick = self._tick("settle windows")
+        done = None if tick is None else (
+            lambda i, result: [tick(i, model) for model in result])
+        found = self.executor.run_tasks(
+            [(settle_models_task, (self.setup, [dict(k) for k in chunk], self.spec.output))
+             for chunk in chunks], done)
+        return [model for models in found for model in models]
 
     def available(self, methods: tuple[str, ...]) -> tuple[str, ...]:
         """``methods`` without those this plant cannot give: energy and observability need M,
@@ -201,9 +218,12 @@ class Session:
         def points(groups):
             return {tuple(sorted(p.items())) for samples in groups for p in samples}
 
+        modelled = points(sets) | set(self._models) if self.need_modes else set()
         count = len(points(sets) - set(self._models)) if self.need_modes else 0
         if "ModelExchange" in self.plant.kinds:
-            count += len(points(windows) - set(self._windows))
+            # a window at a point linearized for its modes costs no task of its own
+            count += len(points(windows) - set(self._windows)
+                         - (modelled if self.route != "identified" else set()))
         return count
 
     def _tick(self, what: str):
@@ -330,6 +350,10 @@ class Session:
                 terminate()
         self.close()
 
+
+# Samples per settle-model task at most: enough to make scheduling cheap beside the models,
+# few enough that the progress bar moves and both workers get work.
+SETTLE_CHUNK = 64
 
 # Points of the nominal responses' trajectories (Figs. 7, 14), over the run and its window.
 RESPONSE_POINTS = 1201
