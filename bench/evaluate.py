@@ -43,7 +43,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+if not os.environ.get("PYTHONPATH"):  # else the cosim PYTHONPATH names (a before/after run)
+    sys.path.insert(0, str(ROOT))
 
 from cosim.evaluation.runner import Evaluator, Runner, RunSetup  # noqa: E402
 from cosim.runtime.executors import make_executor  # noqa: E402

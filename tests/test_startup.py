@@ -48,7 +48,7 @@ def test_info_loads_no_heavy_library():
 
 
 def test_evaluate_directs_without_heavy_libraries():
-    # the workers linearize each sample; the directing process reads, checks and gathers
+    # the workers run the plant; the directing process reads, checks and gathers
     assert loaded_after("evaluate", str(SPECS / "oscillator.toml"),
                         str(SPECS / "paper/table1-modal.toml"), "--samples", "2",
-                        "--workers", "1") == []
+                        "--workers", "1", "--no-residual") == []

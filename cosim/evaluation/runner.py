@@ -373,6 +373,29 @@ class SuperposedRunner:
         shapers = [base, *variants]
         return self.final_values(shapers, samples, [stop_time] * len(shapers), windows, traces)
 
+    def sensitivities(self, shaper: Shaper, samples: list[dict[str, float]],
+                      stop_time: float) -> np.ndarray:
+        """``d[j, k, i]``: the derivative of state k at ``stop_time`` at sample j with respect to
+        the filter's parameter i, the amplitudes A_0..A_{n-1} then the interior times
+        t_1..t_{n-2} (cosim.robust.minimax.Filter's vector). From x(T) = x_0 + sum_i A_i
+        s(T - t_i): d x / d A_i = s(T - t_i) and d x / d t_i = -A_i s'(T - t_i), s' the
+        derivative of the same cubic spline, so the derivatives are exact for the superposed
+        values (no run, no difference quotient)."""
+        times = np.asarray(shaper.times, dtype=float)
+        amplitudes = np.asarray(shaper.amplitudes, dtype=float)
+        n = len(times)
+        active = times <= stop_time
+        out = np.zeros((len(samples), len(self.states), 2 * n - 2))
+        for j, sample in enumerate(samples):
+            spline = self._splines[tuple(sorted(sample.items()))]
+            lag = np.where(active, stop_time - times, 0.0)
+            level, slope = spline(lag), spline(lag, 1)
+            level[~active] = 0.0
+            slope[~active] = 0.0
+            out[j, :, :n] = level.T
+            out[j, :, n:] = -(amplitudes[1:-1, None] * slope[1:-1]).T
+        return out
+
 
 _SUPERPOSED: dict[tuple, SuperposedRunner] = {}
 

@@ -28,6 +28,10 @@ from cosim.spec.model import (
 )
 
 
+# The step of ``CostModel.state_gradient``'s central differences, relative to the states' size.
+STATE_STEP = 1e-3
+
+
 class CostModel:
     """Turns final values (as cosim.evaluation.runner.Evaluator returns them) into design costs.
 
@@ -55,6 +59,29 @@ class CostModel:
         def look(name):
             return self.reference if name == REFERENCE else values[..., self.index[name]]
         return np.broadcast_to(self.performance.evaluate(look), values.shape[:-1])
+
+    def quadratic(self, method: str) -> bool:
+        """Whether ``method``'s cost is a quadratic form in the final states at every sample."""
+        return method in MODAL_METHODS and bool(self.samples) and all(
+            s.modes is not None or s.equilibrium is not None for s in self.samples)
+
+    def state_gradient(self, values: np.ndarray, method: str) -> np.ndarray | None:
+        """``g[..., j, k]``: d cost_j / d state k at ``values[..., j, q]`` for a method whose
+        cost is a quadratic form in the states (energy, modal, observability over linearized
+        modes); None for the others (direct; modes identified from responses, whose cost is
+        fitted to the window). Central differences of a quadratic are exact but for rounding,
+        whatever the step: ``STATE_STEP`` keeps that rounding near 1e-13 of the gradient."""
+        if not self.quadratic(method):
+            return None
+        states = self._states
+        gradient = np.empty(values.shape[:-1] + (len(states),))
+        for k, q in enumerate(states):
+            h = STATE_STEP * max(1.0, float(np.max(np.abs(values[..., q]))))
+            up, down = values.copy(), values.copy()
+            up[..., q] += h
+            down[..., q] -= h
+            gradient[..., k] = (self.costs(up, method) - self.costs(down, method)) / (2 * h)
+        return gradient
 
     def costs(self, values: np.ndarray, method: str) -> np.ndarray:
         """``values[..., j, q]`` -> cost of ``method`` at each sample j (trailing axes kept)."""

@@ -47,6 +47,9 @@ TIME_STEP = 1e-5
 # A start ends when its iterates' worst cost has not come down by this fraction over this many
 # iterations; past that SLSQP only creeps (seen on both bundled plants).
 STALL_ITERATIONS = 30
+# Gradients in closed form where they can be had (superposed step responses and a cost that is
+# a quadratic form in the states); False: forward differences everywhere.
+EXACT_GRADIENTS = True
 STALL_FRACTION = 1e-6
 
 
@@ -203,8 +206,10 @@ class DesignResult:
                 f"{len(self.starts)} starts, {self.runs} co-simulations)")
 
 
-class _Problem:
-    """The costs of candidates, computed in batches and remembered for the point last asked."""
+class CandidateCosts:
+    """The costs of candidates, computed in batches and remembered for the point last asked, and
+    their gradients (``scaled_jacobian``: in closed form where ``exact``, else by forward
+    differences)."""
 
     def __init__(self, runner: Runner, problem: Problem):
         self.runner = runner
@@ -228,6 +233,11 @@ class _Problem:
         self._jacobian: np.ndarray | None = None
         steps = [AMPLITUDE_STEP] * filt.impulses + [TIME_STEP] * (filt.impulses - 2)
         self.steps = np.array(steps)
+        # closed-form gradients where the runner and the cost allow them (exact_jacobian), else
+        # forward differences; EXACT_GRADIENTS = False forces the differences (a check)
+        self.exact = (EXACT_GRADIENTS and not self.direct
+                      and getattr(runner, "sensitivities", None) is not None
+                      and self.cost_model.quadratic(self.method))
 
     def costs_of(self, xs: list[np.ndarray], shapers: list[Shaper] | None = None) -> np.ndarray:
         """Unweighted costs ``[candidate, sample]``."""
@@ -264,8 +274,25 @@ class _Problem:
             self._point = key
         return self._costs
 
+    def exact_jacobian(self, x: np.ndarray) -> np.ndarray | None:
+        """d (w_j cost_j / scale) / d x in closed form where the runner superposes step
+        responses (its state sensitivities, cosim.evaluation.runner.SuperposedRunner) and the
+        method's cost is a quadratic form in the states; None elsewhere (forward differences
+        then)."""
+        sensitivities = getattr(self.runner, "sensitivities", None)
+        if sensitivities is None or self.direct or not self.cost_model.quadratic(self.method):
+            return None
+        shaper = self._shaper(x)
+        values = self.runner.final_values([shaper], self.samples, [self.stop_time])[0]
+        gradient = self.cost_model.state_gradient(values, self.method)
+        dx = sensitivities(shaper, self.samples, self.stop_time)  # [j, state, parameter]
+        return self.weights[:, None] * np.einsum("jk,jki->ji", gradient, dx) / self.scale
+
     def scaled_jacobian(self, x: np.ndarray) -> np.ndarray:
         key = x.tobytes()
+        if key != self._jacobian_point and self.exact:
+            self._jacobian = self.exact_jacobian(x)
+            self._jacobian_point = key
         if key != self._jacobian_point:
             base = self.scaled(x)
             points = []
@@ -314,7 +341,7 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
     """Solve Eq. 18 from one start, running the plant with ``runner``."""
     filt = problem.filter
     runs_before = runner.runs
-    costs = _Problem(runner, problem)
+    costs = CandidateCosts(runner, problem)
     n = filt.impulses
     size = filt.size
 
