@@ -243,6 +243,52 @@ def equilibrium(model: ModelFunctions, u: np.ndarray | None = None) -> Equilibri
                        A=A)
 
 
+def newton_view(model: ModelFunctions, u: np.ndarray, outputs: list[str] | None = None,
+                iterations: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(x, A, C) at the equilibrium of inputs ``u`` by Newton's method on the model's
+    directional derivatives (n + 1 calls per Jacobian; one step for a linear plant), or None
+    where the model has none, the Jacobian is singular, Newton does not converge within
+    ``iterations`` to `equilibrium`'s tolerance, or the derivatives disagree with central
+    differences along a direction through all states (then `equilibrium` and differences serve).
+    Rows of C are checked for ``outputs`` alone (default: all), those a caller reads.
+    """
+    u = _inputs(model, u)
+    x = np.asarray(model.start_states, dtype=float).copy()
+    f = np.asarray(model.derivatives(x, u), dtype=float)
+    tolerance = EQUILIBRIUM_TOLERANCE * max(1.0, float(np.max(np.abs(f), initial=0.0)))
+    for _ in range(iterations + 1):
+        found = model.directional_jacobians(x, u)
+        if found is None:
+            return None
+        A, _, C, _ = (np.asarray(m, dtype=float) for m in found)
+        if not (np.isfinite(A).all() and np.isfinite(C).all()):
+            return None
+        if np.max(np.abs(f), initial=0.0) <= tolerance:
+            break
+        try:
+            x = x - np.linalg.solve(A, f)
+        except np.linalg.LinAlgError:
+            return None
+        f = np.asarray(model.derivatives(x, u), dtype=float)
+    else:
+        return None
+    # the directional derivatives against central differences along one direction through
+    # every state: a wrong entry shows, a right Jacobian agrees to the differences' error
+    direction = _steps(model, x) * np.where(np.arange(len(x)) % 2, 1.0, -1.0) * (
+        1.0 + np.arange(len(x)) / max(1, len(x)))
+    rows = [i for i, name in enumerate(model.outputs) if outputs is None or name in outputs]
+    for exact, fun, keep in ((A, model.derivatives, slice(None)),
+                             (C, model.output_values, rows)):
+        central = (np.asarray(fun(x + direction, u), dtype=float)
+                   - np.asarray(fun(x - direction, u), dtype=float))[keep] / 2
+        predicted = (exact @ direction)[keep]
+        size = max(float(np.max(np.abs(predicted), initial=0.0)),
+                   float(np.max(np.abs(central), initial=0.0)), np.finfo(float).tiny)
+        if not np.max(np.abs(predicted - central), initial=0.0) <= JACOBIAN_TOLERANCE * size:
+            return None
+    return x, A, C
+
+
 def output_jacobian(model: ModelFunctions, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """C = d outputs / d x at states x and inputs u, by central differences with the step
     `linearize` uses (the settle window's output row, without the rest of a linearization)."""

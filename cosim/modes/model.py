@@ -20,24 +20,32 @@ from cosim.run.settle import SettleModel, flexible_periods
 
 def settle_model(plant, parameters: dict[str, float], output: str, final: float) -> SettleModel:
     """The settle window's view of ``plant`` (a cosim.fmi.plant.Plant with Model Exchange) at
-    ``parameters`` about the equilibrium of the final reference ``final``: the equilibrium solve
-    alone gives x, y_f and A (the central differences it ends with), and central differences of
-    the outputs the output's row of C; no energy output, no check of directional derivatives, no
-    state-space object (what the window needs, in a fraction of a linearization's evaluations)."""
-    from cosim.modes.linearize import equilibrium, output_jacobian
+    ``parameters`` about the equilibrium of the final reference ``final``: Newton's method on the
+    FMU's directional derivatives gives x, A and C (checked against central differences along
+    one direction), else the equilibrium solve gives x and A (the central differences it ends
+    with) and central differences of the outputs C; then y_f and the output's row. No energy
+    output, no state-space object: what the window needs, in a fraction of a linearization's
+    model evaluations."""
+    from cosim.modes.linearize import equilibrium, newton_view, output_jacobian
 
     expression = parse_expression(output)  # a variable, or an expression over them and r
     plant.set_parameters(parameters)
     functions = plant.model_functions(energy_output=None)
     try:
         u = np.array([final])
-        found = equilibrium(functions, u)
-        y0 = functions.output_values(found.x, u)
-        C = output_jacobian(functions, found.x, u)
+        # the FMU's directional derivatives where it has them (the rows of C the output reads)
+        quick = newton_view(functions, u, list(expression.plant_names))
+        if quick is None:
+            found = equilibrium(functions, u)
+            x, A = found.x, found.A
+            C = output_jacobian(functions, x, u)
+        else:
+            x, A, C = quick
+        y0 = functions.output_values(x, u)
     finally:
         functions.close()
-    view = _PointView(list(functions.states), list(functions.outputs), found.x, C)
-    return settle_from(view, expression, y0, final, parameters, found.A)
+    view = _PointView(list(functions.states), list(functions.outputs), x, C)
+    return settle_from(view, expression, y0, final, parameters, A)
 
 
 class _PointView:
