@@ -64,7 +64,7 @@ def case(name: str, rounds: int, repeat: int) -> float:
         print(f"{name}: final states me-native vs {other}: max |difference| {gap:.2e}")
     times = {k: [] for k in plants}
     order = list(plants)
-    for r in range(rounds):
+    for _ in range(rounds):
         order = order[1:] + order[:1]
         for k in order:
             n = max(1, repeat // 10) if k == "me-cvode" else repeat

@@ -11,7 +11,6 @@ import click
 from cosim.common.files import LOCK_FILE, FolderLock, check_writable_folder, read_json, shown
 from cosim.common.progress import Phases
 from cosim.errors import BadInput
-from cosim.report.outputs import RESULTS_FILE, jsonable, sample_rows, write_design
 
 CHECKPOINT_FILE = "checkpoint.json"
 
@@ -31,6 +30,8 @@ def _check_out_dir(out: Path, spec, digest: str, force: bool, resume: bool = Fal
     another spec's results, another spec's interrupted design (its checkpoint; with ``resume``
     the checkpoint is judged by cosim.study.checkpoint.Checkpoint), files that are not cosim's.
     ``--force`` overrides these. Called with the folder locked (its lock file is cosim's)."""
+    from cosim.report.outputs import RESULTS_FILE
+
     where = f"--out {shown(out)}"
     if not out.is_dir() or force:
         return
@@ -82,6 +83,7 @@ def _cosim_document(path: Path, what: str) -> dict | None:
               "(an error or non-finite values) instead of stopping; the report lists them.")
 def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_failed_samples):
     """The minimax designs SPEC.toml asks for, their evaluation and report."""
+    from cosim.report.outputs import RESULTS_FILE
     from cosim.spec.reader import load_spec
     from cosim.study.checkpoint import Checkpoint
 
@@ -122,6 +124,7 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
 
 def _design(spec, spec_file, out, workers, scheduler, resume, skip_failed_samples):
     """The design itself, its files written into ``out`` (which the caller holds locked)."""
+    from cosim.report.outputs import write_design
     from cosim.study.checkpoint import Checkpoint
     from cosim.study.run import run_study
 
@@ -205,12 +208,16 @@ def _late_note(shapers, spec) -> None:
 @click.option("--cycle-time", "cycle_time", metavar="TS", help="Evaluate each shaper as a "
               "controller of cycle time TS seconds runs it: impulse times rounded to whole "
               "cycles (as cosim export --cycle-time writes them).")
+@click.option("--no-residual", "no_residual", is_flag=True, help="F at T (and the costs) only: "
+              "each run ends at T, without the settle window; the residual after T is not "
+              "computed (null in --json).")
 @click.option("--workers", type=click.IntRange(1, 256), help="Worker processes.")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on this Dask distributed cluster.")
-def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time, workers,
-                     scheduler):
+def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time, no_residual,
+                     workers, scheduler):
     """Performance of the given shapers over SPEC.toml's uncertainty."""
     from cosim.cli.common import parse_number
+    from cosim.report.outputs import jsonable, sample_rows
     from cosim.shapers.filter import read_shaper
     from cosim.spec.reader import load_spec
     from cosim.study.evaluate import evaluate_shapers
@@ -219,7 +226,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
     labelled = [(path, read_shaper(path)) for path in shaper_files]
     seconds = None if cycle_time is None else parse_number(cycle_time, "--cycle-time")
     found = evaluate_shapers(spec, labelled, count, costs=costs, cycle_time=seconds,
-                             workers=workers, scheduler=scheduler, samples_option="--samples")
+                             workers=workers, scheduler=scheduler, samples_option="--samples",
+                             residual=not no_residual)
     evaluations, rounded, samples = found.evaluations, found.rounded, found.samples
     document = {"shapers": [], "interface": found.interface,
                 "interface_reason": found.interface_reason}
@@ -229,8 +237,8 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
             "method": evaluation.shaper.method,
             "performance_max": float(evaluation.performance.max()),
             "performance_mean": float(evaluation.performance.mean()),
-            "residual_max": float(evaluation.residual.max()),
-            "residual_mean": float(evaluation.residual.mean()),
+            "residual_max": None if no_residual else float(evaluation.residual.max()),
+            "residual_mean": None if no_residual else float(evaluation.residual.mean()),
             "samples": sample_rows(evaluation, found.sample_set, costs),
         })
     for entry, r in zip(document["shapers"], rounded):
@@ -251,9 +259,13 @@ def evaluate_command(spec_file, shaper_files, count, costs, as_json, cycle_time,
         name = label + (LATE_MARK if _late(evaluation.shaper, spec) else "")
         click.echo(f"  {name:<32} {s['max']:>10.5g} {s['mean']:>10.5g} "
                    f"{s['median']:>10.5g} {s['q1']:>10.5g} {s['q3']:>10.5g}")
-        r = evaluation.summary(evaluation.residual)
-        click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
-                   f"{r['median']:>10.5g} {r['q1']:>10.5g} {r['q3']:>10.5g}")
+        if no_residual:
+            click.echo(f"    {'residual after T':<30} not computed (--no-residual: the runs "
+                       "end at T)")
+        else:
+            r = evaluation.summary(evaluation.residual)
+            click.echo(f"    {'residual after T':<30} {r['max']:>10.5g} {r['mean']:>10.5g} "
+                       f"{r['median']:>10.5g} {r['q1']:>10.5g} {r['q3']:>10.5g}")
         for method, values in evaluation.costs.items():
             c = evaluation.summary(values)
             click.echo(f"    {method + ' cost':<30} {c['max']:>10.5g} {c['mean']:>10.5g} "

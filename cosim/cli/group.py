@@ -22,6 +22,9 @@ class Group(click.Group):
         # an argument that is not UTF-8 (a path in another encoding) is refused before any
         # command runs: cosim prints and writes the paths it is given
         ctx.meta["cosim.not_utf8"] = next((a for a in args if not is_utf8(a)), None)
+        # a command's --help starts as fast as cosim --help (see main)
+        options = args[:args.index("--")] if "--" in args else args
+        ctx.meta["cosim.help"] = any(a in HELP_OPTIONS for a in options)
         return super().parse_args(ctx, args)
 
     def invoke(self, ctx):
@@ -100,7 +103,10 @@ def _interrupted(signum, frame):
     raise KeyboardInterrupt
 
 
-@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
+HELP_OPTIONS = ("-h", "--help")
+
+
+@click.group(cls=Group, context_settings={"help_option_names": list(HELP_OPTIONS)})
 # cosim.__version__ (the package is imported before its cli): the same whatever name the
 # distribution is installed under
 @click.version_option(version=sys.modules["cosim"].__version__, prog_name="cosim")
@@ -108,12 +114,19 @@ def main():
     """Design robust input shapers for flexible machines modelled as FMUs."""
     import threading
 
-    from cosim.runtime.threads import pin_to_one_thread
-
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _interrupted)
         signal.signal(signal.SIGINT, _interrupted)
-    pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
+    ctx = click.get_current_context()
+    if ctx.invoked_subcommand not in _NO_ALGEBRA and not ctx.meta.get("cosim.help"):
+        from cosim.runtime.threads import pin_to_one_thread
+
+        pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
+
+
+# Commands that do no linear algebra: they start without loading BLAS and LAPACK (scipy.linalg
+# alone takes a quarter of a second), which pinning them to one thread would need.
+_NO_ALGEBRA = frozenset({"info"})
 
 
 def _open(fmu: str, interface: str | None = None):
