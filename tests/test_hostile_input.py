@@ -622,6 +622,7 @@ def test_a_full_disk_ends_the_design_in_one_line_and_keeps_the_checkpoint(full_d
     does), the results are written by cosim's own writer onto a real full file system. --out's
     missing parents are made."""
     import cosim.cli.design
+    import cosim.report.outputs
     import cosim.study.run
     from cosim.common.files import write_atomically
     from cosim.robust.minimax import StartResult
@@ -637,7 +638,7 @@ def test_a_full_disk_ends_the_design_in_one_line_and_keeps_the_checkpoint(full_d
         write_atomically(out / "results.json", "x" * 300_000)
 
     monkeypatch.setattr(cosim.study.run, "run_study", design)
-    monkeypatch.setattr(cosim.cli.design, "write_design", write_design)
+    monkeypatch.setattr(cosim.report.outputs, "write_design", write_design)
     out = full_disk / "a" / "b" / "c"
     result = run("design", write(spec_text()), "--out", out)
     assert result.exit_code == 1, (result.stderr, result.exception)

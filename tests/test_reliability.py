@@ -3,6 +3,7 @@ nothing half-written, nothing left behind."""
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -102,6 +103,15 @@ def test_failed_samples_can_be_skipped_and_are_listed(tmp_path, fmus, name):
         "dropped validation sample k = 1.4"]
     report = (out / "report.html").read_text()
     assert "dropped design sample k = 1.4" in report
+    # the search for the worst case between the samples stays where the FMU runs (k <= 1.2):
+    # points it tried beyond are left out and said so, never counted
+    left = [n for n in results["notes"] if n.startswith("the search for the worst case")]
+    for note in left:
+        k = float(re.search(r"left out k = ([\d.]+)", note).group(1))
+        assert k > 1.2, note
+    for entry in results["shapers"]:
+        for quantity in ("residual", "performance"):
+            assert entry["validation"][quantity]["worst_parameters"]["k"] <= 1.2
     # the spec may say so as well
     text = spec.read_text().replace("[execution]", "[execution]\nskip_failed_samples = true")
     spec.write_text(text)
@@ -215,7 +225,9 @@ def test_what_the_fmu_prints_never_reaches_cosims_output(tmp_path, fmus):
     spec = evaluate_spec(tmp_path, fmus, "FaultyPrint", high=1.1)
     result = cosim("evaluate", spec, SHAPER, "--samples", "2", "--json")
     assert result.returncode == 0, result.stderr[-2000:]
-    assert "FaultyPrint" not in result.stdout and "FaultyPrint" not in result.stderr
+    # the FMU's own words (its name appears in cosim's interface sentence, not from the FMU)
+    for words in ("FaultyPrint chatter", "FaultyPrint stderr"):
+        assert words not in result.stdout and words not in result.stderr
     evaluation = json.loads(result.stdout)  # the whole of stdout is the one JSON object
     assert list(evaluation["shapers"]) and result.stderr.strip() == ""
 

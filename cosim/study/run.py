@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -247,7 +248,7 @@ def _validated(session: Session, designs: dict[str, DesignResult],
         evaluations[sample_set.name] = session.evaluate(labelled, sample_set, spec.methods)
         progress.step(f"{len(labelled)} shapers on the {sample_set.name} samples")
     validation = sets["validation"]
-    worst_cases(session, labelled, evaluations["validation"], validation)
+    notes += worst_cases(session, labelled, evaluations["validation"], validation)
     progress.step("worst cases between the validation samples")
     [nominal_window] = session.windows(nominal_points)
     responses = session.responses(labelled, spec.nominal, nominal_window)
@@ -278,32 +279,49 @@ def _validated(session: Session, designs: dict[str, DesignResult],
 
 
 def worst_cases(session: Session, labelled: list[tuple[str, str, Shaper]],
-                evaluations: dict[str, ShaperEvaluation], sample_set: SampleSet) -> None:
+                evaluations: dict[str, ShaperEvaluation], sample_set: SampleSet) -> list[str]:
     """Each shaper's worst residual after T and worst index F at T searched for between the
     samples of ``sample_set`` (cosim.study.worst), kept in its evaluation's ``worst``: the
-    worst a report states is then the box's, not the grid's."""
+    worst a report states is then the box's, not the grid's. Returns notes on points the
+    search left out because the FMU fails there."""
     values = {}
     for label, _, _ in labelled:
         e = evaluations[label]
         values[(label, "performance")] = np.asarray(e.performance, dtype=float)
         if e.residual is not None and np.any(np.isfinite(e.residual)):
             values[(label, "residual")] = np.asarray(e.residual, dtype=float)
-    found = _search(session, labelled, values, sample_set.samples, methods=())
+    notes: list[str] = []
+    found = _search(session, labelled, values, sample_set.samples, (), notes)
     for (label, quantity), worst in found.items():
         evaluations[label].worst[quantity] = worst
+    return notes
 
 
 def _search(session: Session, labelled: list[tuple[str, str, Shaper]],
             values: dict[tuple[str, str], np.ndarray], samples: Samples,
-            methods: tuple[str, ...]) -> dict[tuple[str, str], Worst]:
+            methods: tuple[str, ...], notes: list[str] | None = None
+            ) -> dict[tuple[str, str], Worst]:
     """refine_worst over ``values`` keyed (label, quantity): "performance", "residual" or a
     design method's weighted cost; each round runs each shaper at its keys' points, the
-    residual's and the costs' with their settle windows and modes, the index's to T alone."""
+    residual's and the costs' with their settle windows and modes, the index's to T alone. A
+    point where the FMU fails counts as no value (the search goes on without it), noted in
+    ``notes`` once per point."""
     spec = session.spec
     low = np.array([p.low for p in spec.uncertain], dtype=float)
     high = np.array([p.high for p in spec.uncertain], dtype=float)
     shapers = {label: (label, role, shaper) for label, role, shaper in labelled}
     reference = log_densities(spec.uncertain, samples.values).max()
+    failed: dict[tuple, str] = {}
+
+    def at(label: str, points: np.ndarray, plain: bool) -> ShaperEvaluation:
+        weights = np.exp(log_densities(spec.uncertain, points) - reference)
+        where = Samples(samples.names, points, weights)
+        if plain:
+            refined = SampleSet("refined", where, None, None)
+        else:
+            refined = SampleSet("refined", where, session.models(where) if methods else None,
+                                session.windows(where))
+        return session.evaluate([shapers[label]], refined, methods)[label]
 
     def evaluate(asked: dict[tuple[str, str], np.ndarray]) -> dict[tuple[str, str], np.ndarray]:
         out = {}
@@ -314,34 +332,63 @@ def _search(session: Session, labelled: list[tuple[str, str, Shaper]],
                 if not group:
                     continue
                 points = np.concatenate([asked[key] for key in group])
-                weights = np.exp(log_densities(spec.uncertain, points) - reference)
-                where = Samples(samples.names, points, weights)
-                if plain:
-                    refined = SampleSet("refined", where, None, None)
-                else:
-                    refined = SampleSet("refined", where,
-                                        session.models(where) if methods else None,
-                                        session.windows(where))
-                e = session.evaluate([shapers[label]], refined, methods)[label]
+                rows = _rows_of(lambda p, label=label, plain=plain: at(label, p, plain), points, failed)
                 start = 0
                 for key in group:
                     n = len(asked[key])
                     quantity = key[1]
+                    block = rows[start:start + n]
                     if quantity == "performance":
-                        v = e.performance
+                        v = [np.nan if r is None else r.performance[0] for r in block]
                     elif quantity == "residual":
-                        v = e.residual
+                        v = [np.nan if r is None else r.residual[0] for r in block]
                     else:
-                        v = weights * e.costs[quantity]
-                    out[key] = np.asarray(v, dtype=float)[start:start + n]
+                        weights = np.exp(log_densities(spec.uncertain, asked[key]) - reference)
+                        v = [np.nan if r is None else w * r.costs[quantity][0]
+                             for r, w in zip(block, weights)]
+                    out[key] = np.asarray(v, dtype=float)
                     start += n
         return out
 
     progress, session.progress = getattr(session, "progress", None), None  # ticks of no phase
     try:
-        return refine_worst(evaluate, values, samples, low, high)
+        found = refine_worst(evaluate, values, samples, low, high)
     finally:
         session.progress = progress
+    if notes is not None:
+        notes += [f"the search for the worst case between the samples left out "
+                  f"{_assignments(dict(zip(samples.names, point)))}: {why}"
+                  for point, why in failed.items()]
+    return found
+
+
+def _rows_of(run: Callable, points: np.ndarray, failed: dict[tuple, str]) -> list:
+    """``run(points)`` split into one evaluation per point (None where the FMU fails there,
+    the failure kept in ``failed``): all the points in one batch, or, when that fails, each
+    alone."""
+    try:
+        e = run(points)
+        return [_one(e, j) for j in range(len(points))]
+    except SimulationFailed:
+        pass
+    rows = []
+    for point in points:
+        try:
+            rows.append(_one(run(point[None, :]), 0))
+        except SimulationFailed as failure:
+            failed.setdefault(tuple(float(x) for x in point), str(failure))
+            rows.append(None)
+    return rows
+
+
+def _one(e: ShaperEvaluation, j: int) -> ShaperEvaluation:
+    """Sample j of an evaluation, as an evaluation of one sample."""
+    pick = slice(j, j + 1)
+    return dataclasses.replace(
+        e, performance=np.asarray(e.performance)[pick],
+        residual=None if e.residual is None else np.asarray(e.residual)[pick],
+        settling_time=None if e.settling_time is None else np.asarray(e.settling_time)[pick],
+        costs={m: np.asarray(c)[pick] for m, c in e.costs.items()}, worst={})
 
 
 def at_cycle_time(session: Session, designs: dict[str, DesignResult],
