@@ -60,9 +60,11 @@ def choose_interface(fmu, interface: str | None, parameters: dict[str, float],
         return InterfaceChoice(
             MODEL_EXCHANGE, f"the FMU's Co-Simulation differs from its Model Exchange by "
             f"{difference:.2g} {where}: using Model Exchange", difference)
+    agreement = ("exactly" if difference == 0 else
+                 f"to {difference:.2g} of the move (within {AGREEMENT:g})")
     return InterfaceChoice(
-        CO_SIMULATION, f"the FMU's Co-Simulation agrees with its Model Exchange to "
-        f"{difference:.2g} of the move: using Co-Simulation", difference)
+        CO_SIMULATION, f"the FMU's Co-Simulation agrees with its Model Exchange {agreement}: "
+        "using Co-Simulation", difference)
 
 
 def compare_interfaces(fmu, parameters: dict[str, float], stop_time: float,
