@@ -112,8 +112,11 @@ def test_a_scheduler_lost_mid_design_is_one_line_and_the_checkpoint_stays(tmp_pa
                 design.kill()
                 design.wait()
     assert design.returncode == 1, stderr[-3000:]
+    # off a terminal each finished phase is one plain line ("small: designing: 1/19 ..."); a
+    # bar on a terminal holds "|"
+    progress = re.compile(r"^\S+: [a-z ]+: \d+/\d+ ")
     lines = [line for line in stderr.splitlines() if line.strip()
-             and "|" not in line]  # the progress bar's lines hold "|"
+             and "|" not in line and not progress.match(line)]
     assert lines == [f"cosim: error: lost the Dask scheduler at {address} (it stopped, or the "
                      "connection to it broke); start it again and run the command once more: "
                      "a design continues from its checkpoint with --resume"], stderr[-3000:]

@@ -128,7 +128,7 @@ def test_a_failing_reset_means_fresh_instances_and_the_same_result(tmp_path, fmu
     assert good.returncode == 0 and bad.returncode == 0, bad.stderr[-2000:]
     assert "fmi2Reset failed; using a fresh instance for every run" in bad.stderr
     # one warning per worker process, not one per run
-    assert bad.stderr.count("fmi2Reset failed") <= 2
+    assert bad.stderr.count("fmi2Reset failed") <= 2, bad.stderr
     good_shaper = (tmp_path / "good" / "shaper-direct.toml").read_text().split("[design]")[0]
     bad_shaper = (tmp_path / "reset" / "shaper-direct.toml").read_text().split("[design]")[0]
     assert good_shaper == bad_shaper

@@ -494,12 +494,14 @@ class DaskExecutor(Executor):
         from distributed.scheduler import KilledWorker
 
         channel = f"cosim-status-{uuid.uuid4().hex}"
-        status = Variable(channel, client=self.client)
-        status.set({"state": "idle"})
-        futures = [self._submit(fn, args, channel=channel) for fn, args in calls]
-        index = {future.key: i for i, future in enumerate(futures)}
-        results = {}
+        status, futures, results = None, [], {}
         try:
+            # the scheduler may be gone before the first task: its status variable is the
+            # first thing to fail then
+            status = Variable(channel, client=self.client)
+            status.set({"state": "idle"})
+            futures = [self._submit(fn, args, channel=channel) for fn, args in calls]
+            index = {future.key: i for i, future in enumerate(futures)}
             lost = _collect(_dask_completed(futures, status), lambda f: index[f.key],
                             KilledWorker, results, on_done)
             _each_alone(lost, lambda i: self._diagnose(calls[i], status), results, on_done)
@@ -515,7 +517,8 @@ class DaskExecutor(Executor):
             raise
         finally:
             with contextlib.suppress(Exception):  # a lost connection has dropped it already
-                status.delete()
+                if status is not None:
+                    status.delete()
         return [results[i] for i in range(len(calls))]
 
     def _lost(self, error: BaseException) -> bool:
