@@ -180,19 +180,6 @@ def test_the_lock_makes_missing_parents_and_refuses_a_file_on_the_way(tmp_path):
 
 # -- a full disk -------------------------------------------------------------------------------
 
-@pytest.fixture
-def tiny_disk(tmp_path):
-    """A 64 KiB tmpfs (root may mount one; skipped where it may not)."""
-    folder = tmp_path / "disk"
-    folder.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)],
-                             capture_output=True)
-    if mounted.returncode:
-        pytest.skip("cannot mount a tmpfs here")
-    yield folder
-    subprocess.run(["umount", str(folder)], check=True)
-
-
 def test_a_full_disk_is_named_and_the_old_file_kept(tiny_disk):
     path = tiny_disk / "results.json"
     write_atomically(path, "old\n")

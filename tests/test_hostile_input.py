@@ -603,20 +603,7 @@ def test_out_a_link_loop_is_refused_before_any_work(tmp_path, write):
     refused(run("design", write(spec_text()), "--out", tmp_path / "a" / "out"), "symbolic link")
 
 
-@pytest.fixture
-def full_disk(tmp_path):
-    """A 64 KiB tmpfs: a checkpoint fits, results do not (root may mount one)."""
-    folder = tmp_path / "disk"
-    folder.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)],
-                             capture_output=True)
-    if mounted.returncode:
-        pytest.skip("cannot mount a tmpfs here")
-    yield folder
-    subprocess.run(["umount", str(folder)], check=True)
-
-
-def test_a_full_disk_ends_the_design_in_one_line_and_keeps_the_checkpoint(full_disk, write,
+def test_a_full_disk_ends_the_design_in_one_line_and_keeps_the_checkpoint(tiny_disk, write,
                                                                           monkeypatch):
     """The design itself is replaced (one finished start put in the checkpoint, as a design
     does), the results are written by cosim's own writer onto a real full file system. --out's
@@ -639,7 +626,7 @@ def test_a_full_disk_ends_the_design_in_one_line_and_keeps_the_checkpoint(full_d
 
     monkeypatch.setattr(cosim.study.run, "run_study", design)
     monkeypatch.setattr(cosim.report.outputs, "write_design", write_design)
-    out = full_disk / "a" / "b" / "c"
+    out = tiny_disk / "a" / "b" / "c"
     result = run("design", write(spec_text()), "--out", out)
     assert result.exit_code == 1, (result.stderr, result.exception)
     assert result.stderr.strip() == (f"cosim: error: cannot write {out}/results.json: the disk "
