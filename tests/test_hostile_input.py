@@ -697,6 +697,9 @@ def test_no_writable_temporary_folder_is_refused_and_nothing_lands_in_the_workin
     /tmp and /var/tmp are read-only, TMPDIR unset and the working folder writable (a tmpfs on
     /mnt): Python's tempfile falls back to the working folder; cosim refuses, saying to set
     TMPDIR, and leaves the folder as it was."""
+    for where in (ROOT, Path(sys.executable)):
+        if any(Path(where).absolute().is_relative_to(t) for t in ("/tmp", "/var/tmp")):
+            pytest.skip(f"{where} is under the temporary folders this test covers up")
     env = {k: v for k, v in os.environ.items() if k not in ("TMPDIR", "TEMP", "TMP")}
     env["PYTHONPATH"] = str(ROOT)
     script = ("mount -t tmpfs -o ro,size=4k tmpfs /tmp && mount -t tmpfs -o ro,size=4k tmpfs "

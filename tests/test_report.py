@@ -455,9 +455,14 @@ def test_no_absolute_path_in_the_report_nor_the_shaper_files(study, report):
             assert design[key] == shown_path(path, report.parent)
             if design[key] != path.name:
                 assert (report.parent / design[key]).resolve() == path.resolve()
-    # the spec shares the test session's temporary folder with the output, the FMU only the root
+    # the spec shares the test session's temporary folder with the output; the FMU, in the
+    # repository, shares only the root with it unless the repository is in that folder too
     assert shown_path(spec.path, report.parent).startswith("../")
-    assert shown_path(spec.fmu, report.parent) == "ThreeMassOscillator.fmu"
+    shares = Path(os.path.commonpath([spec.fmu.resolve(), report.parent.resolve()]))
+    if shares == Path(shares.anchor):
+        assert shown_path(spec.fmu, report.parent) == "ThreeMassOscillator.fmu"
+    else:
+        assert shown_path(spec.fmu, report.parent).startswith("../")
 
 
 def test_a_performance_expression_is_named_f_and_no_energy_is_invented(study):

@@ -11,6 +11,7 @@ Also what a Co-Simulation interface declares it can do (``cs_capabilities``), fo
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,7 +83,11 @@ def compare_interfaces(fmu, parameters: dict[str, float], stop_time: float,
     shapers = [Shaper.step(), Shaper([0.5, 0.5], [0.0, 0.5 * stop_time], "two-impulse")]
     runs = {}
     for kind in (CO_SIMULATION, MODEL_EXCHANGE):
-        with open_plant(fmu, interface=kind, tolerance=tolerance, input=input) as plant:
+        # the comparison's own plants keep quiet about a failing fmi2Reset: the runs that follow
+        # say it, once per worker
+        with warnings.catch_warnings(), open_plant(fmu, interface=kind, tolerance=tolerance,
+                                                   input=input) as plant:
+            warnings.simplefilter("ignore", RuntimeWarning)
             plant.set_parameters(parameters)
             runs[kind] = [plant.run(s, float(end), initial, final) for s in shapers
                           for end in ends]

@@ -105,9 +105,6 @@ def _range(low: float | None, high: float | None) -> str:
     return f"in [{low:g}, {high:g}]"
 
 
-# the FMUs whose fmi2Reset failed in this process, said once (cosim.fmi.plant.Plant)
-_RESET_WARNED: set = set()
-
 class Plant:
     """An FMU as a plant: its variables, parameters set by name, runs driven by a shaper.
 
@@ -762,14 +759,13 @@ class Plant:
         if self._instance is not None:
             if self._instance.reset():
                 return self._instance
-            if not self._warned_reset and self.name not in _RESET_WARNED:
+            if not self._warned_reset:
                 warnings.warn(
                     f"{self.name}: fmi2Reset failed; using a fresh instance for every run",
                     RuntimeWarning,
                     stacklevel=3,
                 )
-                _RESET_WARNED.add(self.name)  # once per process, whichever plant or run met it
-            self._warned_reset = True
+                self._warned_reset = True
             self._instance.discard()
         self._instance = self._new_instance(self.interface)
         return self._instance
