@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from cosim.common.arrays import parse_value
+from cosim.common.arrays import parse_number, parse_value
 from cosim.common.files import check_writable_folder, shown
 from cosim.errors import BadInput
 
@@ -24,17 +24,6 @@ def parse_assignments(assignments) -> dict[str, float]:
             raise BadInput(f"--set expects NAME=VALUE, not {text!r}")
         values[name] = parse_value(value, f"--set {name}")
     return values
-
-
-def parse_number(text: str, where: str) -> float:
-    """A finite number from the command line; ``where`` starts the message otherwise."""
-    try:
-        number = float(text)
-    except ValueError:
-        raise BadInput(f"{where}: {text.strip()!r} is not a number") from None
-    if not math.isfinite(number):
-        raise BadInput(f"{where}: the value must be finite, not {text.strip()!r}")
-    return number
 
 
 class FiniteFloat(click.ParamType):

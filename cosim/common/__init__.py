@@ -8,11 +8,11 @@ from cosim.common.lazy import lazy_exports
 
 __all__ = ["ArrayValue", "Expression", "ExpressionError", "FolderLock", "LOCK_FILE", "Phases",
            "Quiet", "REFERENCE", "TEXT_LIMIT", "array_value", "check_writable_folder",
-           "parse_expression", "parse_value", "read_json", "read_text", "read_toml", "shown",
-           "temporary_folder", "write_atomically", "write_failure"]
+           "parse_expression", "parse_number", "parse_value", "read_json", "read_text",
+           "read_toml", "shown", "temporary_folder", "write_atomically", "write_failure"]
 
 __getattr__, __dir__ = lazy_exports(__name__, {
-    "arrays": ("ArrayValue", "array_value", "parse_value"),
+    "arrays": ("ArrayValue", "array_value", "parse_number", "parse_value"),
     "expression": ("Expression", "ExpressionError", "REFERENCE", "parse_expression"),
     "files": ("FolderLock", "LOCK_FILE", "TEXT_LIMIT", "check_writable_folder", "read_json",
               "read_text", "shown", "temporary_folder", "write_atomically", "write_failure"),

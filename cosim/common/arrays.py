@@ -13,7 +13,7 @@ import tomllib
 
 from cosim.errors import BadInput
 
-__all__ = ["ArrayValue", "array_value", "parse_value"]
+__all__ = ["ArrayValue", "array_value", "parse_number", "parse_value"]
 
 
 class ArrayValue(tuple):
@@ -56,18 +56,24 @@ def array_value(value, where: str) -> ArrayValue:
     return convert(value)
 
 
+def parse_number(text: str, where: str) -> float:
+    """A finite number from text such as a command line's; ``where`` starts the message
+    otherwise."""
+    try:
+        number = float(text)
+    except ValueError:
+        raise BadInput(f"{where}: {text.strip()!r} is not a number") from None
+    if not math.isfinite(number):
+        raise BadInput(f"{where}: the value must be finite, not {text.strip()!r}")
+    return number
+
+
 def parse_value(text: str, where: str) -> float | ArrayValue:
     """A number, or an array written as TOML writes it (``[[0, 1], [-4, -0.1]]``), from text
     such as a command line's; BadInput naming ``where`` otherwise."""
     stripped = text.strip()
     if not stripped.startswith("["):
-        try:
-            number = float(stripped)
-        except ValueError:
-            raise BadInput(f"{where}: {stripped!r} is not a number") from None
-        if not math.isfinite(number):
-            raise BadInput(f"{where}: the value must be finite, not {stripped!r}")
-        return number
+        return parse_number(stripped, where)
     try:
         value = tomllib.loads(f"value = {stripped}")["value"]
     except tomllib.TOMLDecodeError:
