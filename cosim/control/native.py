@@ -69,6 +69,21 @@ class Loop(ctypes.Structure):
 OK, FMI_ERROR, INTEGRATOR, EVENT = 0, 1, 2, 3
 
 
+def run_model_exchange(lib, fmu, loop, points, levels, x, nx: int) -> int:
+    """``cosim_me_run`` of ``loop`` through ``points`` at ``levels`` (ctypes arrays) from the
+    states ``x``: at a step event the FMU handles it, its first ``nx`` states are read back and
+    the run resumes. The final status (OK or an error, the message in ``loop.message``)."""
+    done = ctypes.c_int(0)
+    while True:
+        status = lib.cosim_me_run(ctypes.byref(loop), len(points), points, levels, x, None,
+                                  ctypes.byref(done))
+        if status != EVENT:
+            return status
+        fmu.handle_event()  # a step event: the FMU may reinitialize its states
+        x[:nx] = list(fmu.continuous_states())
+        loop.h = 0.0
+
+
 def _cache_folder() -> Path:
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "cosim" / "native"

@@ -121,20 +121,12 @@ class PlainRun:
 
     def advance(self, points: list[float], levels: list[float]) -> None:
         """Integrate through ``points``, the input at ``levels[k]`` up to ``points[k]``."""
-        x = self.xc
-        done = ctypes.c_int(0)
         loop = self.loop
         loop.time = self.time
         pts = (ctypes.c_double * len(points))(*points)
         lvl = (ctypes.c_double * len(levels))(*levels)
-        while True:
-            status = self.native.cosim_me_run(ctypes.byref(loop), len(points), pts, lvl, x, None,
-                                              ctypes.byref(done))
-            if status != native.EVENT:
-                break
-            self.fmu.handle_event()  # a step event: the FMU may reinitialize its states
-            x[:] = list(self.fmu.continuous_states())
-            loop.h = 0.0
+        status = native.run_model_exchange(self.native, self.fmu, loop, pts, lvl, self.xc,
+                                           len(self.xc))
         self.time = loop.time
         if status != native.OK:
             raise self.fmu.failure(loop.message.decode(errors="replace"))

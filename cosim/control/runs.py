@@ -225,20 +225,12 @@ class ModelExchangeRun(LoopRun):
         from cosim.control import native
 
         x = _array(self.x)
-        done = ctypes.c_int(0)
         loop = self.struct
         loop.time = self.time
         loop.peak = self.peak
         loop.saturated = self.saturated
-        pts, lvl = _array(points), _array(levels)
-        while True:
-            status = self.native.cosim_me_run(ctypes.byref(loop), len(points), pts, lvl, x, None,
-                                              ctypes.byref(done))
-            if status != native.EVENT:
-                break
-            self.fmu.handle_event()  # a step event: the FMU may reinitialize its states
-            x[: self.nx] = list(self.fmu.continuous_states())
-            loop.h = 0.0
+        status = native.run_model_exchange(self.native, self.fmu, loop, _array(points),
+                                           _array(levels), x, self.nx)
         self.time, self.peak, self.saturated = loop.time, loop.peak, loop.saturated
         self.x = np.array(x[:])
         if status != native.OK:
