@@ -313,17 +313,25 @@ class SuperposedRunner:
     such a plant is what the co-simulated window gives."""
 
     def __init__(self, runner: Runner, samples: tuple[dict[str, float], ...], stop_time: float):
-        from scipy.interpolate import CubicSpline
-
-        plant, setup = runner.plant, runner.setup
+        setup = runner.setup
         self.names, self.states, self.outputs = runner.names, runner.states, runner.outputs
         self._whole: dict[tuple, np.ndarray] = {}
-        self.setup = setup
+        self.setup, self.runner, self.stop_time = setup, runner, stop_time
         self.runs = 0  # co-simulations: the step responses
         self.superposed = 0  # final states found by superposition instead
         self._splines, self._start, self._functions = {}, {}, {}
+        self._stacks: dict[tuple, tuple] = {}
+        self.add(samples)
+
+    def add(self, samples) -> None:
+        """Co-simulate the step responses of those of ``samples`` this runner has not got."""
+        from scipy.interpolate import CubicSpline
+
+        plant, setup, stop_time = self.runner.plant, self.setup, self.stop_time
         for sample in samples:
             key = tuple(sorted(sample.items()))
+            if key in self._splines:
+                continue
             plant.set_parameters(sample)
             with reporting(at_sample(sample, "running its step response"), setup.time_limit):
                 trajectory = plant.run(Shaper.step(), stop_time=stop_time, initial=setup.initial,
@@ -336,7 +344,14 @@ class SuperposedRunner:
 
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
                      stop_times: list[float], windows: list[Window] | None = None,
-                     traces: bool = False):
+                     traces: bool = False, outputs: bool = True):
+        """As Runner.final_values; ``outputs=False``: the states alone, the outputs NaN (no
+        call into the FMU)."""
+        if not outputs and windows is None and not traces:
+            values = np.full((len(shapers), len(samples), len(self.names)), np.nan)
+            values[..., :len(self.states)] = self.final_states(shapers, samples, stop_times)
+            self.superposed += len(shapers) * len(samples)
+            return values
         setup = self.setup
         by_sample = [[] for _ in samples]
         values = np.empty((len(shapers), len(samples), len(self.names)))
@@ -354,10 +369,12 @@ class SuperposedRunner:
                 x = start + amplitudes[active] @ spline(stop - times[active])
                 r = setup.initial + (setup.final - setup.initial) * amplitudes[active].sum()
                 values[c, j, :n] = x
-                values[c, j, n:n + m] = outputs = functions.output_values(x, np.array([r]))
-                values[c, j, n + m:] = np.nan
+                values[c, j, n:] = np.nan
+                if not outputs:
+                    continue
+                values[c, j, n:n + m] = read = functions.output_values(x, np.array([r]))
                 if window is not None:
-                    point = {**dict(zip(self.states, x)), **dict(zip(self.outputs, outputs)),
+                    point = {**dict(zip(self.states, x)), **dict(zip(self.outputs, read)),
                              REFERENCE: r}
                     y = float(parse_expression(window.output).evaluate(point))
                     e = y - window.target + self._whole[key, window] @ (x - window.equilibrium)
@@ -373,6 +390,43 @@ class SuperposedRunner:
         shapers = [base, *variants]
         return self.final_values(shapers, samples, [stop_time] * len(shapers), windows, traces)
 
+    def _stacked(self, samples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The knots, the splines' coefficients ``[power, interval, sample, state]`` and the
+        start states ``[sample, state]`` of ``samples``, side by side (every step response of
+        one runner is sampled at the same times)."""
+        keys = tuple(tuple(sorted(s.items())) for s in samples)
+        if keys not in self._stacks:
+            splines = [self._splines[k] for k in keys]
+            self._stacks[keys] = (splines[0].x, np.stack([s.c for s in splines], axis=2),
+                                  np.stack([self._start[k] for k in keys]))
+        return self._stacks[keys]
+
+    @staticmethod
+    def _piecewise(knots: np.ndarray, c: np.ndarray, lags: np.ndarray,
+                   derivative: bool = False) -> np.ndarray:
+        """``[lag, sample, state]``: the stacked cubics (or their derivatives) at ``lags``, each
+        on its interval, past the last knot the last interval's cubic (as CubicSpline)."""
+        i = np.clip(np.searchsorted(knots, lags, side="right") - 1, 0, len(knots) - 2)
+        h = (lags - knots[i])[:, None, None]
+        c3, c2, c1, c0 = c[0, i], c[1, i], c[2, i], c[3, i]
+        if derivative:
+            return (3.0 * c3 * h + 2.0 * c2) * h + c1
+        return ((c3 * h + c2) * h + c1) * h + c0
+
+    def final_states(self, shapers: list[Shaper], samples: list[dict[str, float]],
+                     stop_times: list[float]) -> np.ndarray:
+        """``[shaper, sample, state]``: the superposed states at each stop time, every sample
+        at once (what final_values gives without outputs or windows)."""
+        knots, c, starts = self._stacked(samples)
+        out = np.empty((len(shapers), len(samples), len(self.states)))
+        for k, (shaper, stop) in enumerate(zip(shapers, stop_times)):
+            times = np.asarray(shaper.times, dtype=float)
+            active = times <= stop
+            amplitudes = np.asarray(shaper.amplitudes, dtype=float)[active]
+            out[k] = starts + np.einsum("m,mjn->jn", amplitudes,
+                                        self._piecewise(knots, c, stop - times[active]))
+        return out
+
     def sensitivities(self, shaper: Shaper, samples: list[dict[str, float]],
                       stop_time: float) -> np.ndarray:
         """``d[j, k, i]``: the derivative of state k at ``stop_time`` at sample j with respect to
@@ -386,14 +440,14 @@ class SuperposedRunner:
         n = len(times)
         active = times <= stop_time
         out = np.zeros((len(samples), len(self.states), 2 * n - 2))
-        for j, sample in enumerate(samples):
-            spline = self._splines[tuple(sorted(sample.items()))]
-            lag = np.where(active, stop_time - times, 0.0)
-            level, slope = spline(lag), spline(lag, 1)
-            level[~active] = 0.0
-            slope[~active] = 0.0
-            out[j, :, :n] = level.T
-            out[j, :, n:] = -(amplitudes[1:-1, None] * slope[1:-1]).T
+        knots, c, _ = self._stacked(samples)
+        lag = np.where(active, stop_time - times, 0.0)
+        level = self._piecewise(knots, c, lag)  # [impulse, sample, state]
+        slope = self._piecewise(knots, c, lag, derivative=True)
+        level[~active] = 0.0
+        slope[~active] = 0.0
+        out[:, :, :n] = level.transpose(1, 2, 0)
+        out[:, :, n:] = -(amplitudes[1:-1, None, None] * slope[1:-1]).transpose(1, 2, 0)
         return out
 
 
@@ -402,11 +456,13 @@ _SUPERPOSED: dict[tuple, SuperposedRunner] = {}
 
 def superposed_runner(setup: RunSetup, samples: tuple[dict[str, float], ...],
                       stop_time: float) -> SuperposedRunner:
-    """This worker's superposition runner for these samples, made once."""
-    key = (setup.key, tuple(tuple(sorted(s.items())) for s in samples), stop_time,
-           threading.get_ident())
+    """This worker's superposition runner with (at least) these samples: one per setup and T,
+    each sample's step response co-simulated once (an exchange round's added samples alone)."""
+    key = (setup.key, stop_time, threading.get_ident())
     if key not in _SUPERPOSED:
         _SUPERPOSED[key] = SuperposedRunner(worker_runner(setup), samples, stop_time)
+    else:
+        _SUPERPOSED[key].add(samples)
     return _SUPERPOSED[key]
 
 

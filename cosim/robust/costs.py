@@ -45,6 +45,7 @@ class CostModel:
         self.performance = None if performance is None else parse_expression(performance)
         self.reference = float(reference)
         self.samples = samples or []
+        self._stacks: dict[str, tuple | None] = {}
         if self.samples:
             first = self.samples[0]
             if first.modes is not None:
@@ -72,6 +73,8 @@ class CostModel:
         whatever the step: ``STATE_STEP`` keeps that rounding near 1e-13 of the gradient."""
         if not self.quadratic(method):
             return None
+        if all(sample.modes is not None for sample in self.samples):
+            return self._modal_gradient(values, method)
         states = self._states
         gradient = np.empty(values.shape[:-1] + (len(states),))
         for k, q in enumerate(states):
@@ -82,6 +85,49 @@ class CostModel:
             gradient[..., k] = (self.costs(up, method) - self.costs(down, method)) / (2 * h)
         return gradient
 
+    def _stacked(self, method: str):
+        """Every sample's P = Phi^T M ``[sample, mode, position]``, target ``[sample, position]``
+        and weights w and w omega^2 ``[sample, mode]`` side by side, where all samples have
+        linearized modes of one size (else None)."""
+        if method not in self._stacks:
+            stacked = None
+            if self.samples and all(s.modes is not None for s in self.samples):
+                shapes = {s.modes.shapes.shape for s in self.samples}
+                if len(shapes) == 1:
+                    modes = [s.modes for s in self.samples]
+                    weights = np.stack([m.weights[method] for m in modes])
+                    stacked = (np.stack([m.shapes.T @ m.mass for m in modes]),
+                               np.stack([s.target for s in self.samples]), weights,
+                               weights * np.stack([m.frequencies**2 for m in modes]))
+            self._stacks[method] = stacked
+        return self._stacks[method]
+
+    def _modal_gradient(self, values: np.ndarray, method: str) -> np.ndarray:
+        """state_gradient in closed form over linearized modes: with y = P (q - q_f) and
+        ydot = P v (P = Phi^T M), cost = sum_i w_i (ydot_i^2 + omega_i^2 y_i^2) / 2, so
+        d cost / d q = (w omega^2 y) P and d cost / d v = (w ydot) P; 0 for the other states."""
+        column = {q: k for k, q in enumerate(self._states)}
+        positions = [column[q] for q in self._positions]
+        rates = [column[q] for q in self._rates]
+        gradient = np.zeros(values.shape[:-1] + (len(self._states),))
+        stacked = self._stacked(method)
+        if stacked is not None:
+            projection, target, weights, stiff = stacked
+            y = np.einsum("jmp,...jp->...jm", projection, values[..., self._positions] - target)
+            ydot = np.einsum("jmp,...jp->...jm", projection, values[..., self._rates])
+            gradient[..., positions] = np.einsum("...jm,jmp->...jp", stiff * y, projection)
+            gradient[..., rates] = np.einsum("...jm,jmp->...jp", weights * ydot, projection)
+            return gradient
+        for j, sample in enumerate(self.samples):
+            modes = sample.modes
+            projection = modes.shapes.T @ modes.mass
+            weights = modes.weights[method]
+            y = (values[..., j, self._positions] - sample.target) @ projection.T
+            ydot = values[..., j, self._rates] @ projection.T
+            gradient[..., j, positions] = (weights * modes.frequencies**2 * y) @ projection
+            gradient[..., j, rates] = (weights * ydot) @ projection
+        return gradient
+
     def costs(self, values: np.ndarray, method: str) -> np.ndarray:
         """``values[..., j, q]`` -> cost of ``method`` at each sample j (trailing axes kept)."""
         if method == "direct":
@@ -90,6 +136,13 @@ class CostModel:
             raise BadInput(f"unknown method {method!r}")
         if not self.samples:
             raise BadInput(f"the {method} method needs each sample's modes")
+        stacked = self._stacked(method)
+        if stacked is not None:
+            projection, target, weights, stiff = stacked
+            y = np.einsum("jmp,...jp->...jm", projection, values[..., self._positions] - target)
+            ydot = np.einsum("jmp,...jp->...jm", projection, values[..., self._rates])
+            return 0.5 * np.einsum("...jm,jm->...j", ydot**2, weights) + \
+                0.5 * np.einsum("...jm,jm->...j", y**2, stiff)
         out = np.empty(values.shape[:-1])
         for j, sample in enumerate(self.samples):
             modes = sample.modes

@@ -6,9 +6,10 @@ w_j cost_j(A, t) <= s for every sample j (w_j its probability weight, 1 for unif
 t_0 = 0 < t_1 < ... < t_{n-1} = T with the minimum spacing between neighbours, and the amplitude
 bounds; solved with scipy.optimize's SLSQP from several seeded starts, the best kept. Each
 candidate's costs come from co-simulating the plant at every sample (cosim.evaluation.runner); their
-gradients from forward differences. Each start is one task, run whole inside one worker
-process against that worker's own plant: the starts are independent, so they spread over the
-workers with no traffic per candidate.
+gradients from forward differences, or in closed form where candidates are superposed. Each
+start is one task (cosim.robust.corrected.start_task), run whole inside one worker process
+against that worker's own plant: the starts are independent, so they spread over the workers
+with no traffic per candidate.
 
 ``direct`` minimises the worst-case residual after T, max_j w_j max_t |y_j(t) - y_f,j| over the
 settle windows (cosim.run.settle). The inner max over time is not smooth (the lobe that is highest
@@ -33,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cosim.errors import BadInput
-from cosim.evaluation.runner import Runner, RunSetup, superposed_runner, worker_runner
+from cosim.evaluation.runner import Runner
 from cosim.modes.model import SampleModel
 from cosim.robust.costs import CostModel
 from cosim.run.settle import Window
@@ -155,6 +156,9 @@ class Problem:
     max_iterations: int = 200
     tolerance: float = 1e-10
     superposition: bool = False  # candidates by superposed step responses (linear plants only)
+    # candidates co-simulated, the search guided by superposition corrected to the co-simulation
+    # (cosim.robust.corrected: nearly linear plants, methods whose cost is quadratic in states)
+    corrected: bool = False
     # each sample's settle window: direct minimises the residual in it, and the modal method on
     # identified modes fits its cost to the output there
     windows: tuple[Window, ...] | None = None
@@ -304,12 +308,7 @@ class CandidateCosts:
             self._jacobian_point = key
         if key != self._jacobian_point:
             base = self.scaled(x)
-            points = []
-            for i, h in enumerate(self.steps):
-                step = h if self._can_step_up(x, i, h) else -h
-                p = x.copy()
-                p[i] += step
-                points.append((p, step))
+            points = self.perturbations(x)
             base_shaper = self._shaper(x)
             variants = [self._shaper(p) for p, _ in points]
             if self.direct:
@@ -326,6 +325,17 @@ class CandidateCosts:
                                        for i, (_, step) in enumerate(points)], axis=1)
             self._jacobian_point = key
         return self._jacobian
+
+    def perturbations(self, x: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        """The forward-difference neighbours of ``x``, one per parameter, each with its signed
+        step (down where up would cross a neighbouring time or T)."""
+        points = []
+        for i, h in enumerate(self.steps):
+            step = h if self._can_step_up(x, i, h) else -h
+            p = np.array(x, dtype=float)
+            p[i] += step
+            points.append((p, step))
+        return points
 
     def _can_step_up(self, x: np.ndarray, i: int, h: float) -> bool:
         """A time step may not cross its neighbour or T (the run needs ascending times)."""
@@ -446,16 +456,6 @@ def solve_start(runner: Runner, problem: Problem, label: str, start: Shaper) -> 
         worst = math.inf
     return StartResult(label, filt.shaper(x, problem.method), worst, end_costs, success,
                        message, int(solution.nit), costs.nfev, runner.runs - runs_before)
-
-
-def start_task(setup: RunSetup, problem: Problem, label: str, start: Shaper) -> StartResult:
-    """A task for an executor: one start, solved in this worker against its own plant (or its
-    samples' superposed step responses, where the problem says so)."""
-    if problem.superposition:
-        runner = superposed_runner(setup, problem.samples, problem.stop_time)
-    else:
-        runner = worker_runner(setup)
-    return solve_start(runner, problem, label, start)
 
 
 def best_of(method: str, results: list[StartResult]) -> DesignResult:

@@ -20,6 +20,7 @@ from cosim.evaluation.runner import (
 )
 from cosim.modes.model import SampleModel
 from cosim.robust import demand
+from cosim.robust.corrected import CORRECTION_LIMIT
 from cosim.robust.costs import MODAL_METHODS
 from cosim.robust.minimax import DesignResult, Filter, Problem, best_of
 from cosim.robust.sampling import (
@@ -184,7 +185,7 @@ def method_problems(session: Session, design: SampleSet, nominal: SampleModel | 
     note saying what the linearity check found."""
     spec = session.spec
     filt = Filter(spec.impulses, spec.final_time, spec.amplitude_bounds, spec.min_spacing)
-    superpose, note = linearity(session, design.samples, filt, nominal)
+    superpose, correct, note = linearity(session, design.samples, filt, nominal)
     rng = np.random.default_rng(spec.seed)
     problems, starts = {}, {}
     for method in spec.methods:
@@ -194,6 +195,8 @@ def method_problems(session: Session, design: SampleSet, nominal: SampleModel | 
                                    max_iterations=spec.max_iterations,
                                    tolerance=spec.optimizer_tolerance,
                                    superposition=superpose,
+                                   corrected=correct and method in MODAL_METHODS
+                                   and design.models is not None,
                                    windows=design_windows(method, design.windows,
                                                           session.route),
                                    time_grid=session.time_grid)
@@ -496,19 +499,21 @@ def _with_samples(session: Session, problem: Problem, validation: SampleSet, ove
 
 
 def linearity(session: Session, samples: Samples, filt: Filter,
-              nominal: SampleModel | None) -> tuple[bool, str]:
-    """Whether the design may judge candidates by superposition, and a note saying what the
-    linearity check found: co-simulated and superposed final states of a few seeded random
-    shapers (and the classic starts) at the first, middle and last design sample."""
+              nominal: SampleModel | None) -> tuple[bool, bool, str]:
+    """Whether the design may judge candidates by superposition, or else guide its search by
+    superposition corrected to the co-simulation (cosim.robust.corrected: a nearly linear
+    plant), and a note saying what the linearity check found: co-simulated and superposed final
+    states of a few seeded random shapers (and the classic starts) at the first, middle and
+    last design sample."""
     spec = session.spec
     if spec.superposition == "off":
-        return False, "candidates co-simulated (superposition is off in the spec)"
+        return False, False, "candidates co-simulated (superposition is off in the spec)"
     if session.route == "identified":
-        return False, ("candidates co-simulated: with identified modes the modal cost is fitted "
-                       "to each run's output after T")
+        return False, False, ("candidates co-simulated: with identified modes the modal cost is "
+                              "fitted to each run's output after T")
     if "ModelExchange" not in session.plant.kinds:
-        return False, ("candidates co-simulated (superposition needs Model Exchange to read the "
-                       "outputs at a superposed state)")
+        return False, False, ("candidates co-simulated (superposition needs Model Exchange to "
+                              "read the outputs at a superposed state)")
     rng = np.random.default_rng(12345)
     shapers = [filt.shaper(filt.random_start(rng)) for _ in range(4)]
     if nominal is not None:
@@ -517,14 +522,21 @@ def linearity(session: Session, samples: Samples, filt: Filter,
     [discrepancy] = session.executor.run_tasks(
         [(linearity_task, (session.setup, points, shapers, spec.final_time))])
     if discrepancy <= LINEARITY_TOLERANCE:
-        return True, (f"candidates judged by superposition of each sample's co-simulated step "
-                      f"response: the linearity check passed (co-simulated and superposed final "
-                      f"states agree to {discrepancy:.1e} of the step's largest change over "
-                      f"{len(shapers)} shapers at {len(points)} samples); every design and "
-                      "evaluation shown here was co-simulated in full")
-    return False, (f"candidates co-simulated: the plant is not linear enough for superposition "
-                   f"(co-simulated and superposed final states differ by {discrepancy:.2g} of "
-                   f"the step's largest change, more than {LINEARITY_TOLERANCE:g})")
+        return True, False, (f"candidates judged by superposition of each sample's "
+                             f"co-simulated step response: the linearity check passed "
+                             f"(co-simulated and superposed final states agree to "
+                             f"{discrepancy:.1e} of the step's largest change over "
+                             f"{len(shapers)} shapers at {len(points)} samples); every design "
+                             "and evaluation shown here was co-simulated in full")
+    found = (f"co-simulated and superposed final states differ by {discrepancy:.2g} of the "
+             f"step's largest change, more than {LINEARITY_TOLERANCE:g}")
+    if discrepancy <= CORRECTION_LIMIT and session.time_grid is None:
+        return False, True, (f"candidates co-simulated: the plant is not linear enough for "
+                             f"superposition ({found}); the energy, modal and observability "
+                             "designs search on superposition corrected to first order by "
+                             "co-simulation at each of their points, every cost co-simulated")
+    return False, False, (f"candidates co-simulated: the plant is not linear enough for "
+                          f"superposition ({found})")
 
 
 def modes_note(route: str, nominal: SampleModel, energy: str | None) -> str:

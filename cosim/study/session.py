@@ -32,7 +32,8 @@ from cosim.evaluation.tasks import (
 from cosim.modes.identify import window_for_modes
 from cosim.modes.model import SampleModel
 from cosim.robust.costs import CostModel
-from cosim.robust.minimax import DesignResult, Problem, best_of, start_task
+from cosim.robust.corrected import start_task
+from cosim.robust.minimax import DesignResult, Problem, best_of
 from cosim.robust.sampling import Samples
 from cosim.run.settle import RESIDUAL, SETTLING_TIME, Window, window_for
 from cosim.runtime.executors import make_executor
