@@ -78,3 +78,38 @@ def test_co_simulated_costs_keep_forward_differences(plant):
     costs = CandidateCosts(worker_runner(runner.setup), problem)  # a run per candidate
     assert not costs.exact and costs.exact_jacobian(Filter(6, T).random_start(
         np.random.default_rng(0))) is None
+
+
+def test_direct_closed_form_gradient_matches_difference_quotients(plant):
+    """direct's constraints w_j |y_j(t_m) - y_f,j| at every design point of every window, on
+    superposed runs: their closed-form derivatives (the window's propagation of the state
+    sensitivities, chained with the output's partials and |.|'s sign) against central
+    differences of the same superposed constraints, to 1e-5 of the largest derivative (rows
+    whose value is within 1e-6 of the largest of 0 are left out: |.| has no derivative
+    there, and no such point is ever an active constraint)."""
+    from cosim.modes.model import settle_model
+    from cosim.run.settle import window_for
+
+    name, runner, samples, models, T = plant
+    parameters = PLANTS[name][1]
+    windows = tuple(window_for(settle_model(runner.runner.plant, {**parameters, **s}, "y", 1.0),
+                               "y", 0.02) for s in samples)
+    filt = Filter(6, T)
+    problem = Problem("direct", filt, samples, np.ones(len(samples)), None, windows=windows)
+    costs = CandidateCosts(runner, problem)
+    assert costs.exact
+    x = filt.random_start(np.random.default_rng(4))
+    exact = costs.exact_jacobian(x)
+    base = costs.scaled(x).copy()
+    assert exact.shape == (len(base), filt.size)
+    central = np.empty_like(exact)
+    for i in range(filt.size):
+        h = 1e-6
+        up, down = x.copy(), x.copy()
+        up[i] += h
+        down[i] -= h
+        central[:, i] = (costs.scaled(up).copy() - costs.scaled(down).copy()) / (2 * h)
+    away = base > 1e-6 * np.max(base)
+    scale = np.max(np.abs(exact[away]))
+    assert np.max(np.abs(exact[away] - central[away])) / scale < 1e-5, name
+    assert away.sum() > 0.9 * len(base)  # the comparison covers nearly every point

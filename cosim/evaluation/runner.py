@@ -321,6 +321,9 @@ class SuperposedRunner:
         self.superposed = 0  # final states found by superposition instead
         self._splines, self._start, self._functions = {}, {}, {}
         self._stacks: dict[tuple, tuple] = {}
+        self._expressions: dict[str, object] = {}
+        self._linear_outputs: dict[tuple, tuple[np.ndarray, float]] = {}
+        self._partials_checked: dict[str, set] = {}
         self.add(samples)
 
     def add(self, samples) -> None:
@@ -374,9 +377,7 @@ class SuperposedRunner:
                     continue
                 values[c, j, n:n + m] = read = functions.output_values(x, np.array([r]))
                 if window is not None:
-                    point = {**dict(zip(self.states, x)), **dict(zip(self.outputs, read)),
-                             REFERENCE: r}
-                    y = float(parse_expression(window.output).evaluate(point))
+                    y = self._window_output(functions, window, x, r, read)
                     e = y - window.target + self._whole[key, window] @ (x - window.equilibrium)
                     residual = measure_residual(window.step * np.arange(len(e)), e, window.band)
                     values[c, j, n + m:n + m + 2] = residual.peak, residual.settling_time
@@ -389,6 +390,85 @@ class SuperposedRunner:
                       windows: list[Window] | None = None, traces: bool = False):
         shapers = [base, *variants]
         return self.final_values(shapers, samples, [stop_time] * len(shapers), windows, traces)
+
+    def _window_output(self, functions, window: Window, x: np.ndarray, r: float,
+                       read: np.ndarray | None = None) -> float:
+        """The window's output (a variable or an expression) at the state ``x``, input ``r``."""
+        if read is None:
+            read = functions.output_values(x, np.array([r]))
+        point = {**dict(zip(self.states, x)), **dict(zip(self.outputs, read)), REFERENCE: r}
+        if window.output not in self._expressions:
+            self._expressions[window.output] = parse_expression(window.output)
+        return float(self._expressions[window.output].evaluate(point))
+
+    def window_sensitivities(self, shaper: Shaper, samples: list[dict[str, float]],
+                             stop_time: float, windows: list[Window]
+                             ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per sample, the window's values y - y_f at its design points (as ``final_values``
+        traces them) and their derivatives ``[point, parameter]`` with respect to the filter's
+        parameters (sensitivities' order), in closed form: the values are
+        e = y(x(T), r) - y_f + W (x(T) - x_eq), W the window's propagation from the state at T
+        (Window.whole), so de/dp = (dy/dx + W) dx(T)/dp + dy/dr dr/dp, with dx(T)/dp from
+        ``sensitivities``, dr/dA_i the move, and dy/dx, dy/dr central differences of the
+        output read through Model Exchange at the superposed state (``_output_partials``)."""
+        setup = self.setup
+        times = np.asarray(shaper.times, dtype=float)
+        amplitudes = np.asarray(shaper.amplitudes, dtype=float)
+        active = times <= stop_time
+        n = len(times)
+        move = setup.final - setup.initial
+        r = setup.initial + move * amplitudes[active].sum()
+        dr = np.zeros(2 * n - 2)
+        dr[:n][active] = move
+        dx = self.sensitivities(shaper, samples, stop_time)
+        states = self.final_states([shaper], samples, [stop_time])[0]
+        out = []
+        for j, (sample, window) in enumerate(zip(samples, windows)):
+            key = tuple(sorted(sample.items()))
+            functions = self._functions[key]
+            if (key, window) not in self._whole:
+                self._whole[key, window] = window.whole()
+            whole = self._whole[key, window]
+            x = states[j]
+            y = self._window_output(functions, window, x, r)
+            gradient, slope = self._output_partials(key, functions, window, x, r)
+            e = y - window.target + whole @ (x - window.equilibrium)
+            de = (whole + gradient) @ dx[j] + slope * dr
+            out.append((window.design(e), window.design(de)))
+        return out
+
+    def _output_partials(self, key, functions, window: Window, x: np.ndarray,
+                         r: float) -> tuple[np.ndarray, float]:
+        """dy/dx and dy/dr of the window's output at (x, r), by central differences; where the
+        output is found linear (the partials at a second point, a tenth of the states' scale
+        away, equal to 1e-9), the first ones serve every later call."""
+        if (key, window.output) in self._linear_outputs:
+            return self._linear_outputs[key, window.output]
+
+        def partials(x, r):
+            gradient = np.empty(len(x))
+            for k in range(len(x)):
+                h = 1e-6 * max(1.0, abs(x[k]))
+                up, down = x.copy(), x.copy()
+                up[k] += h
+                down[k] -= h
+                gradient[k] = (self._window_output(functions, window, up, r)
+                               - self._window_output(functions, window, down, r)) / (2 * h)
+            h = 1e-6 * max(1.0, abs(r))
+            slope = (self._window_output(functions, window, x, r + h)
+                     - self._window_output(functions, window, x, r - h)) / (2 * h)
+            return gradient, slope
+
+        found = partials(x, r)
+        if key not in self._partials_checked.setdefault(window.output, set()):
+            self._partials_checked[window.output].add(key)
+            shift = 0.1 * max(1.0, float(np.max(np.abs(x))))
+            other = partials(x + shift, r + shift)
+            scale = max(float(np.max(np.abs(found[0]))), abs(found[1]), 1e-300)
+            if (np.max(np.abs(other[0] - found[0])) <= 1e-9 * scale
+                    and abs(other[1] - found[1]) <= 1e-9 * scale):
+                self._linear_outputs[key, window.output] = found
+        return found
 
     def _stacked(self, samples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The knots, the splines' coefficients ``[power, interval, sample, state]`` and the

@@ -247,9 +247,10 @@ class CandidateCosts:
         self.steps = np.array(steps)
         # closed-form gradients where the runner and the cost allow them (exact_jacobian), else
         # forward differences; EXACT_GRADIENTS = False forces the differences (a check)
-        self.exact = (EXACT_GRADIENTS and not self.direct
-                      and getattr(runner, "sensitivities", None) is not None
-                      and self.cost_model.quadratic(self.method))
+        self.exact = EXACT_GRADIENTS and (
+            (self.direct and getattr(runner, "window_sensitivities", None) is not None)
+            or (not self.direct and getattr(runner, "sensitivities", None) is not None
+                and self.cost_model.quadratic(self.method)))
 
     def costs_of(self, xs: list[np.ndarray], shapers: list[Shaper] | None = None) -> np.ndarray:
         """Unweighted costs ``[candidate, sample]``."""
@@ -290,12 +291,20 @@ class CandidateCosts:
     def exact_jacobian(self, x: np.ndarray) -> np.ndarray | None:
         """d (w_j cost_j / scale) / d x in closed form where the runner superposes step
         responses (its state sensitivities, cosim.evaluation.runner.SuperposedRunner) and the
-        method's cost is a quadratic form in the states; None elsewhere (forward differences
-        then)."""
-        sensitivities = getattr(self.runner, "sensitivities", None)
-        if sensitivities is None or self.direct or not self.cost_model.quadratic(self.method):
-            return None
+        method's cost is a quadratic form in the states, or for direct the window's values at
+        its design points (their sensitivities, chained with |.|'s sign); None elsewhere
+        (forward differences then)."""
         shaper = self._shaper(x)
+        if self.direct:  # w_j |e_j(t_m)| at every design point: w_j sign(e) de/dx
+            window_sensitivities = getattr(self.runner, "window_sensitivities", None)
+            if window_sensitivities is None:
+                return None
+            parts = window_sensitivities(shaper, self.samples, self.stop_time, self.windows)
+            return np.concatenate([w * np.sign(e)[:, None] * de for w, (e, de)
+                                   in zip(self.weights, parts)], axis=0) / self.scale
+        sensitivities = getattr(self.runner, "sensitivities", None)
+        if sensitivities is None or not self.cost_model.quadratic(self.method):
+            return None
         values = self.runner.final_values([shaper], self.samples, [self.stop_time])[0]
         gradient = self.cost_model.state_gradient(values, self.method)
         dx = sensitivities(shaper, self.samples, self.stop_time)  # [j, state, parameter]
