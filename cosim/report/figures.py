@@ -9,7 +9,6 @@ import matplotlib
 import matplotlib.colors
 import matplotlib.pyplot as plt
 import numpy as np
-import scipy.optimize
 
 from cosim.common.expression import REFERENCE
 
@@ -473,7 +472,7 @@ def filter_zeros(amplitudes, times, real_range: tuple[float, float],
 
     G is an exponential polynomial: its zeros lie in a vertical strip and, far up the strip,
     about span / (2 pi) of them per unit of imaginary part (span = t_max - t_min). So Newton's
-    method (scipy.optimize.newton, vectorised) starts from a grid over the box, a little larger
+    method (vectorised, ``_newton``) starts from a grid over the box, a little larger
     than it, with ``STARTS_PER_SPACING`` points per expected spacing 2 pi / span in both
     directions; the limits that land in the box with |G| small are kept, one of each cluster.
     A simple zero is found to rounding; a multiple zero (a ZVD's double zero) converges only
@@ -502,14 +501,9 @@ def filter_zeros(amplitudes, times, real_range: tuple[float, float],
     def g(s):
         return np.exp(-np.multiply.outer(s, t)) @ a
 
-    def dg(s):
-        return np.exp(-np.multiply.outer(s, t)) @ (-a * t)
-
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
-        result = scipy.optimize.newton(g, starts, fprime=dg, tol=1e-14, maxiter=60,
-                                       full_output=True)
-        roots = np.asarray(result.root)
+        roots = _newton(a, t, starts)
         residual = np.abs(g(roots))
         scale = np.abs(np.exp(-np.multiply.outer(roots, t))) @ np.abs(a)
     small = np.isfinite(residual) & (residual <= 1e-9 * scale)
@@ -523,6 +517,26 @@ def filter_zeros(amplitudes, times, real_range: tuple[float, float],
         if not np.any(np.abs(zeros - s) <= SAME_ZERO * spacing):
             zeros = np.append(zeros, s)
     return zeros[np.lexsort((zeros.real, zeros.imag))] if zeros.size else zeros
+
+
+def _newton(a: np.ndarray, t: np.ndarray, starts: np.ndarray, tol: float = 1e-14,
+            maxiter: int = 60) -> np.ndarray:
+    """Newton's method on G(s) = sum_i a_i exp(-s t_i) from every start at once, each start
+    dropped once its step is below ``tol`` (or not finite): where scipy.optimize.newton's
+    vectorised form steps every start until the last one converges, and evaluates the
+    exponentials twice per step (G and G'), this evaluates them once per step for the starts
+    still going, which is most of the zeros figure's cost."""
+    s = np.array(starts, dtype=complex)
+    going = np.arange(s.size)
+    slope = -a * t
+    for _ in range(maxiter):
+        if not going.size:
+            break
+        e = np.exp(-np.multiply.outer(s[going], t))
+        step = (e @ a) / (e @ slope)
+        s[going] -= step
+        going = going[np.isfinite(step) & ~(np.abs(step) < tol)]
+    return s
 
 
 def pole_box(poles: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
