@@ -151,3 +151,43 @@ def test_a_step_the_cosimulation_finds_worse_is_halved_back(crane, monkeypatch):
     assert any(np.allclose(begun[1], filt.repair(x0 + f * (far[0] - x0)), rtol=0, atol=1e-12)
                for f in fractions), (begun[1], x0, far[0])
     assert result.worst < worst["start"]
+
+
+def test_direct_window_values_are_corrected_to_first_order(crane):
+    """For direct the model corrects each sample's window values at its design points the same
+    way: at its point they are the co-simulated ones (to the co-simulation's own rounding),
+    and along a direction their error is second order in the distance (halving it quarters the
+    error, 4 within 25%), where the superposed window alone (propagated linearly from the state
+    at T) is off by the plant's nonlinearity."""
+    from cosim.modes.model import settle_model
+    from cosim.run.settle import window_for
+
+    runner, superposed, samples, _ = crane
+    samples = samples[:2]
+    windows = tuple(window_for(settle_model(runner.plant, {**PARAMETERS, **s}, "y", 1.0), "y",
+                               0.02) for s in samples)
+    filt = Filter(6, T)
+    problem = Problem("direct", filt, samples, np.ones(len(samples)), None, windows=windows)
+    x0 = filt.random_start(np.random.default_rng(7))
+    model = correction(runner, superposed, CandidateCosts(runner, problem), problem, x0)
+
+    def traces(source, shaper):
+        _, by_sample = source.final_values([shaper], list(samples), [T], list(windows),
+                                           traces=True)
+        return np.concatenate([t[0] for t in by_sample])
+
+    at = filt.shaper(x0)
+    exact = traces(runner, at)
+    scale = np.max(np.abs(exact))
+    assert np.max(np.abs(traces(model, at) - exact)) <= 1e-9 * scale
+    assert np.max(np.abs(traces(superposed, at) - exact)) > 1e-4 * scale
+    direction = np.random.default_rng(8).normal(size=filt.size)
+    direction[:filt.impulses] -= direction[:filt.impulses].mean()
+    errors = []
+    for distance in (0.02, 0.01):
+        shaper = filt.shaper(x0 + distance * direction)
+        errors.append(np.max(np.abs(traces(model, shaper) - traces(runner, shaper))))
+    assert 3.0 <= errors[0] / errors[1] <= 5.0, errors
+    # the model's own derivatives are those of its values (what SLSQP is given)
+    (e, de), = model.window_sensitivities(at, list(samples), T, list(windows))[:1]
+    assert np.allclose(e, traces(model, at)[:len(e)], rtol=0, atol=1e-12 * scale)

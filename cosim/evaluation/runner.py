@@ -432,9 +432,10 @@ class SuperposedRunner:
             x = states[j]
             y = self._window_output(functions, window, x, r)
             gradient, slope = self._output_partials(key, functions, window, x, r)
-            e = y - window.target + whole @ (x - window.equilibrium)
-            de = (whole + gradient) @ dx[j] + slope * dr
-            out.append((window.design(e), window.design(de)))
+            design = window.design(whole)  # the design points' rows alone
+            e = y - window.target + design @ (x - window.equilibrium)
+            de = (design + gradient) @ dx[j] + slope * dr
+            out.append((e, de))
         return out
 
     def _output_partials(self, key, functions, window: Window, x: np.ndarray,

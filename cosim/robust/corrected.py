@@ -25,7 +25,10 @@ worst cost falls by less than ``STALL_FRACTION`` (minimax's), or after ``OUTER_I
 Every cost this returns is co-simulated.
 
 It serves the methods whose cost is a quadratic form in the final states (energy, modal,
-observability over linearized modes), on plants whose linearity check found co-simulated and
+observability over linearized modes) and direct, whose constraints are the window's values at
+its design points: for it the window values are corrected the same way, each design point's
+defect to first order (the superposed window propagates the state at T linearly, the
+co-simulated one runs on). Plants qualify where the linearity check found co-simulated and
 superposed final states within ``CORRECTION_LIMIT`` of the step's largest change.
 """
 
@@ -41,6 +44,7 @@ from cosim.evaluation.runner import (
     worker_runner,
 )
 from cosim.robust.minimax import STALL_FRACTION, CandidateCosts, Problem, StartResult, solve_start
+from cosim.run.settle import RESIDUAL
 from cosim.shapers.filter import Shaper
 
 __all__ = ["CORRECTION_LIMIT", "CorrectedRunner", "HALVINGS", "OUTER_ITERATIONS",
@@ -58,32 +62,54 @@ STILL = 1e-12
 
 class CorrectedRunner:
     """Final states by superposition plus each sample's defect to first order about ``x0`` (see
-    the module); shapers with another number of impulses than the filter's (the unshaped step)
-    are superposed without correction, which for the step itself is its co-simulated response.
-    Its ``runs`` stay 0: it never co-simulates."""
+    the module); for direct the same of each sample's window values at its design points (its
+    traces), the residual then their largest magnitude. Shapers with another number of impulses
+    than the filter's (the unshaped step) are superposed without correction, which for the step
+    itself is its co-simulated response. Its ``runs`` stay 0: it never co-simulates."""
 
     def __init__(self, superposed: SuperposedRunner, problem: Problem, x0: np.ndarray,
-                 defect: np.ndarray, slope: np.ndarray):
+                 defect: np.ndarray, slope: np.ndarray, trace_defects=None, trace_slopes=None):
         self.superposed, self.filter = superposed, problem.filter
         self.samples = list(problem.samples)
         self.names, self.states = superposed.names, superposed.states
         self.x0, self.defect, self.slope = np.asarray(x0, dtype=float), defect, slope
+        self.trace_defects, self.trace_slopes = trace_defects, trace_slopes  # [j] per point
+        self.residual = self.names.index(RESIDUAL)
         self.runs = 0
 
+    def _offset(self, shaper: Shaper) -> np.ndarray | None:
+        if len(shaper.amplitudes) != self.filter.impulses:
+            return None
+        return self.filter.vector(shaper) - self.x0
+
     def final_values(self, shapers: list[Shaper], samples: list[dict[str, float]],
-                     stop_times: list[float], windows=None, traces: bool = False) -> np.ndarray:
-        if traces or list(samples) != self.samples:
-            raise ValueError("a corrected runner gives the final states at its own samples only")
-        values = self.superposed.final_values(shapers, samples, stop_times, outputs=False)
+                     stop_times: list[float], windows=None, traces: bool = False):
+        if list(samples) != self.samples or (windows is not None) != (
+                self.trace_defects is not None):
+            raise ValueError("a corrected runner answers for its own samples and windows only")
         n = len(self.states)
+        if windows is None:
+            if traces:
+                raise ValueError("traces need the settle windows")
+            values = self.superposed.final_values(shapers, samples, stop_times, outputs=False)
+        else:
+            values, by_sample = self.superposed.final_values(shapers, samples, stop_times,
+                                                             windows, traces=True)
         for c, shaper in enumerate(shapers):
-            if len(shaper.amplitudes) == self.filter.impulses:
-                dx = self.filter.vector(shaper) - self.x0
-                values[c, :, :n] += self.defect + self.slope @ dx
-        return values
+            dx = self._offset(shaper)
+            if dx is None:
+                continue
+            values[c, :, :n] += self.defect + self.slope @ dx
+            if windows is not None:
+                for j in range(len(samples)):
+                    by_sample[j][c] += self.trace_defects[j] + self.trace_slopes[j] @ dx
+                    values[c, j, self.residual] = np.max(np.abs(by_sample[j][c]))
+        if windows is None:
+            return values
+        return (values, by_sample) if traces else values
 
     def family_values(self, base: Shaper, variants: list[Shaper], samples, stop_time: float,
-                      windows=None, traces: bool = False) -> np.ndarray:
+                      windows=None, traces: bool = False):
         shapers = [base, *variants]
         return self.final_values(shapers, samples, [stop_time] * len(shapers), windows, traces)
 
@@ -92,25 +118,47 @@ class CorrectedRunner:
         """The superposed states' exact derivatives plus the defect's slope."""
         return self.superposed.sensitivities(shaper, samples, stop_time) + self.slope
 
+    def window_sensitivities(self, shaper: Shaper, samples: list[dict[str, float]],
+                             stop_time: float, windows) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The superposed window values and their exact derivatives, each corrected."""
+        parts = self.superposed.window_sensitivities(shaper, samples, stop_time, windows)
+        dx = self._offset(shaper)
+        return [(e + d + s @ dx, de + s) for (e, de), d, s
+                in zip(parts, self.trace_defects, self.trace_slopes)]
+
 
 def correction(runner: Runner, superposed: SuperposedRunner, truth: CandidateCosts,
                problem: Problem, x: np.ndarray) -> CorrectedRunner:
-    """The model of the module about ``x``: the co-simulated final states there and at the
-    forward-difference neighbours (one family of runs per sample), against the superposed ones."""
+    """The model of the module about ``x``: the co-simulated final states (and for direct the
+    window values) there and at the forward-difference neighbours (one family of runs per
+    sample), against the superposed ones."""
     filt, samples = problem.filter, list(problem.samples)
     points = truth.perturbations(x)
     base = filt.shaper(x)
     variants = [filt.shaper(p) for p, _ in points]
-    n = len(runner.states)
-    exact = runner.family_values(base, variants, samples, problem.stop_time)[..., :n]
     shapers = [base, *variants]
-    approx = superposed.final_values(shapers, samples, [problem.stop_time] * len(shapers),
-                                     outputs=False)[..., :n]
-    defect = exact - approx  # [point, sample, state]
-    slope = np.stack([(defect[1 + i] - defect[0]) / step for i, (_, step) in enumerate(points)],
-                     axis=-1)  # [sample, state, parameter]
+    stops = [problem.stop_time] * len(shapers)
+    n = len(runner.states)
+    windows = list(problem.windows) if truth.direct else None
     truth.nfev += 1 + len(points)
-    return CorrectedRunner(superposed, problem, x, defect[0], slope)
+
+    def slopes(defect):  # [point, ...] -> [..., parameter]
+        return np.stack([(defect[1 + i] - defect[0]) / step
+                         for i, (_, step) in enumerate(points)], axis=-1)
+
+    if windows is None:
+        exact = runner.family_values(base, variants, samples, problem.stop_time)[..., :n]
+        approx = superposed.final_values(shapers, samples, stops, outputs=False)[..., :n]
+        defect = exact - approx  # [point, sample, state]
+        return CorrectedRunner(superposed, problem, x, defect[0], slopes(defect))
+    exact, exact_traces = runner.family_values(base, variants, samples, problem.stop_time,
+                                               windows, traces=True)
+    approx, approx_traces = superposed.final_values(shapers, samples, stops, windows,
+                                                    traces=True)
+    defect = exact[..., :n] - approx[..., :n]
+    traces = [a - b for a, b in zip(exact_traces, approx_traces)]  # [j][point, design point]
+    return CorrectedRunner(superposed, problem, x, defect[0], slopes(defect),
+                           [t[0] for t in traces], [slopes(t) for t in traces])
 
 
 def solve_corrected(runner: Runner, superposed: SuperposedRunner, problem: Problem, label: str,

@@ -195,8 +195,9 @@ def method_problems(session: Session, design: SampleSet, nominal: SampleModel | 
                                    max_iterations=spec.max_iterations,
                                    tolerance=spec.optimizer_tolerance,
                                    superposition=superpose,
-                                   corrected=correct and method in MODAL_METHODS
-                                   and design.models is not None,
+                                   corrected=correct and (method == "direct" or (
+                                       method in MODAL_METHODS
+                                       and design.models is not None)),
                                    windows=design_windows(method, design.windows,
                                                           session.route),
                                    time_grid=session.time_grid)
@@ -532,9 +533,9 @@ def linearity(session: Session, samples: Samples, filt: Filter,
              f"step's largest change, more than {LINEARITY_TOLERANCE:g}")
     if discrepancy <= CORRECTION_LIMIT and session.time_grid is None:
         return False, True, (f"candidates co-simulated: the plant is not linear enough for "
-                             f"superposition ({found}); the energy, modal and observability "
-                             "designs search on superposition corrected to first order by "
-                             "co-simulation at each of their points, every cost co-simulated")
+                             f"superposition ({found}); the designs search on superposition "
+                             "corrected to first order by co-simulation at each of their "
+                             "points, every cost co-simulated")
     return False, False, (f"candidates co-simulated: the plant is not linear enough for "
                           f"superposition ({found})")
 
