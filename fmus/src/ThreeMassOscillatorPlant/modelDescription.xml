@@ -9,7 +9,7 @@
         <File name="fmi2common.c"/>
       </SourceFiles>
   </ModelExchange>
-  <CoSimulation modelIdentifier="ThreeMassOscillatorPlant" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">
+  <CoSimulation modelIdentifier="ThreeMassOscillatorPlant" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" maxOutputDerivativeOrder="1" canRunAsynchronuously="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">
       <SourceFiles>
         <File name="ThreeMassOscillatorPlant.c"/>
         <File name="fmi2common.c"/>

@@ -3,6 +3,14 @@
  * The model supplies its equations through model.h; this file implements the FMI API, the
  * FMU state handling and, for Co-Simulation, an error-controlled Dormand-Prince 5(4)
  * integrator with PI step-size control.  C99.
+ *
+ * A model with interpolates_inputs (model.h) takes each input over a communication step as the
+ * polynomial u(t0 + s) = u + u' s + u'' s^2/2 + u''' s^3/6 of the derivatives set by
+ * fmi2SetRealInputDerivatives (fmi2SetReal of the input clears them), evaluated at every stage
+ * of the integrator; after the step the input and its derivatives are the polynomial's at the
+ * step's end, so a step that sets nothing new continues the same polynomial.  Its
+ * fmi2GetRealOutputDerivatives gives the outputs' first time derivatives, exact from the
+ * model's tangent: dy/dt = dy/dx der(x) + dy/du u'.
  */
 #include <float.h>
 #include <math.h>
@@ -18,6 +26,7 @@
 #define ATOL_FACTOR 1e-3   /* absolute tolerance = ATOL_FACTOR * relative tolerance */
 #define MAX_STEPS_PER_DOSTEP 50000000L
 #define STATE_MAGIC 0x434f5349 /* "COSI" */
+#define MAX_INPUT_ORDER 3      /* highest input derivative fmi2SetRealInputDerivatives takes */
 
 typedef enum { MODE_INSTANTIATED, MODE_INIT, MODE_RUN, MODE_TERMINATED, MODE_ERROR } Mode;
 
@@ -29,6 +38,7 @@ typedef struct {
     double h;    /* step size proposed for the next integrator step (0: not yet known) */
     double rtol;
     double *v;
+    double *du; /* input derivatives, nv * MAX_INPUT_ORDER */
 } SavedState;
 
 typedef struct {
@@ -41,6 +51,8 @@ typedef struct {
     double h;
     double rtol;
     double *v;
+    double *du; /* du[i * MAX_INPUT_ORDER + k - 1]: the k-th derivative of input i (zero else) */
+    double *u0; /* the inputs at the start of the current communication step */
     /* integrator work space */
     double *x, *xn, *k[7], *err, *tmp;
 } Instance;
@@ -87,6 +99,7 @@ static fmi2Status require(Instance *c, const char *fn, int allowed_mask) {
 static void set_start_values(Instance *c) {
     int i;
     for (i = 0; i < M->nv; i++) c->v[i] = M->vars[i].start;
+    memset(c->du, 0, (size_t)M->nv * MAX_INPUT_ORDER * sizeof(double));
     M->calculated(c->v);
     c->time = 0.0;
     c->h = 0.0;
@@ -139,12 +152,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->cb = *functions;
     c->name = (char *)malloc(strlen(instanceName) + 1);
     c->v = (double *)calloc((size_t)M->nv, sizeof(double));
+    c->du = (double *)calloc((size_t)M->nv * MAX_INPUT_ORDER, sizeof(double));
+    c->u0 = (double *)calloc((size_t)M->nv, sizeof(double));
     c->x = (double *)calloc((size_t)nx, sizeof(double));
     c->xn = (double *)calloc((size_t)nx, sizeof(double));
     c->err = (double *)calloc((size_t)nx, sizeof(double));
     c->tmp = (double *)calloc((size_t)nx, sizeof(double));
     for (i = 0; i < 7; i++) c->k[i] = (double *)calloc((size_t)nx, sizeof(double));
-    if (!c->name || !c->v || !c->x || !c->xn || !c->err || !c->tmp || !c->k[6]) {
+    if (!c->name || !c->v || !c->du || !c->u0 || !c->x || !c->xn || !c->err || !c->tmp || !c->k[6]) {
         fmi2FreeInstance(c);
         return NULL;
     }
@@ -159,7 +174,7 @@ void fmi2FreeInstance(fmi2Component comp) {
     Instance *c = (Instance *)comp;
     int i;
     if (!c) return;
-    free(c->name); free(c->v); free(c->x); free(c->xn); free(c->err); free(c->tmp);
+    free(c->name); free(c->v); free(c->du); free(c->u0); free(c->x); free(c->xn); free(c->err); free(c->tmp);
     for (i = 0; i < 7; i++) free(c->k[i]);
     free(c);
 }
@@ -260,7 +275,11 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         }
         if (!isfinite(value[i])) FAIL(c, "fmi2SetReal: value %g of %s is not finite", value[i], var->name);
     }
-    for (i = 0; i < nvr; i++) c->v[vr[i]] = value[i];
+    for (i = 0; i < nvr; i++) {
+        c->v[vr[i]] = value[i];
+        if (M->vars[vr[i]].kind == VK_INPUT) /* a new value starts a held input */
+            memset(c->du + (size_t)vr[i] * MAX_INPUT_ORDER, 0, MAX_INPUT_ORDER * sizeof(double));
+    }
     return fmi2OK;
 }
 
@@ -291,6 +310,15 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ------------------------------------------------------------------ FMU state */
 
+static SavedState *new_state(void) {
+    SavedState *s = (SavedState *)calloc(1, sizeof(SavedState));
+    if (!s) return NULL;
+    s->v = (double *)calloc((size_t)M->nv, sizeof(double));
+    s->du = (double *)calloc((size_t)M->nv * MAX_INPUT_ORDER, sizeof(double));
+    if (!s->v || !s->du) { free(s->v); free(s->du); free(s); return NULL; }
+    return s;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     Instance *c = (Instance *)comp;
     SavedState *s;
@@ -298,9 +326,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     if (!FMUstate) FAIL(c, "fmi2GetFMUstate: null argument");
     s = (SavedState *)*FMUstate;
     if (!s) {
-        s = (SavedState *)calloc(1, sizeof(SavedState));
-        if (s) s->v = (double *)calloc((size_t)M->nv, sizeof(double));
-        if (!s || !s->v) { free(s); FAIL(c, "fmi2GetFMUstate: out of memory"); }
+        s = new_state();
+        if (!s) FAIL(c, "fmi2GetFMUstate: out of memory");
     } else if (s->magic != STATE_MAGIC || s->nv != M->nv) {
         FAIL(c, "fmi2GetFMUstate: the given FMU state does not belong to this model");
     }
@@ -311,6 +338,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     s->h = c->h;
     s->rtol = c->rtol;
     memcpy(s->v, c->v, (size_t)M->nv * sizeof(double));
+    memcpy(s->du, c->du, (size_t)M->nv * MAX_INPUT_ORDER * sizeof(double));
     *FMUstate = s;
     return fmi2OK;
 }
@@ -326,6 +354,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     c->h = s->h;
     c->rtol = s->rtol;
     memcpy(c->v, s->v, (size_t)M->nv * sizeof(double));
+    memcpy(c->du, s->du, (size_t)M->nv * MAX_INPUT_ORDER * sizeof(double));
     return fmi2OK;
 }
 
@@ -335,13 +364,16 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     if (!c) return fmi2Error;
     if (!FMUstate) return fmi2OK;
     s = (SavedState *)*FMUstate;
-    if (s) { free(s->v); free(s); }
+    if (s) { free(s->v); free(s->du); free(s); }
     *FMUstate = NULL;
     return fmi2OK;
 }
 
-/* serialized layout: int32 magic, int32 nv, int32 mode, int32 pad, double time, h, rtol, v[nv] */
-static size_t serialized_size(void) { return 4 * sizeof(int) + (3 + (size_t)M->nv) * sizeof(double); }
+/* serialized layout: int32 magic, int32 nv, int32 mode, int32 pad, double time, h, rtol, v[nv],
+ * du[nv * MAX_INPUT_ORDER] */
+static size_t serialized_size(void) {
+    return 4 * sizeof(int) + (3 + (size_t)M->nv * (1 + MAX_INPUT_ORDER)) * sizeof(double);
+}
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     Instance *c = (Instance *)comp;
@@ -366,6 +398,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2
     memcpy(data, hdr, sizeof hdr);
     memcpy(data + sizeof hdr, d, sizeof d);
     memcpy(data + sizeof hdr + sizeof d, s->v, (size_t)s->nv * sizeof(double));
+    memcpy(data + sizeof hdr + sizeof d + (size_t)s->nv * sizeof(double), s->du,
+           (size_t)s->nv * MAX_INPUT_ORDER * sizeof(double));
     return fmi2OK;
 }
 
@@ -384,13 +418,14 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     memcpy(d, serializedState + sizeof hdr, sizeof d);
     s = (SavedState *)*FMUstate;
     if (!s) {
-        s = (SavedState *)calloc(1, sizeof(SavedState));
-        if (s) s->v = (double *)calloc((size_t)M->nv, sizeof(double));
-        if (!s || !s->v) { free(s); FAIL(c, "fmi2DeSerializeFMUstate: out of memory"); }
+        s = new_state();
+        if (!s) FAIL(c, "fmi2DeSerializeFMUstate: out of memory");
     }
     s->magic = STATE_MAGIC; s->nv = hdr[1]; s->mode = hdr[2];
     s->time = d[0]; s->h = d[1]; s->rtol = d[2];
     memcpy(s->v, serializedState + sizeof hdr + sizeof d, (size_t)M->nv * sizeof(double));
+    memcpy(s->du, serializedState + sizeof hdr + sizeof d + (size_t)M->nv * sizeof(double),
+           (size_t)M->nv * MAX_INPUT_ORDER * sizeof(double));
     *FMUstate = s;
     return fmi2OK;
 }
@@ -517,8 +552,9 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nomi
 
 /* ------------------------------------------------------------------ Co-Simulation */
 
-/* Dormand-Prince 5(4) coefficients (Dormand & Prince 1980). */
-/* nodes c = 0, 1/5, 3/10, 4/5, 8/9, 1, 1 are not needed: the models are autonomous */
+/* Dormand-Prince 5(4) coefficients (Dormand & Prince 1980). The models are autonomous: the
+ * nodes serve only to evaluate interpolated inputs at the stages' times. */
+static const double DP_C[7] = {0.0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0, 1.0};
 static const double DP_A[7][6] = {
     {0},
     {1.0 / 5},
@@ -566,13 +602,46 @@ static double initial_step(Instance *c, const double *x, const double *f0, doubl
     return fmin(fmin(100 * h0, h1), hmax);
 }
 
+/* Whether any input has a nonzero derivative (a polynomial input over the step). */
+static int inputs_move(const Instance *c) {
+    int i, k;
+    if (!M->interpolates_inputs) return 0;
+    for (i = 0; i < M->nv; i++)
+        if (M->vars[i].kind == VK_INPUT)
+            for (k = 0; k < MAX_INPUT_ORDER; k++)
+                if (c->du[i * MAX_INPUT_ORDER + k] != 0.0) return 1;
+    return 0;
+}
+
+/* The inputs at s after the start of the step (their start values in c->u0), into c->v. */
+static void inputs_at(Instance *c, double s) {
+    int i;
+    for (i = 0; i < M->nv; i++)
+        if (M->vars[i].kind == VK_INPUT) {
+            const double *d = c->du + (size_t)i * MAX_INPUT_ORDER;
+            c->v[i] = c->u0[i] + s * (d[0] + s * (d[1] / 2.0 + s * d[2] / 6.0));
+        }
+}
+
+/* After a step of length s: the inputs and their derivatives are the polynomial's at its end. */
+static void inputs_shift(Instance *c, double s) {
+    int i;
+    inputs_at(c, s);
+    for (i = 0; i < M->nv; i++)
+        if (M->vars[i].kind == VK_INPUT) {
+            double *d = c->du + (size_t)i * MAX_INPUT_ORDER;
+            d[0] += s * (d[1] + s * d[2] / 2.0);
+            d[1] += s * d[2];
+        }
+}
+
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     Instance *c = (Instance *)comp;
     int n = M->nx, i, j, s;
     double t, tend, h, errold = 1e-4;
     long steps = 0;
-    int reject = 0;
+    int reject = 0, moving;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (require(c, "fmi2DoStep", RUN)) return fmi2Error;
     if (c->type != fmi2CoSimulation) FAIL(c, "fmi2DoStep: instance was not instantiated for Co-Simulation");
@@ -585,6 +654,8 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     t = currentCommunicationPoint;
     tend = t + communicationStepSize;
     if (communicationStepSize == 0.0) return fmi2OK;
+    moving = inputs_move(c);
+    if (moving) memcpy(c->u0, c->v, (size_t)M->nv * sizeof(double));
     memcpy(c->x, c->v + M->x0, (size_t)n * sizeof(double));
     M->derivatives(c->v, c->x, c->k[0]);
     h = c->h;
@@ -610,6 +681,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                 c->tmp[i] = c->x[i] + hstep * acc;
             }
             if (s == 6) memcpy(c->xn, c->tmp, (size_t)n * sizeof(double));
+            if (moving) inputs_at(c, t - currentCommunicationPoint + DP_C[s] * hstep);
             M->derivatives(c->v, c->tmp, c->k[s]);
         }
         for (i = 0; i < n; i++) {
@@ -644,6 +716,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
         }
     }
     memcpy(c->v + M->x0, c->x, (size_t)n * sizeof(double));
+    if (moving) inputs_shift(c, communicationStepSize);
     c->time = tend;
     c->h = h;
     return fmi2OK;
@@ -658,19 +731,56 @@ fmi2Status fmi2CancelStep(fmi2Component comp) {
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     Instance *c = (Instance *)comp;
-    (void)vr; (void)order; (void)value;
+    size_t i;
     if (!c) return fmi2Error;
     if (nvr == 0) return fmi2OK;
-    FAIL(c, "fmi2SetRealInputDerivatives: inputs are held constant over a step (canInterpolateInputs=false)");
+    if (!M->interpolates_inputs)
+        FAIL(c, "fmi2SetRealInputDerivatives: inputs are held constant over a step (canInterpolateInputs=false)");
+    if (require(c, "fmi2SetRealInputDerivatives", BEFORE_RUN | RUN)) return fmi2Error;
+    if (!vr || !order || !value) FAIL(c, "fmi2SetRealInputDerivatives: null argument");
+    for (i = 0; i < nvr; i++) { /* check all first so that a failing call changes nothing */
+        if (vr[i] >= (fmi2ValueReference)M->nv || M->vars[vr[i]].kind != VK_INPUT)
+            FAIL(c, "fmi2SetRealInputDerivatives: value reference %u is not an input", (unsigned)vr[i]);
+        if (order[i] < 1 || order[i] > MAX_INPUT_ORDER)
+            FAIL(c, "fmi2SetRealInputDerivatives: order %d of %s is not 1 to %d", (int)order[i],
+                 M->vars[vr[i]].name, MAX_INPUT_ORDER);
+        if (!isfinite(value[i]))
+            FAIL(c, "fmi2SetRealInputDerivatives: value %g of %s is not finite", value[i], M->vars[vr[i]].name);
+    }
+    for (i = 0; i < nvr; i++) c->du[(size_t)vr[i] * MAX_INPUT_ORDER + (size_t)order[i] - 1] = value[i];
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
     Instance *c = (Instance *)comp;
-    (void)vr; (void)order; (void)value;
+    double *dv, *dres;
+    size_t i;
+    int j;
     if (!c) return fmi2Error;
     if (nvr == 0) return fmi2OK;
-    FAIL(c, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder=0)");
+    if (!M->interpolates_inputs || !M->tangent)
+        FAIL(c, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder=0)");
+    if (require(c, "fmi2GetRealOutputDerivatives", INIT_OR_RUN)) return fmi2Error;
+    if (!vr || !order || !value) FAIL(c, "fmi2GetRealOutputDerivatives: null argument");
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= (fmi2ValueReference)M->nv || M->vars[vr[i]].kind != VK_OUTPUT)
+            FAIL(c, "fmi2GetRealOutputDerivatives: value reference %u is not an output", (unsigned)vr[i]);
+        if (order[i] != 1)
+            FAIL(c, "fmi2GetRealOutputDerivatives: order %d of %s (maxOutputDerivativeOrder=1)",
+                 (int)order[i], M->vars[vr[i]].name);
+    }
+    dv = (double *)calloc((size_t)M->nv, sizeof(double));
+    dres = (double *)calloc((size_t)M->nv, sizeof(double));
+    if (!dv || !dres) { free(dv); free(dres); FAIL(c, "fmi2GetRealOutputDerivatives: out of memory"); }
+    update(c); /* der(x) at the current states and inputs */
+    for (j = 0; j < M->nx; j++) dv[M->x0 + j] = c->v[M->dx0 + j];
+    for (j = 0; j < M->nv; j++)
+        if (M->vars[j].kind == VK_INPUT) dv[j] = c->du[(size_t)j * MAX_INPUT_ORDER];
+    M->tangent(c->v, dv, dres);
+    for (i = 0; i < nvr; i++) value[i] = dres[vr[i]];
+    free(dv); free(dres);
+    return fmi2OK;
 }
 
 static fmi2Status status_query(Instance *c, const char *fn) {

@@ -45,6 +45,12 @@ typedef struct {
      * states and input (zero elsewhere); writes into dres the directional derivatives of the
      * derivative and output entries (other entries untouched). */
     void (*tangent)(const double *v, const double *dv, double *dres);
+    /* Nonzero where the model description declares canInterpolateInputs="true" and
+     * maxOutputDerivativeOrder="1" (needs tangent): Co-Simulation then takes each input as the
+     * polynomial of its derivatives set by fmi2SetRealInputDerivatives (orders 1 to
+     * MAX_INPUT_ORDER) over a step, and fmi2GetRealOutputDerivatives gives the outputs' first
+     * time derivatives.  Zero (the default of a shorter initializer): inputs held over a step. */
+    int interpolates_inputs;
 } ModelInfo;
 
 /* Defined by the model's .c file. */

@@ -207,4 +207,5 @@ const ModelInfo model_info = {
     NV, vars,
     6, X, DX,
     check, calculated, derivatives, outputs, tangent,
+    1, /* input interpolation and first output derivatives (modelDescription.xml) */
 };

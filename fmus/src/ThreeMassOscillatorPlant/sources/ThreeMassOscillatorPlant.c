@@ -89,4 +89,5 @@ const ModelInfo model_info = {
     NV, vars,
     6, X1, DX1,
     check, calculated, derivatives, outputs, tangent,
+    1, /* input interpolation and first output derivatives (modelDescription.xml) */
 };
