@@ -10,9 +10,21 @@ the optimizer and the evaluation run unchanged on it.
   uses) and restarted at every switching time of the shaper. The loop runs in compiled code
   (cosim.control.native) calling the FMU binary's own functions; in Python where that cannot be built
   (the runs themselves: cosim.control.runs).
-- Co-Simulation plants: the loop is closed at communication points, the controller's force held
-  over each step (``[controller] step``, default ``STEP_FRACTION`` of the fastest closed-loop
-  mode's period). Holding the input makes the coupling error first order in the step.
+- Co-Simulation plants: the loop is closed at communication points (``[controller] step``,
+  default ``STEP_FRACTION`` of the fastest closed-loop mode's period), in the best coupling the
+  FMU allows (``COUPLINGS``, ``ClosedLoop.coupling``):
+
+  * ``interpolated`` where the FMU (FMI 2.0) declares canInterpolateInputs, a
+    maxOutputDerivativeOrder of at least 1 and canGetAndSetFMUstate and the measured signals
+    are outputs (the bundled bare plants): each step is predicted with the force's slope at its
+    start (input derivatives; the slope from the measured signals' output derivatives),
+    the law evaluated at its end, the FMU rolled back and the step taken again with the cubic
+    through the force and its slope at both ends. Third order in the step, two doSteps a step.
+  * ``extrapolated`` otherwise (any FMU): the measured position and rate extrapolated linearly
+    from the last point to the middle of the step, their force held. Second order, the cost of
+    holding the force; its stability region on a fast real mode is half the held one's.
+  * ``held`` with the filtered derivative (the filter is advanced with the position held) or
+    when asked for (``coupling_override``): the force at the step's start held. First order.
 - The linearization is the plant's Model Exchange functions composed with the control law
   (``ClosedLoopFunctions``); the closed loop's energy output is the plant's energy plus the
   controller's virtual spring 0.5 kp (position - r)^2, so M and K, the modes and the modal
@@ -38,11 +50,20 @@ from cosim.run.schedule import restart_point, run_schedule, switch_points
 from cosim.run.settle import Window
 from cosim.shapers.filter import Shaper
 
-__all__ = ["ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult", "ControllerError",
-           "STEP_FRACTION"]
+__all__ = ["COUPLINGS", "ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult",
+           "ControllerError", "STEP_FRACTION"]
 
 # Default Co-Simulation communication step: this fraction of the fastest mode's period.
 STEP_FRACTION = 1 / 50
+# The Co-Simulation couplings (cosim.control.runs.CoSimulationRun): name -> (what it does, its
+# order in the step)
+COUPLINGS = {
+    "held": ("the force held over each step", 1),
+    "extrapolated": ("the measured signals extrapolated linearly to each step's middle, their "
+                     "force held", 2),
+    "interpolated": ("predictor-corrector steps, the force a cubic through FMI input derivatives, "
+                     "rolled back through the FMU state", 3),
+}
 _OWN = object()  # model_functions' default: the loop's own energy output
 
 
@@ -156,6 +177,8 @@ class ClosedLoop:
         self._aliases: dict[str, str] | None = None
         self._layouts: dict[Controller, dict] = {}
         self.loop_structs: dict[tuple, object] = {}
+        # a Co-Simulation coupling to use instead of the best one (a COUPLINGS name), or None
+        self.coupling_override: str | None = None
         if plant.interface == "ModelExchange" and (plant.model_description.numberOfEventIndicators or 0) > 0:
             raise BadInput(f"{plant.name} has event indicators, which cosim's Model Exchange "
                            "loop does not locate; close the loop through Co-Simulation "
@@ -309,7 +332,29 @@ class ClosedLoop:
         native = native_library()
         if self.interface == "ModelExchange":
             return ModelExchangeRun(self, controller, stop_time, initial, native)
-        return CoSimulationRun(self, controller, stop_time, initial, native, self.step(controller))
+        return CoSimulationRun(self, controller, stop_time, initial, native, self.step(controller),
+                               self.coupling(controller))
+
+    def coupling(self, controller: Controller | None = None) -> str:
+        """The Co-Simulation coupling of runs with ``controller`` (a COUPLINGS name): the
+        override where one is set, else ``interpolated`` where the FMU offers what it needs (see
+        the module docstring), ``held`` with the filtered derivative, else ``extrapolated``."""
+        if self.coupling_override is not None:
+            if self.coupling_override not in COUPLINGS:
+                raise BadInput(f"no Co-Simulation coupling {self.coupling_override!r}; "
+                               f"known: {', '.join(COUPLINGS)}")
+            return self.coupling_override
+        controller = controller or self.controller
+        if controller.filtered:
+            return "held"
+        cs = self.plant.model_description.coSimulation
+        outputs = {v.name for v in self.plant.outputs}
+        if (str(self.fmi_version).startswith("2") and cs is not None
+                and cs.canInterpolateInputs and (cs.maxOutputDerivativeOrder or 0) >= 1
+                and cs.canGetAndSetFMUstate
+                and {controller.position, controller.velocity} <= outputs):
+            return "interpolated"
+        return "extrapolated"
 
     def step(self, controller: Controller | None = None) -> float:
         """The Co-Simulation communication step: ``[controller] step``, or STEP_FRACTION of the

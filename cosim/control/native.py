@@ -62,11 +62,23 @@ class Loop(ctypes.Structure):
         ("rejected", ctypes.c_long),
         ("evaluations", ctypes.c_long),
         ("message", ctypes.c_char * 256),
+        ("coupling", ctypes.c_int),
+        ("get_state", ctypes.c_void_p),
+        ("set_state", ctypes.c_void_p),
+        ("free_state", ctypes.c_void_p),
+        ("set_input_derivatives", ctypes.c_void_p),
+        ("get_output_derivatives", ctypes.c_void_p),
+        ("has_last", ctypes.c_int),
+        ("last_p", ctypes.c_double),
+        ("last_v", ctypes.c_double),
+        ("last_h", ctypes.c_double),
     ]
 
 
 # return codes of cosim_me_run / cosim_cs_run
 OK, FMI_ERROR, INTEGRATOR, EVENT = 0, 1, 2, 3
+# Loop.coupling: the Co-Simulation couplings of cosim_cs_run, by cosim.control.loop's names
+COUPLINGS = {"held": 0, "extrapolated": 1, "interpolated": 2}
 
 
 def run_model_exchange(lib, fmu, loop, points, levels, x, nx: int) -> int:

@@ -4,8 +4,11 @@ controller's states, advanced from communication point to communication point.
 - ``ModelExchangeRun``: Model Exchange, exact coupling: the plant's states and the controller's are one ODE,
   integrated by the compiled loop (cosim.control.native: Dormand-Prince 5(4) in C calling the FMU's own
   functions) or, where that cannot be had, by scipy's RK45 over a Python right-hand side.
-- ``CoSimulationRun``: Co-Simulation: the controller's force held over each communication step, the
-  controller's states advanced with the position held; in C or in Python likewise.
+- ``CoSimulationRun``: Co-Simulation, closed at communication points in the coupling the loop
+  chose (cosim.control.loop.COUPLINGS): the force held over each step (order one), the measured
+  signals extrapolated to the step's middle (order two), or a predictor-corrector step with the
+  force interpolated through FMI's input and output derivatives and rolled back through the FMU
+  state (order three); in C or in Python likewise, step for step the same FMU calls.
 
 Both track the actuator's demand (the peak |u| and the time at the limit) and continue over a
 settle window after T as cosim.fmi.plant.Plant's runs do.
@@ -34,6 +37,9 @@ MAX_STEPS = 50_000_000
 _ME_FUNCTIONS = ["fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2SetReal",
                  "fmi2GetReal", "fmi2CompletedIntegratorStep"]
 _CS_FUNCTIONS = ["fmi2SetReal", "fmi2GetReal", "fmi2DoStep"]
+# what the interpolated coupling calls besides
+_INTERPOLATING = ["fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
+                  "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives"]
 _WARNED: set[str] = set()
 
 
@@ -170,7 +176,7 @@ def _loop_struct(run: LoopRun, functions: list[str], nx: int):
         return None
     component, pointers = addresses
     c = run.controller
-    key = (component, c, nx)
+    key = (component, c, nx, tuple(functions))
     loop = run.loop.loop_structs.get(key)
     if loop is not None:
         loop.h, loop.steps, loop.rejected, loop.evaluations = 0.0, 0, 0, 0
@@ -183,7 +189,11 @@ def _loop_struct(run: LoopRun, functions: list[str], nx: int):
                                  ("get_derivatives", "fmi2GetDerivatives"),
                                  ("set_real", "fmi2SetReal"), ("get_real", "fmi2GetReal"),
                                  ("completed_step", "fmi2CompletedIntegratorStep"),
-                                 ("do_step", "fmi2DoStep")):
+                                 ("do_step", "fmi2DoStep"), ("get_state", "fmi2GetFMUstate"),
+                                 ("set_state", "fmi2SetFMUstate"),
+                                 ("free_state", "fmi2FreeFMUstate"),
+                                 ("set_input_derivatives", "fmi2SetRealInputDerivatives"),
+                                 ("get_output_derivatives", "fmi2GetRealOutputDerivatives")):
         setattr(loop, field_name, pointers.get(function) or 0)
     md = run.plant.model_description.modelExchange
     loop.call_completed = int(md is not None and not md.completedIntegratorStepNotNeeded)
@@ -292,12 +302,22 @@ class ModelExchangeRun(LoopRun):
 
 
 class CoSimulationRun(LoopRun):
-    """The loop closed at communication points of at most ``step``, the force held over each."""
+    """The loop closed at communication points of at most ``step`` in the loop's coupling
+    (``held``, ``extrapolated`` or ``interpolated``: cosim.control.loop.ClosedLoop.coupling)."""
 
-    def __init__(self, loop, controller, stop_time, initial, native, step: float):
+    def __init__(self, loop, controller, stop_time, initial, native, step: float,
+                 coupling: str = "held"):
         super().__init__(loop, controller, stop_time, initial, native)
+        from cosim.control import native as compiled
+
         self.step = step
-        self.struct = _loop_struct(self, _CS_FUNCTIONS, 0) if native else None
+        self.coupling = coupling
+        # the extrapolated coupling's last point: whether there is one, its p and v, the step
+        self.last = (0, 0.0, 0.0, 0.0)
+        functions = _CS_FUNCTIONS + (_INTERPOLATING if coupling == "interpolated" else [])
+        self.struct = _loop_struct(self, functions, 0) if native else None
+        if self.struct is not None:
+            self.struct.coupling = compiled.COUPLINGS[coupling]
 
     def _advance_native(self, points, levels) -> None:
         from cosim.control import native
@@ -307,36 +327,125 @@ class CoSimulationRun(LoopRun):
         done = ctypes.c_int(0)
         loop = self.struct
         loop.time, loop.peak, loop.saturated = self.time, self.peak, self.saturated
+        loop.has_last, loop.last_p, loop.last_v, loop.last_h = self.last
         status = self.native.cosim_cs_run(ctypes.byref(loop), len(points), _array(points),
                                           _array(levels), self.step, c, None, ctypes.byref(done))
         self.time, self.peak, self.saturated = loop.time, loop.peak, loop.saturated
+        self.last = (loop.has_last, loop.last_p, loop.last_v, loop.last_h)
         self.controller_states = np.array(c[:nc])
         if status != native.OK:
             raise self.fmu.failure(loop.message.decode(errors="replace"))
 
     def _advance_python(self, points, levels) -> None:
-        c = self.controller
+        step = {"held": self._held, "extrapolated": self._extrapolated,
+                "interpolated": self._interpolated}[self.coupling]
         for point, r in zip(points, levels):
             while point - self.time > 1e-12 * max(1.0, point):
                 h = min(self.step, point - self.time)
                 if point - (self.time + h) < 1e-9 * self.step:
                     h = point - self.time
-                p, u = self.force_now(r)
-                self.peak = max(self.peak, abs(u))
-                if c.limit is not None and abs(u) >= c.limit:
-                    self.saturated += h
-                self.fmu.set_real([self.actuator_vr], [u])
-                self.fmu.do_step(self.time, h)
-                self.controller_states = _advance_controller(c, self.controller_states, r, p, h)
+                step(r, h)
                 self.time += h
             self.time = point
 
+    def _law(self, r: float, p: float, v: float, integral: float) -> tuple[float, bool]:
+        """The force and whether it is clipped (as the C loop's ``force``)."""
+        c = self.controller
+        u = c.kp * (r - p) - c.kd * v + (c.ki * integral if c.kind == "pid" else 0.0)
+        if c.limit is not None and abs(u) > c.limit:
+            return (c.limit if u > 0 else -c.limit), True
+        return u, False
+
+    def _track(self, u: float, saturated: bool, h: float) -> None:
+        self.peak = max(self.peak, abs(u))
+        if saturated:
+            self.saturated += h
+
+    def _held(self, r: float, h: float) -> None:
+        c = self.controller
+        p, u = self.force_now(r)
+        self.peak = max(self.peak, abs(u))
+        if c.limit is not None and abs(u) >= c.limit:
+            self.saturated += h
+        self.fmu.set_real([self.actuator_vr], [u])
+        self.fmu.do_step(self.time, h)
+        self.controller_states = _advance_controller(c, self.controller_states, r, p, h)
+
+    def _extrapolated(self, r: float, h: float) -> None:
+        """As the C loop's cs_extrapolated."""
+        pid = self.controller.kind == "pid"
+        integral = float(self.controller_states[0]) if pid else 0.0
+        p, v = self.fmu.get_real([self.position_vr, self.velocity_vr])
+        u, saturated = self._law(r, p, v, integral)
+        self._track(u, saturated, h)
+        pm, vm = p, v
+        has, last_p, last_v, last_h = self.last
+        if has:
+            f = 0.5 * h / last_h
+            pm += f * (p - last_p)
+            vm += f * (v - last_v)
+            u, _ = self._law(r, pm, vm, integral)
+        self.fmu.set_real([self.actuator_vr], [u])
+        self.fmu.do_step(self.time, h)
+        if pid:
+            self.controller_states = self.controller_states.copy()
+            self.controller_states[0] += (r - pm) * h
+        self.last = (1, p, v, h)
+
+    def _rate(self, r: float, p: float, saturated: bool) -> tuple[float, float]:
+        """The force's time derivative now (and the position's), as the C loop's force_rate."""
+        c = self.controller
+        dp, dv = self.fmu.output_derivatives([self.position_vr, self.velocity_vr], [1, 1])
+        if saturated:
+            return 0.0, dp
+        return -c.kp * dp - c.kd * dv + (c.ki * (r - p) if c.kind == "pid" else 0.0), dp
+
+    def _interpolated(self, r: float, h: float) -> None:
+        """As the C loop's cs_interpolated: predict with the force's slope, correct with the
+        cubic through the force and its slope at both ends of the step."""
+        pid = self.controller.kind == "pid"
+        integral = float(self.controller_states[0]) if pid else 0.0
+        fmu, a = self.fmu, self.actuator_vr
+        p0, v0 = fmu.get_real([self.position_vr, self.velocity_vr])
+        u0, sat0 = self._law(r, p0, v0, integral)
+        self._track(u0, sat0, h)
+        fmu.set_real([a], [u0])
+        d0, dp0 = self._rate(r, p0, sat0)
+        state = fmu.get_state()
+        try:
+            fmu.set_input_derivatives([a], [1], [d0])
+            fmu.do_step(self.time, h)
+            p1, v1 = fmu.get_real([self.position_vr, self.velocity_vr])
+            u1, sat1 = self._law(r, p1, v1, integral + h * (r - 0.5 * (p0 + p1)))
+            fmu.set_real([a], [u1])
+            d1, dp1 = self._rate(r, p1, sat1)
+            if not (sat0 and sat1 and u0 == u1):
+                if sat0 or sat1:
+                    poly = [(u1 - u0) / h, 0.0, 0.0]
+                else:
+                    slope = (u1 - u0) / h
+                    poly = [d0, 2.0 * (3.0 * slope - 2.0 * d0 - d1) / h,
+                            6.0 * (d0 + d1 - 2.0 * slope) / (h * h)]
+                fmu.set_state(state)
+                fmu.set_real([a], [u0])
+                fmu.set_input_derivatives([a, a, a], [1, 2, 3], poly)
+                fmu.do_step(self.time, h)
+        finally:
+            fmu.free_state(state)
+        if pid:
+            self.controller_states = self.controller_states.copy()
+            if sat0 and sat1 and u0 == u1:
+                self.controller_states[0] += (r - 0.5 * (p0 + p1)) * h
+            else:
+                self.controller_states[0] += (r * h - 0.5 * h * (p0 + p1)
+                                              - h * h * (dp0 - dp1) / 12.0)
+
     def save(self):
         return (self.fmu.get_state(), self.time, self.controller_states.copy(), self.peak,
-                self.saturated)
+                self.saturated, self.last)
 
     def restore(self, saved) -> None:
-        state, self.time, states, self.peak, self.saturated = saved
+        state, self.time, states, self.peak, self.saturated, self.last = saved
         self.fmu.set_state(state)
         self.controller_states = states.copy()
 

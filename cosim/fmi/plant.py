@@ -1029,6 +1029,19 @@ class LoopInstance:
     def do_step(self, t: float, h: float) -> None:
         self._do(self._instance.do_step, t, h)
 
+    def set_input_derivatives(self, vrs, orders, values) -> None:
+        """fmi2SetRealInputDerivatives (FMI 2.0 Co-Simulation): the ``orders``-th time
+        derivatives of the inputs ``vrs`` over the next communication step."""
+        fmu = self._instance.fmu
+        self._do(self._instance.call, fmu.setRealInputDerivatives, list(vrs), list(orders),
+                 [float(v) for v in values])
+
+    def output_derivatives(self, vrs, orders) -> list[float]:
+        """fmi2GetRealOutputDerivatives (FMI 2.0 Co-Simulation) of the outputs ``vrs``."""
+        fmu = self._instance.fmu
+        return list(self._do(self._instance.call, fmu.getRealOutputDerivatives, list(vrs),
+                             list(orders)))
+
     @property
     def can_restore(self) -> bool:
         return self._plant.can_restore()

@@ -7,8 +7,19 @@
  * integrated by an embedded Dormand-Prince 5(4) pair with error control (Hairer, Norsett &
  * Wanner, Solving ODE I, II.4-5), restarted at every communication point (the shaper's switching
  * times, where the reference jumps).
- * Co-Simulation (cosim_cs_run): the controller's force is held over each communication step of
- * the FMU's doStep, and the controller's states advance with the position held.
+ * Co-Simulation (cosim_cs_run): the loop is closed at communication points of the FMU's doStep,
+ * in one of three couplings (Loop.coupling, chosen by cosim.control.loop from what the FMU offers):
+ *   held          the force at the step's start held over it (first order in the step);
+ *   extrapolated  the force of the measured signals extrapolated linearly from the last two
+ *                 points to the step's middle, held over it (second order, the same cost);
+ *   interpolated  a predictor-corrector step through FMI's input derivatives, output
+ *                 derivatives and FMU state: the step is taken with the force's slope at its
+ *                 start (fmi2SetRealInputDerivatives, the slope from fmi2GetRealOutputDerivatives
+ *                 of the measured signals), the law evaluated at its end, the FMU rolled back
+ *                 (fmi2SetFMUstate) and the step taken again with the cubic through the force
+ *                 and its slope at both ends (third order, two doSteps a step).
+ * The controller's integral follows the same rule (the held, extrapolated or Hermite-integrated
+ * position); the filtered derivative's states advance with the position held.
  *
  * u = kp (r - position) - kd velocity + ki integral, clipped to +-limit (limit <= 0: none);
  * the velocity is a plant variable, or the filter s / (1 + tau s)^2 applied to the position.
@@ -31,11 +42,20 @@ typedef fmi2Status (*SetReal)(fmi2Component, const fmi2ValueReference *, size_t,
 typedef fmi2Status (*GetReal)(fmi2Component, const fmi2ValueReference *, size_t, double *);
 typedef fmi2Status (*Completed)(fmi2Component, fmi2Boolean, fmi2Boolean *, fmi2Boolean *);
 typedef fmi2Status (*DoStep)(fmi2Component, double, double, fmi2Boolean);
+typedef void *fmi2FMUstate;
+typedef fmi2Status (*GetState)(fmi2Component, fmi2FMUstate *);
+typedef fmi2Status (*SetState)(fmi2Component, fmi2FMUstate);
+typedef fmi2Status (*FreeState)(fmi2Component, fmi2FMUstate *);
+typedef fmi2Status (*SetInputDerivatives)(fmi2Component, const fmi2ValueReference *, size_t,
+                                          const int *, const double *);
+typedef fmi2Status (*GetOutputDerivatives)(fmi2Component, const fmi2ValueReference *, size_t,
+                                           const int *, double *);
 
 #define MAX_STATES 256
 #define ATOL_FACTOR 1e-3 /* absolute tolerance = ATOL_FACTOR * relative, as the bundled FMUs */
 
 enum { LOOP_OK = 0, LOOP_FMI_ERROR = 1, LOOP_INTEGRATOR = 2, LOOP_EVENT = 3 };
+enum { COUPLING_HELD = 0, COUPLING_EXTRAPOLATED = 1, COUPLING_INTERPOLATED = 2 };
 
 typedef struct {
     /* the FMU */
@@ -62,6 +82,17 @@ typedef struct {
     double time, peak, saturated;
     long steps, rejected, evaluations;
     char message[256];
+    /* Co-Simulation coupling (COUPLING_*) and the FMU functions the interpolated one calls */
+    int coupling;
+    GetState get_state;
+    SetState set_state;
+    FreeState free_state;
+    SetInputDerivatives set_input_derivatives;
+    GetOutputDerivatives get_output_derivatives;
+    /* the extrapolated coupling's last point (in and out): has_last, its position and rate, and
+     * the step from it to the current point */
+    int has_last;
+    double last_p, last_v, last_h;
 } Loop;
 
 static const double C[7] = {0.0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0, 1.0};
@@ -315,38 +346,145 @@ static void filter_step(double tau, double p, double h, double *pf, double *vf) 
     *vf = e * (-a * a * h * d + (1.0 - a * h) * w);
 }
 
+/* The held coupling's step from t to t + h: the force of the measured signals now. */
+static int cs_held(Loop *L, double r, double t, double h, double *c) {
+    fmi2ValueReference vrs[2] = {L->position_vr, L->velocity_vr};
+    double m[2] = {0.0, 0.0}, u;
+    int sat;
+    if (fmi_failed(L, L->get_real(L->component, vrs, L->filtered ? 1 : 2, m), "fmi2GetReal"))
+        return LOOP_FMI_ERROR;
+    u = force(L, r, m[0], L->filtered ? c[L->pid + 1] : m[1], L->pid ? c[0] : 0.0, &sat);
+    if (fabs(u) > L->peak) L->peak = fabs(u);
+    if (sat) L->saturated += h;
+    if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &u), "fmi2SetReal") ||
+        fmi_failed(L, L->do_step(L->component, t, h, 1), "fmi2DoStep"))
+        return LOOP_FMI_ERROR;
+    if (L->pid) c[0] += (r - m[0]) * h;
+    if (L->filtered) filter_step(L->tau, m[0], h, &c[L->pid], &c[L->pid + 1]);
+    return LOOP_OK;
+}
+
+/* The extrapolated coupling's step: the measured position and rate extrapolated linearly from
+ * the last point through this one to the middle of the step (their mean over it, to second
+ * order), the force of those held. The first step of a run has no last point: held. */
+static int cs_extrapolated(Loop *L, double r, double t, double h, double *c) {
+    fmi2ValueReference vrs[2] = {L->position_vr, L->velocity_vr};
+    double m[2] = {0.0, 0.0}, u, pm, vm;
+    int sat;
+    if (fmi_failed(L, L->get_real(L->component, vrs, 2, m), "fmi2GetReal")) return LOOP_FMI_ERROR;
+    u = force(L, r, m[0], m[1], L->pid ? c[0] : 0.0, &sat);
+    if (fabs(u) > L->peak) L->peak = fabs(u);
+    if (sat) L->saturated += h;
+    pm = m[0];
+    vm = m[1];
+    if (L->has_last) {
+        double f = 0.5 * h / L->last_h;
+        pm += f * (m[0] - L->last_p);
+        vm += f * (m[1] - L->last_v);
+        u = force(L, r, pm, vm, L->pid ? c[0] : 0.0, &sat);
+    }
+    if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &u), "fmi2SetReal") ||
+        fmi_failed(L, L->do_step(L->component, t, h, 1), "fmi2DoStep"))
+        return LOOP_FMI_ERROR;
+    if (L->pid) c[0] += (r - pm) * h;
+    L->has_last = 1;
+    L->last_p = m[0];
+    L->last_v = m[1];
+    L->last_h = h;
+    return LOOP_OK;
+}
+
+/* The force's time derivative at the current point, u set: from the measured signals' output
+ * derivatives (zero where the force is clipped). dp: the position's. */
+static int force_rate(Loop *L, double r, double p, int sat, double *du, double *dp) {
+    fmi2ValueReference vrs[2] = {L->position_vr, L->velocity_vr};
+    int orders[2] = {1, 1};
+    double d[2];
+    if (fmi_failed(L, L->get_output_derivatives(L->component, vrs, 2, orders, d),
+                   "fmi2GetRealOutputDerivatives"))
+        return 1;
+    *dp = d[0];
+    *du = sat ? 0.0 : -L->kp * d[0] - L->kd * d[1] + (L->pid ? L->ki * (r - p) : 0.0);
+    return 0;
+}
+
+/* The interpolated coupling's step (predictor-corrector, see the head of this file). *state:
+ * the FMU state the step rolls back to, allocated by the first step, freed by the caller. */
+static int cs_interpolated(Loop *L, double r, double t, double h, double *c, fmi2FMUstate *state) {
+    fmi2ValueReference vrs[2] = {L->position_vr, L->velocity_vr};
+    fmi2ValueReference a[3] = {L->actuator_vr, L->actuator_vr, L->actuator_vr};
+    int orders[3] = {1, 2, 3}, sat0, sat1;
+    double m0[2], m1[2], u0, u1, d0, d1, dp0, dp1, integral = L->pid ? c[0] : 0.0, poly[3];
+    if (fmi_failed(L, L->get_real(L->component, vrs, 2, m0), "fmi2GetReal")) return LOOP_FMI_ERROR;
+    u0 = force(L, r, m0[0], m0[1], integral, &sat0);
+    if (fabs(u0) > L->peak) L->peak = fabs(u0);
+    if (sat0) L->saturated += h;
+    if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &u0), "fmi2SetReal") ||
+        force_rate(L, r, m0[0], sat0, &d0, &dp0) ||
+        fmi_failed(L, L->get_state(L->component, state), "fmi2GetFMUstate") ||
+        fmi_failed(L, L->set_input_derivatives(L->component, a, 1, orders, &d0),
+                   "fmi2SetRealInputDerivatives") ||
+        fmi_failed(L, L->do_step(L->component, t, h, 0), "fmi2DoStep") ||
+        fmi_failed(L, L->get_real(L->component, vrs, 2, m1), "fmi2GetReal"))
+        return LOOP_FMI_ERROR;
+    /* the predictor's end: the law there (the integral by the trapezoid rule) */
+    u1 = force(L, r, m1[0], m1[1], integral + h * (r - 0.5 * (m0[0] + m1[0])), &sat1);
+    if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &u1), "fmi2SetReal") ||
+        force_rate(L, r, m1[0], sat1, &d1, &dp1))
+        return LOOP_FMI_ERROR;
+    if (sat0 && sat1 && u0 == u1) { /* clipped throughout: held at the limit, as predicted */
+        if (L->pid) c[0] += (r - 0.5 * (m0[0] + m1[0])) * h;
+        return LOOP_OK;
+    }
+    if (sat0 || sat1) { /* into or out of the limit: the line between the two ends */
+        poly[0] = (u1 - u0) / h;
+        poly[1] = poly[2] = 0.0;
+    } else { /* the cubic through (u0, d0) and (u1, d1), as derivatives at the start */
+        double slope = (u1 - u0) / h;
+        poly[0] = d0;
+        poly[1] = 2.0 * (3.0 * slope - 2.0 * d0 - d1) / h;
+        poly[2] = 6.0 * (d0 + d1 - 2.0 * slope) / (h * h);
+    }
+    if (fmi_failed(L, L->set_state(L->component, *state), "fmi2SetFMUstate") ||
+        fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &u0), "fmi2SetReal") ||
+        fmi_failed(L, L->set_input_derivatives(L->component, a, 3, orders, poly),
+                   "fmi2SetRealInputDerivatives") ||
+        fmi_failed(L, L->do_step(L->component, t, h, 1), "fmi2DoStep"))
+        return LOOP_FMI_ERROR;
+    /* the integral of r - p over the step by the Hermite (corrected trapezoid) rule */
+    if (L->pid) c[0] += r * h - 0.5 * h * (m0[0] + m1[0]) - h * h * (dp0 - dp1) / 12.0;
+    return LOOP_OK;
+}
+
 /* Co-Simulation: from L->time through each of points[0..n), in communication steps of at most
- * `step`, the force held over each; levels[k] is the reference up to points[k]. c: the
+ * `step`, coupled as L->coupling says; levels[k] is the reference up to points[k]. c: the
  * controller's states, in and out. record (or NULL): c at each point. */
 int cosim_cs_run(Loop *L, int npoints, const double *points, const double *levels, double step,
                  double *c, double *record, int *done) {
-    int nc = controller_states(L);
-    fmi2ValueReference vrs[2] = {L->position_vr, L->velocity_vr};
-    for (int kpt = *done; kpt < npoints; kpt++) {
+    int nc = controller_states(L), status = LOOP_OK;
+    fmi2FMUstate state = NULL;
+    for (int kpt = *done; kpt < npoints && status == LOOP_OK; kpt++) {
         double r = levels[kpt], t_end = points[kpt];
         while (t_end - L->time > 1e-12 * fmax(1.0, t_end)) {
-            double t = L->time, h = fmin(step, t_end - t), m[2] = {0.0, 0.0}, u;
-            int sat;
+            double t = L->time, h = fmin(step, t_end - t);
             if (t_end - (t + h) < 1e-9 * step) h = t_end - t; /* no sliver of a last step */
-            if (fmi_failed(L, L->get_real(L->component, vrs, L->filtered ? 1 : 2, m),
-                           "fmi2GetReal"))
-                return LOOP_FMI_ERROR;
-            u = force(L, r, m[0], L->filtered ? c[L->pid + 1] : m[1], L->pid ? c[0] : 0.0, &sat);
-            if (fabs(u) > L->peak) L->peak = fabs(u);
-            if (sat) L->saturated += h;
-            if (fmi_failed(L, L->set_real(L->component, &L->actuator_vr, 1, &u), "fmi2SetReal") ||
-                fmi_failed(L, L->do_step(L->component, t, h, 1), "fmi2DoStep"))
-                return LOOP_FMI_ERROR;
-            if (L->pid) c[0] += (r - m[0]) * h;
-            if (L->filtered) filter_step(L->tau, m[0], h, &c[L->pid], &c[L->pid + 1]);
+            if (L->coupling == COUPLING_INTERPOLATED) status = cs_interpolated(L, r, t, h, c, &state);
+            else if (L->coupling == COUPLING_EXTRAPOLATED) status = cs_extrapolated(L, r, t, h, c);
+            else status = cs_held(L, r, t, h, c);
+            if (status != LOOP_OK) break;
             L->steps++;
             L->time = t + h;
         }
+        if (status != LOOP_OK) break;
         L->time = t_end;
         if (record && nc) memcpy(record + (size_t)kpt * nc, c, (size_t)nc * sizeof(double));
         *done = kpt + 1;
     }
-    return LOOP_OK;
+    if (state != NULL) {
+        fmi2Status freed = L->free_state(L->component, &state);
+        if (status == LOOP_OK && fmi_failed(L, freed, "fmi2FreeFMUstate")) status = LOOP_FMI_ERROR;
+    }
+    return status;
 }
 
 /* One evaluation of the right-hand side (the native path's check against cosim's Python one). */
