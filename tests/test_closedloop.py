@@ -3,8 +3,9 @@ compiled in (Kumar & Singh 2010, Sect. 5; Sect. 6.1 Eq. 8 and 6.2 Eqs. 39-41 are
 
 Through Model Exchange the closed loop is the compiled-in loop's ODE, integrated with the same
 Dormand-Prince pair at the same tolerance, so the final states agree far inside 1e-7; through
-Co-Simulation the held force makes a first-order coupling error, measured here as the step
-halves.
+Co-Simulation the coupling error is measured against that loop, at the default step and as the
+step halves, for each coupling (held force: order one; extrapolated signals: two; interpolated
+predictor-corrector: three).
 """
 
 from __future__ import annotations
@@ -91,44 +92,161 @@ def test_the_python_loop_is_the_compiled_loop():
         assert python.actuator_peak == pytest.approx(compiled.actuator_peak, rel=0.05)
 
 
-#: the coupling error at T at the default step (1/50 of the fastest period), as measured
-COUPLING = {"oscillator": (0.0521, 0.200), "crane": (0.00802, 1.20e-3)}
+#: the held force's coupling error at T at the default step (1/50 of the fastest period), as
+#: measured (the coupling before the extrapolated and interpolated ones)
+HELD = {"oscillator": (0.0521, 0.200), "crane": (0.00802, 1.20e-3)}
+#: the bound on the coupling error at T at the default step, relative to the move (1 here)
+BOUND = 1e-3
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_co_simulation_coupling_error_is_first_order_in_the_step(case):
-    """A force held over each step lags the exact loop by about half a step: halving the step
-    halves the error at T (order one). Measured: the oscillator's ratios 2.30, 2.14, 2.07 (a
-    second-order part fading), the crane's 2.002, 2.001, 2.001."""
-    loop, twin, shaper, T = loop_and_reference(case)
+def coupling_errors(case, coupling, multiples, controller=None):
+    """The coupling error at T (largest state difference against the Model Exchange loop) of
+    ``coupling`` at each multiple of the default step, and the default step."""
+    loop, twin, shaper, T = loop_and_reference(case, controller=controller)
     with loop, twin:
         exact = loop.run(shaper, T)
-    cs, twin, _, _ = loop_and_reference(case, "CoSimulation")
+    cs, twin, _, _ = loop_and_reference(case, "CoSimulation", controller=controller)
     twin.close()
     with cs:
         default = cs.step()
-        assert default == pytest.approx(STEP_FRACTION * 2 * np.pi / cs.fastest_frequency())
+        cs.coupling_override = coupling
         errors = []
-        for fraction in (1, 2, 4, 8):
-            cs.controller = dataclasses.replace(cs.controller, step=default / fraction)
+        for multiple in multiples:
+            cs.controller = dataclasses.replace(cs.controller, step=default * multiple)
             errors.append(worst(cs.run(shaper, T).states, exact.states, cs.plant.states))
-    step, error = COUPLING[case]
+    return errors, default
+
+
+def fitted_order(multiples, errors) -> float:
+    """The slope of log(error) over log(step): the coupling's order."""
+    return float(np.polyfit(np.log(multiples), np.log(errors), 1)[0])
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_co_simulation_coupling_error_at_the_default_step_is_within_the_bound(case):
+    """The bundled bare plants offer input interpolation, output derivatives and their FMU
+    state: the loop takes the interpolated coupling, whose error at T at the default step is far
+    inside 1e-3 of the move (measured 4.8e-5 on the oscillator, 7.6e-9 on the crane, where it
+    is the FMU's own integrator tolerance, 1e-8) where the held force was 0.200 and 1.20e-3."""
+    cs, twin, _, _ = loop_and_reference(case, "CoSimulation")
+    twin.close()
+    with cs:
+        assert cs.coupling() == "interpolated"
+        default = cs.step()
+        assert default == pytest.approx(STEP_FRACTION * 2 * np.pi / cs.fastest_frequency())
+    (error,), default = coupling_errors(case, None, [1])
+    (held,), _ = coupling_errors(case, "held", [1])
+    step, held_error = HELD[case]
     assert default == pytest.approx(step, rel=0.01)
-    assert errors[0] == pytest.approx(error, rel=0.02)
-    ratios = [a / b for a, b in zip(errors, errors[1:])]
-    assert all(1.95 < q < 2.35 for q in ratios) and ratios[-1] < 2.1, (errors, ratios)
+    assert held == pytest.approx(held_error, rel=0.02)
+    assert error <= BOUND and error < held / 100
 
 
-def test_co_simulation_restarts_from_saved_states_give_separate_runs():
+#: coupling -> case -> the multiples of the default step its order is measured at, and the
+#: bounds on the fitted order. The oscillator's held force has a second-order part fading (ratios
+#: 2.30, 2.14, 2.07 on halving), the interpolated coupling a fourth-order one (local slopes 3.14
+#: and 3.05 from 1 to 1/4 of the default step), so each is asserted within 0.3 of its order
+#: above, 0.1 below; the crane's interpolated error at the default step is the FMU's integrator
+#: tolerance (7.6e-9, flat below it), so its order is measured at 4 to 16 times the default step
+#: (local slopes 3.04, 3.00).
+ORDERS = {
+    "held": {"oscillator": ((1, 1 / 2, 1 / 4, 1 / 8), 0.9, 1.3),
+             "crane": ((1, 1 / 2, 1 / 4, 1 / 8), 0.9, 1.1)},
+    "extrapolated": {"oscillator": ((1, 1 / 2, 1 / 4), 1.9, 2.1),
+                     "crane": ((1, 1 / 2, 1 / 4), 1.9, 2.1)},
+    "interpolated": {"oscillator": ((1, 1 / 2, 1 / 4), 2.9, 3.3),
+                     "crane": ((16, 8, 4), 2.9, 3.3)},
+}
+
+
+@pytest.mark.parametrize("coupling", ORDERS)
+@pytest.mark.parametrize("case", CASES)
+def test_co_simulation_coupling_converges_at_its_order(case, coupling):
+    """Halving the step cuts the coupling error by 2^p: p = 1 for the held force, 2 for the
+    extrapolated signals, 3 for the interpolated predictor-corrector."""
+    multiples, low, high = ORDERS[coupling][case]
+    errors, _ = coupling_errors(case, coupling, multiples)
+    order = fitted_order(multiples, errors)
+    assert low < order < high, (errors, order)
+    assert all(a > b for a, b in zip(errors, errors[1:])), errors
+
+
+@pytest.mark.parametrize("coupling", ["held", "extrapolated", "interpolated"])
+def test_the_python_co_simulation_loop_is_the_compiled_loop(coupling):
+    """The fallback makes the same FMU calls with the same numbers as the C loop, step for step:
+    the same states at T to rounding (PD with the measured rate, and PID)."""
+    spec_controller = load_spec(SPECS / "oscillator-plant.toml").controller
+    pid = dataclasses.replace(spec_controller, kind="pid", ki=0.5)
+    for controller in (spec_controller, pid):
+        loop, twin, shaper, T = loop_and_reference("oscillator", "CoSimulation",
+                                                   controller=controller)
+        twin.close()
+        with loop:
+            loop.coupling_override = coupling
+            compiled = loop.run(shaper, T)
+            saved = closedloop.native_library
+            closedloop.native_library = lambda: None
+            try:
+                python = loop.run(shaper, T)
+            finally:
+                closedloop.native_library = saved
+        assert worst(compiled.states, python.states, loop.states) <= 1e-12
+        assert python.actuator_peak == compiled.actuator_peak
+
+
+def test_a_pid_loop_is_coupled_at_third_order_too():
+    """The integral follows the coupling: the Hermite rule over the interpolated step."""
+    pid = dataclasses.replace(load_spec(SPECS / "oscillator-plant.toml").controller,
+                              kind="pid", ki=0.5)
+    multiples = (1, 1 / 2, 1 / 4)
+    errors, _ = coupling_errors("oscillator", None, multiples, controller=pid)
+    assert errors[0] <= BOUND
+    assert 2.9 < fitted_order(multiples, errors) < 3.3, errors
+
+
+@pytest.mark.parametrize("coupling", ["held", "extrapolated", "interpolated"])
+def test_co_simulation_restarts_from_saved_states_give_separate_runs(coupling):
     loop, twin, shaper, T = loop_and_reference("crane", "CoSimulation")
     twin.close()
     variants = [Shaper(shaper.amplitudes, (*shaper.times[:3], shaper.times[3] + 1e-3,
                                            *shaper.times[4:])), Shaper.step()]
     with loop:
+        loop.coupling_override = coupling
         family = loop.run_family(shaper, variants, T)
         separate = [loop.run(s, T) for s in [shaper, *variants]]
     for a, b in zip(family, separate):
         assert a.states == b.states and a.actuator_peak == b.actuator_peak
+
+
+def test_a_co_simulation_fmu_without_state_or_derivatives_is_coupled_by_extrapolation(
+        foreign_fmus):
+    """LoadLine (its own FMI layer: no FMU state, no input or output derivatives) closed by an
+    outer PD on its command: the extrapolated coupling, second order at the held force's cost,
+    against the loop through its Model Exchange (measured: 3.1e-5 against the held force's
+    1.2e-3 at the default step; ratio 4.0 on halving)."""
+    controller = Controller("pd", "command", "q_drive", "qd_drive", 1.0, 0.5)
+    path = foreign_fmus["LoadLine"]
+    shaper = read_shaper(SPECS / "paper" / "table1-modal.toml")
+    with ClosedLoop(Plant(path, interface="ModelExchange"), controller, None, owns=True) as me:
+        exact = me.run(shaper, 12.0)
+    with ClosedLoop(Plant(path, interface="CoSimulation"), controller, None, owns=True) as cs:
+        assert cs.coupling() == "extrapolated" and not cs.plant.can_restore()
+        default = cs.step()
+        errors = {}
+        for coupling in ("held", "extrapolated"):
+            cs.coupling_override = coupling
+            errors[coupling] = []
+            for multiple in (1, 1 / 2):
+                cs.controller = dataclasses.replace(controller, step=default * multiple)
+                errors[coupling].append(worst(cs.run(shaper, 12.0).states, exact.states,
+                                              cs.plant.states))
+        cs.coupling_override = "nearest"
+        with pytest.raises(Exception, match="no Co-Simulation coupling 'nearest'"):
+            cs.run(shaper, 12.0)
+    held, extrapolated = errors["held"], errors["extrapolated"]
+    assert extrapolated[0] < held[0] / 10
+    # order two: halving the step divides the error by about four (measured 4.0)
+    assert 3.5 < extrapolated[0] / extrapolated[1] < 4.5, errors
 
 
 @pytest.mark.parametrize("case", CASES)
