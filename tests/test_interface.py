@@ -137,6 +137,14 @@ def test_info_shows_the_co_simulation_capabilities(euler):
     section = done.output.split("Co-Simulation:\n")[1]
     assert "fixed internal step: not declared" in section  # FMI 2 cannot declare it
     assert "variable step sizes: yes" in section and "can get/set state: yes" in section
+    # what a closed loop's interpolated coupling needs: the Euler FMU has neither, the bare
+    # plant both
+    assert "interpolates inputs: no" in section
+    assert "output derivatives up to order: 0" in section
+    done = CliRunner().invoke(main, ["info", str(FMUS / "ThreeMassOscillatorPlant.fmu")])
+    section = done.output.split("Co-Simulation:\n")[1]
+    assert "interpolates inputs: yes" in section
+    assert "output derivatives up to order: 1" in section
 
 
 # -- designs on the fixed-step FMUs, judged by the exact reference ---------------------------

@@ -116,8 +116,12 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
         click.echo(note)
     click.echo(f"  interface: {study.interface_reason}")
     if study.coupling is not None:
+        from cosim.control.loop import coupling_of
+
         k = study.coupling
-        click.echo(f"  loop closed at communication points every {k.step:.4g} s: coupling error "
+        name = coupling_of(spec.fmu, spec.controller)
+        click.echo(f"  loop closed at communication points every {k.step:.4g} s"
+                   + (f" ({name} coupling)" if name else "") + f": coupling error "
                    f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")
     click.echo(f"wrote {out}/shaper-*.toml, {out / RESULTS_FILE} and {report}")
 

@@ -184,7 +184,8 @@ def _co_simulation_section(plant) -> None:
     click.echo("\nCo-Simulation:")
     for key, value in capabilities.items():
         shown = (("not declared" if value is None else f"{value:g} s") if key ==
-                 "fixed internal step" else "yes" if value else "no")
+                 "fixed internal step" else str(value) if key.endswith("order")
+                 else "yes" if value else "no")
         click.echo(f"  {key}: {shown}")
 
 

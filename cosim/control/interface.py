@@ -112,7 +112,9 @@ def spoken(interface: str) -> str:
 def cs_capabilities(plant: Plant) -> dict[str, object] | None:
     """What the FMU's Co-Simulation interface declares (None without one): a fixed internal
     step (FMI 3's fixedInternalStepSize; None where not declared), variable communication steps,
-    getting and setting the FMU state, directional derivatives."""
+    getting and setting the FMU state, directional derivatives, interpolating inputs over a step
+    and the highest order of output derivatives (what a closed loop's coupling can use:
+    cosim.control.loop.ClosedLoop.coupling)."""
     element = plant.model_description.coSimulation
     if element is None:
         return None
@@ -131,6 +133,9 @@ def cs_capabilities(plant: Plant) -> dict[str, object] | None:
         "can get/set state": flag("canGetAndSetFMUstate", "canGetAndSetFMUState"),
         "directional derivatives": flag("providesDirectionalDerivative",
                                         "providesDirectionalDerivatives"),
+        "interpolates inputs": flag("canInterpolateInputs"),
+        "output derivatives up to order": int(getattr(element, "maxOutputDerivativeOrder", 0)
+                                              or 0),
     }
 
 

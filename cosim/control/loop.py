@@ -51,7 +51,7 @@ from cosim.run.settle import Window
 from cosim.shapers.filter import Shaper
 
 __all__ = ["COUPLINGS", "ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult",
-           "ControllerError", "STEP_FRACTION"]
+           "ControllerError", "STEP_FRACTION", "coupling_of"]
 
 # Default Co-Simulation communication step: this fraction of the fastest mode's period.
 STEP_FRACTION = 1 / 50
@@ -102,6 +102,17 @@ def open_plant(fmu, controller: Controller | None = None, energy: str | None = "
     except BaseException:
         plant.close()
         raise
+
+
+def coupling_of(fmu, controller: Controller) -> str | None:
+    """The coupling (a COUPLINGS name) a Co-Simulation loop of ``controller`` around ``fmu``
+    takes, for the report's words on it; None where the FMU cannot tell (unreadable, or no
+    Co-Simulation)."""
+    try:
+        with Plant(fmu, interface="CoSimulation") as plant:
+            return ClosedLoop(plant, controller).coupling(controller)
+    except Exception:  # the report says less, it does not fail
+        return None
 
 
 def check_controller(controller: Controller, plant: Plant) -> None:

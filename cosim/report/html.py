@@ -751,12 +751,18 @@ def _controller_section(study) -> str:
         restarts = ("the design's neighbouring candidates restart from saved FMU states"
                     if k.restores else "the FMU cannot get and set its state, so every design "
                     "candidate's finite-difference neighbours are co-simulated from t = 0 (slower)")
+        from cosim.control.loop import COUPLINGS, coupling_of
+
+        name = coupling_of(study.spec.fmu, c)
+        how, expected = (f"{name}: {COUPLINGS[name][0]}", f"the {name} coupling is order "
+                         f"{COUPLINGS[name][1]}") if name else ("", "")
         lines.append(
-            f"<p>Coupling: at communication points every {_number(k.step)} s, the force held "
-            f"over each step. The coupling error at T (largest state difference against "
-            f"{_e(k.against)}, first shaper, nominal parameters) is {_number(k.error, 3)} at "
-            f"this step and {_number(k.half_step_error, 3)} at half of it (order "
-            f"{_number(k.order, 2)}; a held force is order one); {_e(restarts)}.</p>")
+            f"<p>Coupling: at communication points every {_number(k.step)} s"
+            + (f", {_e(how)}" if how else "") + ". The coupling error at T (largest state "
+            f"difference against {_e(k.against)}, first shaper, nominal parameters) is "
+            f"{_number(k.error, 3)} at this step and {_number(k.half_step_error, 3)} at half of "
+            f"it (order {_number(k.order, 2)}" + (f"; {_e(expected)}" if expected else "")
+            + f"); {_e(restarts)}.</p>")
     if study.actuator:
         head = "<tr><th class=\"name\">shaper</th><th>worst sample</th>"
         head += f"<th>peak |{_e(c.actuator)}|</th>"

@@ -142,7 +142,12 @@ def controller_entry(study) -> dict:
              "velocity": c.velocity, "kp": c.kp, "kd": c.kd, "ki": c.ki, "limit": c.limit,
              "coupling": "communication points" if study.coupling else "exact (Model Exchange)"}
     if study.coupling is not None:
+        from cosim.control.loop import COUPLINGS, coupling_of
+
         k = study.coupling
+        name = coupling_of(study.spec.fmu, c)
+        entry.update({"coupling_scheme": name,
+                      "coupling_scheme_order": COUPLINGS[name][1] if name else None})
         entry.update({"step": k.step, "coupling_error": k.error,
                       "coupling_error_half_step": k.half_step_error, "coupling_order": k.order,
                       "coupling_error_against": k.against, "restarts_from_saved_states": k.restores})
