@@ -11,14 +11,23 @@ oscillator at k = 1, Table 3 on the crane at ratio = 5), this times one run to T
                right-hand side of a few fmpy calls per evaluation
   cs-native    the bare plant's Co-Simulation, the loop closed at communication points of
                1/50 of the fastest mode's period, in C
-  cs-python    the same coupling loop in Python (three fmpy calls per communication step)
+  cs-python    the same coupling loop in Python (the same FMU calls, through fmpy)
 
 in interleaved rounds (the order rotates each round), and reports medians over rounds of each
 method's time per run and per communication step, and the ratios to the compiled-in run
 against the targets: a Model Exchange loop at most 3x the compiled-in run; a Co-Simulation
 coupling loop at most 3x the compiled-in run per communication step (the compiled-in run's
 steps are the shaper's intervals). Before timing, the final states of every method are checked
-against the compiled-in run. Exits 0 either way.
+against the compiled-in run.
+
+Then the Co-Simulation couplings side by side (cosim.control.loop.COUPLINGS), at the default
+step, in C: the held force (the coupling before), the extrapolated signals and the interpolated
+predictor-corrector (what the bundled bare plants take): each one's coupling error at T against
+the Model Exchange loop (largest state difference, relative to the move of 1), its order fitted
+over the default step and two halvings (the crane's interpolated error sits on its FMU's
+integrator tolerance there, so over 16, 8 and 4 times the step), and its cost per run as a ratio
+to the held force's, in interleaved rounds. Targets: an error <= 1e-3 of the move at no more than
+3x the held force's cost. Exits 0 either way.
 
 numba is not measured: it is not a dependency, and a numba loop would need the FMU's functions
 as ctypes pointers as well, with a JIT compile of about a second in every worker process where
@@ -35,6 +44,8 @@ import statistics
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -142,6 +153,62 @@ def case(name: str, rounds: int, quick: bool) -> None:
     cs.close()
 
 
+COUPLING_TARGETS = (1e-3, 3.0)  # error relative to the move, cost relative to the held force
+
+
+def couplings(name: str, rounds: int, quick: bool) -> None:
+    spec_name, _, shaper_name, parameters = CASES[name]
+    spec = load_spec(ROOT / "specs" / spec_name)
+    shaper = read_shaper(ROOT / "specs" / "paper" / shaper_name)
+    T = spec.final_time
+    me = ClosedLoop(Plant(spec.fmu, interface="ModelExchange"), spec.controller, spec.energy,
+                    owns=True)
+    cs = ClosedLoop(Plant(spec.fmu, interface="CoSimulation"), spec.controller, spec.energy,
+                    owns=True)
+    for loop in (me, cs):
+        loop.set_parameters(parameters)
+    exact = me.run(shaper, T)
+    step = cs.step()
+    best = cs.coupling()
+
+    def run(coupling: str, multiple: float = 1.0):
+        cs.coupling_override = coupling
+        cs.controller = dataclasses.replace(spec.controller, step=step * multiple)
+        return cs.run(shaper, T)
+
+    def error(coupling: str, multiple: float = 1.0) -> float:
+        result = run(coupling, multiple)
+        return max(abs(result.states[n] - exact.states[n]) for n in cs.plant.states)
+
+    names = list(closedloop.COUPLINGS)
+    errors, orders = {}, {}
+    for coupling in names:
+        errors[coupling] = error(coupling)
+        multiples = ((16, 8, 4) if name == "crane" and coupling == "interpolated"
+                     else (1, 1 / 2, 1 / 4))
+        fitted = [error(coupling, m) for m in multiples]
+        orders[coupling] = float(np.polyfit(np.log(multiples), np.log(fitted), 1)[0])
+    repeat = 5 if quick else 50
+    times = {coupling: [] for coupling in names}
+    for r in range(rounds):
+        for coupling in names[r % len(names):] + names[: r % len(names)]:
+            times[coupling].append(timed(lambda c=coupling: run(c), repeat))
+    median = {c: statistics.median(t) for c, t in times.items()}
+    print(f"  {name}: default communication step {step:.4g} s; the loop takes the {best} "
+          f"coupling")
+    for coupling in names:
+        print(f"  {name:<10} {coupling:<13} error at T {errors[coupling]:9.3e} of the move, "
+              f"order {orders[coupling]:4.2f}, {median[coupling] * 1e3:8.3f} ms per run, "
+              f"{median[coupling] / median['held']:5.2f}x the held force's cost")
+    bound, cost = COUPLING_TARGETS
+    met = errors[best] <= bound and median[best] / median["held"] <= cost
+    print(f"  {name:<10} {best}: error {errors[best]:.2e} (target <= {bound:g}), cost "
+          f"{median[best] / median['held']:.2f}x the held force (target <= {cost:g}x): "
+          f"{'met' if met else 'MISSED'}")
+    me.close()
+    cs.close()
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and rounds")
@@ -150,6 +217,9 @@ def main() -> int:
     rounds = options.rounds or (2 if options.quick else 5)
     for name in CASES:
         case(name, rounds, options.quick)
+    print("Co-Simulation couplings at the default step:")
+    for name in CASES:
+        couplings(name, rounds, options.quick)
     return 0
 
 

@@ -53,6 +53,8 @@ typedef struct {
     double *v;
     double *du; /* du[i * MAX_INPUT_ORDER + k - 1]: the k-th derivative of input i (zero else) */
     double *u0; /* the inputs at the start of the current communication step */
+    int *inputs, ninputs; /* the value references of the inputs */
+    double *dv, *dres;    /* work space of fmi2GetRealOutputDerivatives, nv each */
     /* integrator work space */
     double *x, *xn, *k[7], *err, *tmp;
 } Instance;
@@ -154,16 +156,21 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->v = (double *)calloc((size_t)M->nv, sizeof(double));
     c->du = (double *)calloc((size_t)M->nv * MAX_INPUT_ORDER, sizeof(double));
     c->u0 = (double *)calloc((size_t)M->nv, sizeof(double));
+    c->inputs = (int *)calloc((size_t)M->nv, sizeof(int));
+    c->dv = (double *)calloc((size_t)M->nv, sizeof(double));
+    c->dres = (double *)calloc((size_t)M->nv, sizeof(double));
     c->x = (double *)calloc((size_t)nx, sizeof(double));
     c->xn = (double *)calloc((size_t)nx, sizeof(double));
     c->err = (double *)calloc((size_t)nx, sizeof(double));
     c->tmp = (double *)calloc((size_t)nx, sizeof(double));
     for (i = 0; i < 7; i++) c->k[i] = (double *)calloc((size_t)nx, sizeof(double));
-    if (!c->name || !c->v || !c->du || !c->u0 || !c->x || !c->xn || !c->err || !c->tmp || !c->k[6]) {
+    if (!c->name || !c->v || !c->du || !c->u0 || !c->inputs || !c->dv || !c->dres || !c->x || !c->xn || !c->err || !c->tmp || !c->k[6]) {
         fmi2FreeInstance(c);
         return NULL;
     }
     strcpy(c->name, instanceName);
+    for (i = 0; i < M->nv; i++)
+        if (M->vars[i].kind == VK_INPUT) c->inputs[c->ninputs++] = i;
     c->type = fmuType;
     c->loggingOn = loggingOn ? 1 : 0;
     set_start_values(c);
@@ -174,7 +181,7 @@ void fmi2FreeInstance(fmi2Component comp) {
     Instance *c = (Instance *)comp;
     int i;
     if (!c) return;
-    free(c->name); free(c->v); free(c->du); free(c->u0); free(c->x); free(c->xn); free(c->err); free(c->tmp);
+    free(c->name); free(c->v); free(c->du); free(c->u0); free(c->inputs); free(c->dv); free(c->dres); free(c->x); free(c->xn); free(c->err); free(c->tmp);
     for (i = 0; i < 7; i++) free(c->k[i]);
     free(c);
 }
@@ -606,33 +613,31 @@ static double initial_step(Instance *c, const double *x, const double *f0, doubl
 static int inputs_move(const Instance *c) {
     int i, k;
     if (!M->interpolates_inputs) return 0;
-    for (i = 0; i < M->nv; i++)
-        if (M->vars[i].kind == VK_INPUT)
-            for (k = 0; k < MAX_INPUT_ORDER; k++)
-                if (c->du[i * MAX_INPUT_ORDER + k] != 0.0) return 1;
+    for (i = 0; i < c->ninputs; i++)
+        for (k = 0; k < MAX_INPUT_ORDER; k++)
+            if (c->du[c->inputs[i] * MAX_INPUT_ORDER + k] != 0.0) return 1;
     return 0;
 }
 
 /* The inputs at s after the start of the step (their start values in c->u0), into c->v. */
 static void inputs_at(Instance *c, double s) {
     int i;
-    for (i = 0; i < M->nv; i++)
-        if (M->vars[i].kind == VK_INPUT) {
-            const double *d = c->du + (size_t)i * MAX_INPUT_ORDER;
-            c->v[i] = c->u0[i] + s * (d[0] + s * (d[1] / 2.0 + s * d[2] / 6.0));
-        }
+    for (i = 0; i < c->ninputs; i++) {
+        int j = c->inputs[i];
+        const double *d = c->du + (size_t)j * MAX_INPUT_ORDER;
+        c->v[j] = c->u0[j] + s * (d[0] + s * (d[1] / 2.0 + s * d[2] / 6.0));
+    }
 }
 
 /* After a step of length s: the inputs and their derivatives are the polynomial's at its end. */
 static void inputs_shift(Instance *c, double s) {
     int i;
     inputs_at(c, s);
-    for (i = 0; i < M->nv; i++)
-        if (M->vars[i].kind == VK_INPUT) {
-            double *d = c->du + (size_t)i * MAX_INPUT_ORDER;
-            d[0] += s * (d[1] + s * d[2] / 2.0);
-            d[1] += s * d[2];
-        }
+    for (i = 0; i < c->ninputs; i++) {
+        double *d = c->du + (size_t)c->inputs[i] * MAX_INPUT_ORDER;
+        d[0] += s * (d[1] + s * d[2] / 2.0);
+        d[1] += s * d[2];
+    }
 }
 
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
@@ -759,6 +764,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueRefer
     int j;
     if (!c) return fmi2Error;
     if (nvr == 0) return fmi2OK;
+    dv = c->dv;
+    dres = c->dres;
     if (!M->interpolates_inputs || !M->tangent)
         FAIL(c, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder=0)");
     if (require(c, "fmi2GetRealOutputDerivatives", INIT_OR_RUN)) return fmi2Error;
@@ -770,16 +777,13 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueRefer
             FAIL(c, "fmi2GetRealOutputDerivatives: order %d of %s (maxOutputDerivativeOrder=1)",
                  (int)order[i], M->vars[vr[i]].name);
     }
-    dv = (double *)calloc((size_t)M->nv, sizeof(double));
-    dres = (double *)calloc((size_t)M->nv, sizeof(double));
-    if (!dv || !dres) { free(dv); free(dres); FAIL(c, "fmi2GetRealOutputDerivatives: out of memory"); }
+    memset(dv, 0, (size_t)M->nv * sizeof(double));
     update(c); /* der(x) at the current states and inputs */
     for (j = 0; j < M->nx; j++) dv[M->x0 + j] = c->v[M->dx0 + j];
-    for (j = 0; j < M->nv; j++)
-        if (M->vars[j].kind == VK_INPUT) dv[j] = c->du[(size_t)j * MAX_INPUT_ORDER];
+    for (j = 0; j < c->ninputs; j++)
+        dv[c->inputs[j]] = c->du[(size_t)c->inputs[j] * MAX_INPUT_ORDER];
     M->tangent(c->v, dv, dres);
     for (i = 0; i < nvr; i++) value[i] = dres[vr[i]];
-    free(dv); free(dres);
     return fmi2OK;
 }
 
