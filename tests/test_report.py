@@ -487,6 +487,32 @@ def test_a_performance_expression_is_named_f_and_no_energy_is_invented(study):
     assert "closed loop's energy is the plant's E" in render(with_energy, [])
 
 
+@pytest.mark.parametrize("fmu, coupling, order", [
+    ("ThreeMassOscillatorPlant.fmu", "interpolated", 3),  # input and output derivatives, state
+    ("ThreeMassOscillator.fmu", "extrapolated", 2),  # the compiled-in loop offers neither
+])
+def test_a_co_simulation_loop_names_its_coupling(study, fmu, coupling, order):
+    """The controller paragraph, results.json and the coupling figures name the coupling the
+    loop took (cosim.control.loop.COUPLINGS) and its order. The compiled-in FMU stands in for a
+    plant without input interpolation: its input r takes the controller's force here."""
+    import dataclasses
+
+    from cosim.report.outputs import results_document
+    from cosim.robust.demand import CouplingAccuracy
+
+    measured = ("drive_pos", "drive_vel") if coupling == "interpolated" else ("x1", "v1")
+    actuator = "force" if coupling == "interpolated" else "r"
+    controller = Controller("pd", actuator, *measured, 5.0, 0.1)
+    spec = dataclasses.replace(study.spec, fmu=ROOT / "fmus" / fmu, controller=controller)
+    accuracy = CouplingAccuracy(0.05, 4.8e-5, 5.4e-6, "the Model Exchange loop", True)
+    coupled = dataclasses.replace(study, spec=spec, actuator={}, coupling=accuracy)
+    text = render(coupled, [])
+    paragraph = re.search(r"<p>Coupling: (.*?)</p>", text, re.S).group(1)
+    assert f"{coupling}: " in paragraph and f"the {coupling} coupling is order {order}" in paragraph
+    entry = results_document(coupled)["controller"]
+    assert entry["coupling_scheme"] == coupling and entry["coupling_scheme_order"] == order
+
+
 def test_notebook_views_carry_a_table_and_a_figure(study):
     """The _repr_html_ of a study (cosim.Study and its result), an evaluation and a shaper."""
     import cosim
