@@ -332,6 +332,31 @@ def test_a_trajectory_records_reference_force_and_controller_states():
     assert np.max(np.abs(integral - trajectory["controller.integral"])) < 0.03
 
 
+def test_a_mode_too_fast_for_the_extrapolation_holds_the_force():
+    """An outer PD with a strong rate gain around the compiled-in loop (which interpolates no
+    input) puts a real mode at -49.9 /s: at a step of 0.03 s (|eigenvalue| x step = 1.5) the
+    extrapolated signals diverge (measured 1.5e90) where the held force stays within 1e-3
+    (9.4e-4), so the loop holds it there; at 0.005 s (0.25) it extrapolates."""
+    controller = Controller("pd", "r", "x1", "v1", 1.0, 10.0)
+    shaper = Shaper.step()
+    with ClosedLoop(Plant(FMUS / "ThreeMassOscillator.fmu", interface="ModelExchange"),
+                    controller, None, owns=True) as me:
+        exact = me.run(shaper, 12.0)
+    with ClosedLoop(Plant(FMUS / "ThreeMassOscillator.fmu", interface="CoSimulation"),
+                    controller, None, owns=True) as cs:
+        assert np.max(np.abs(cs.eigenvalues())) == pytest.approx(49.88, rel=1e-3)
+        errors = {}
+        for step, chosen in ((0.005, "extrapolated"), (0.03, "held")):
+            cs.controller = dataclasses.replace(controller, step=step)
+            assert cs.coupling() == chosen
+            errors[chosen] = worst(cs.run(shaper, 12.0).states, exact.states, cs.plant.states)
+        cs.coupling_override = "extrapolated"
+        diverged = worst(cs.run(shaper, 12.0).states, exact.states, cs.plant.states)
+    # the held force's first-order error at 0.03 s (9.4e-4), the extrapolation's second-order
+    # one at 0.005 s (measured 1.3e-6), and the divergence the limit avoids
+    assert errors["held"] < 2e-3 and errors["extrapolated"] < 1e-5 and diverged > 1.0
+
+
 def test_a_plant_without_model_exchange_needs_a_step():
     controller = Controller("pd", "force", "drive_pos", "drive_vel", 5.0, 0.1)
     loop = ClosedLoop(Plant(FMUS / "ThreeMassOscillatorPlant.fmu", interface="CoSimulation"),
@@ -340,6 +365,11 @@ def test_a_plant_without_model_exchange_needs_a_step():
         loop.kinds = ["CoSimulation"]
         with pytest.raises(Exception, match=r"give the communication step as \[controller\] step"):
             loop.step()
+        # without Model Exchange nothing tells whether a step is safe to extrapolate over; an
+        # FMU that interpolates its input still takes the interpolated coupling
+        assert loop.coupling() == "interpolated"
+        loop.plant.model_description.coSimulation.canInterpolateInputs = False
+        assert loop.coupling() == "held"
 
 
 REDUCED = """

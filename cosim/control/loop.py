@@ -20,11 +20,16 @@ the optimizer and the evaluation run unchanged on it.
     start (input derivatives; the slope from the measured signals' output derivatives),
     the law evaluated at its end, the FMU rolled back and the step taken again with the cubic
     through the force and its slope at both ends. Third order in the step, two doSteps a step.
-  * ``extrapolated`` otherwise (any FMU): the measured position and rate extrapolated linearly
-    from the last point to the middle of the step, their force held. Second order, the cost of
-    holding the force; its stability region on a fast real mode is half the held one's.
-  * ``held`` with the filtered derivative (the filter is advanced with the position held) or
-    when asked for (``coupling_override``): the force at the step's start held. First order.
+  * ``extrapolated`` otherwise, where the FMU has Model Exchange to find the closed loop's modes
+    from and the fastest mode's |eigenvalue| times the step is at most EXTRAPOLATION_LIMIT: the
+    measured position and rate extrapolated linearly from the last point to the middle of the
+    step, their force held. Second order, the cost of holding the force; its stability region on
+    a fast real mode is half the held force's (measured: a real mode at -50 /s diverges from a
+    step of 0.03 s, where the held force stays within 1e-3), hence the limit.
+  * ``held`` otherwise: without Model Exchange (no modes to check the step against), with a mode
+    too fast for the extrapolation, with the filtered derivative (the filter is advanced with the
+    position held), or when asked for (``coupling_override``): the force at the step's start
+    held. First order.
 - The linearization is the plant's Model Exchange functions composed with the control law
   (``ClosedLoopFunctions``); the closed loop's energy output is the plant's energy plus the
   controller's virtual spring 0.5 kp (position - r)^2, so M and K, the modes and the modal
@@ -51,10 +56,14 @@ from cosim.run.settle import Window
 from cosim.shapers.filter import Shaper
 
 __all__ = ["COUPLINGS", "ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult",
-           "ControllerError", "STEP_FRACTION", "coupling_of"]
+           "ControllerError", "EXTRAPOLATION_LIMIT", "STEP_FRACTION", "coupling_of"]
 
 # Default Co-Simulation communication step: this fraction of the fastest mode's period.
 STEP_FRACTION = 1 / 50
+# The extrapolated coupling only where the closed loop's fastest |eigenvalue| x step is at most
+# this (half its stability limit on the real axis: measured, the error there is still far below
+# the held force's, and grows past it by |eigenvalue| x step = 1)
+EXTRAPOLATION_LIMIT = 0.5
 # The Co-Simulation couplings (cosim.control.runs.CoSimulationRun): name -> (what it does, its
 # order in the step)
 COUPLINGS = {
@@ -185,6 +194,7 @@ class ClosedLoop:
         self.states = [*plant.states, *controller.states]
         self._gains: dict[str, float] = {}
         self._steps: dict[tuple, float] = {}
+        self._eigenvalues: dict[tuple, np.ndarray] = {}
         self._aliases: dict[str, str] | None = None
         self._layouts: dict[Controller, dict] = {}
         self.loop_structs: dict[tuple, object] = {}
@@ -365,7 +375,14 @@ class ClosedLoop:
                 and cs.canGetAndSetFMUstate
                 and {controller.position, controller.velocity} <= outputs):
             return "interpolated"
-        return "extrapolated"
+        if "ModelExchange" not in self.kinds:
+            return "held"
+        try:
+            fastest = float(np.max(np.abs(self.eigenvalues()), initial=0.0))
+            step = self.step(controller)
+        except BadInput:
+            return "held"
+        return "extrapolated" if fastest * step <= EXTRAPOLATION_LIMIT else "held"
 
     def step(self, controller: Controller | None = None) -> float:
         """The Co-Simulation communication step: ``[controller] step``, or STEP_FRACTION of the
@@ -385,13 +402,7 @@ class ClosedLoop:
         if "ModelExchange" not in self.kinds:
             raise BadInput(f"{self.name} has no Model Exchange interface to find its modes from; "
                            "give the communication step as [controller] step")
-        from cosim.modes.linearize import linearize
-
-        functions = self.model_functions(energy_output=None)
-        try:
-            eigenvalues = np.linalg.eigvals(np.asarray(linearize(functions, np.zeros(1)).A))
-        finally:
-            functions.close()
+        eigenvalues = self.eigenvalues()
         oscillating = eigenvalues[np.abs(eigenvalues.imag) > 1e-9 * np.abs(eigenvalues)]
         chosen = oscillating if oscillating.size else eigenvalues
         fastest = float(np.max(np.abs(chosen), initial=0.0))
@@ -399,6 +410,22 @@ class ClosedLoop:
             raise BadInput(f"the closed loop of {self.name} has no mode to take the "
                            "communication step from; give it as [controller] step")
         return fastest
+
+    def eigenvalues(self) -> np.ndarray:
+        """The closed loop's eigenvalues at the equilibrium of r = 0 at the current parameters
+        and gains (from the Model Exchange linearization), worked out once for each."""
+        controller = dataclasses.replace(self.current_controller(), step=None)
+        key = (controller, tuple(sorted(self.parameter_values.items())))
+        if key not in self._eigenvalues:
+            from cosim.modes.linearize import linearize
+
+            functions = self.model_functions(energy_output=None)
+            try:
+                self._eigenvalues[key] = np.linalg.eigvals(
+                    np.asarray(linearize(functions, np.zeros(1)).A))
+            finally:
+                functions.close()
+        return self._eigenvalues[key]
 
     # -- linearization -------------------------------------------------------------------
 
