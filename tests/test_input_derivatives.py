@@ -9,6 +9,7 @@ from pathlib import Path
 
 import fmpy
 import pytest
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -19,8 +20,12 @@ def slave(name: str, tmp_path, log: list[str] | None = None) -> tuple[FMU2Slave,
     """A started Co-Simulation instance of the bundled ``name`` and its value references;
     ``log`` collects the FMU's messages."""
     from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
 
     folder = fmpy.extract(str(FMUS / name), str(tmp_path / name))
     md = fmpy.read_model_description(folder)
@@ -115,7 +120,7 @@ def test_what_the_plant_cannot_interpolate_it_refuses(tmp_path, call, message):
     log: list[str] = []
     fmu, vr = slave("ThreeMassOscillatorPlant.fmu", tmp_path, log)
     try:
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException):
             call(fmu, vr)
         assert message in log[-1], log
     finally:
@@ -127,10 +132,10 @@ def test_the_compiled_in_loops_hold_their_input(tmp_path):
     log: list[str] = []
     fmu, vr = slave("ThreeMassOscillator.fmu", tmp_path, log)
     try:
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException):
             fmu.setRealInputDerivatives([vr["r"]], [1], [1.0])
         assert "canInterpolateInputs=false" in log[-1]
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException):
             fmu.getRealOutputDerivatives([vr["y"]], [1])
         assert "maxOutputDerivativeOrder=0" in log[-1]
     finally:

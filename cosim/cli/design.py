@@ -119,7 +119,8 @@ def design_command(spec_file, out_dir, workers, scheduler, force, resume, skip_f
         from cosim.control.loop import coupling_of
 
         k = study.coupling
-        name = coupling_of(spec.fmu, spec.controller)
+        name = coupling_of(spec.fmu, spec.controller, {**spec.parameters, **spec.nominal},
+                           k.step)
         click.echo(f"  loop closed at communication points every {k.step:.4g} s"
                    + (f" ({name} coupling)" if name else "") + f": coupling error "
                    f"at T {k.error:.3g} ({k.half_step_error:.3g} at half the step)")

@@ -113,13 +113,19 @@ def open_plant(fmu, controller: Controller | None = None, energy: str | None = "
         raise
 
 
-def coupling_of(fmu, controller: Controller) -> str | None:
+def coupling_of(fmu, controller: Controller, parameters: dict[str, float] | None = None,
+                step: float | None = None) -> str | None:
     """The coupling (a COUPLINGS name) a Co-Simulation loop of ``controller`` around ``fmu``
-    takes, for the report's words on it; None where the FMU cannot tell (unreadable, or no
-    Co-Simulation)."""
+    takes at ``parameters`` and the communication ``step`` (default: the controller's, else the
+    default step), for the report's words on it; None where the FMU cannot tell (unreadable, or
+    no Co-Simulation)."""
+    if step is not None:
+        controller = dataclasses.replace(controller, step=step)
     try:
         with Plant(fmu, interface="CoSimulation") as plant:
-            return ClosedLoop(plant, controller).coupling(controller)
+            loop = ClosedLoop(plant, controller)
+            loop.set_parameters(dict(parameters or {}))
+            return loop.coupling(loop.current_controller())
     except Exception:  # the report says less, it does not fail
         return None
 

@@ -753,7 +753,8 @@ def _controller_section(study) -> str:
                     "candidate's finite-difference neighbours are co-simulated from t = 0 (slower)")
         from cosim.control.loop import COUPLINGS, coupling_of
 
-        name = coupling_of(study.spec.fmu, c)
+        name = coupling_of(study.spec.fmu, c, {**study.spec.parameters, **study.spec.nominal},
+                           k.step)
         how, expected = (f"{name}: {COUPLINGS[name][0]}", f"the {name} coupling is order "
                          f"{COUPLINGS[name][1]}") if name else ("", "")
         lines.append(

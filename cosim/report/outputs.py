@@ -145,7 +145,8 @@ def controller_entry(study) -> dict:
         from cosim.control.loop import COUPLINGS, coupling_of
 
         k = study.coupling
-        name = coupling_of(study.spec.fmu, c)
+        name = coupling_of(study.spec.fmu, c, {**study.spec.parameters, **study.spec.nominal},
+                           k.step)
         entry.update({"coupling_scheme": name,
                       "coupling_scheme_order": COUPLINGS[name][1] if name else None})
         entry.update({"step": k.step, "coupling_error": k.error,
