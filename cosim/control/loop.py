@@ -10,9 +10,26 @@ the optimizer and the evaluation run unchanged on it.
   uses) and restarted at every switching time of the shaper. The loop runs in compiled code
   (cosim.control.native) calling the FMU binary's own functions; in Python where that cannot be built
   (the runs themselves: cosim.control.runs).
-- Co-Simulation plants: the loop is closed at communication points, the controller's force held
-  over each step (``[controller] step``, default ``STEP_FRACTION`` of the fastest closed-loop
-  mode's period). Holding the input makes the coupling error first order in the step.
+- Co-Simulation plants: the loop is closed at communication points (``[controller] step``,
+  default ``STEP_FRACTION`` of the fastest closed-loop mode's period), in the best coupling the
+  FMU allows (``COUPLINGS``, ``ClosedLoop.coupling``):
+
+  * ``interpolated`` where the FMU (FMI 2.0) declares canInterpolateInputs, a
+    maxOutputDerivativeOrder of at least 1 and canGetAndSetFMUstate and the measured signals
+    are outputs (the bundled bare plants): each step is predicted with the force's slope at its
+    start (input derivatives; the slope from the measured signals' output derivatives),
+    the law evaluated at its end, the FMU rolled back and the step taken again with the cubic
+    through the force and its slope at both ends. Third order in the step, two doSteps a step.
+  * ``extrapolated`` otherwise, where the FMU has Model Exchange to find the closed loop's modes
+    from and the fastest mode's |eigenvalue| times the step is at most EXTRAPOLATION_LIMIT: the
+    measured position and rate extrapolated linearly from the last point to the middle of the
+    step, their force held. Second order, the cost of holding the force; its stability region on
+    a fast real mode is half the held force's (measured: a real mode at -50 /s diverges from a
+    step of 0.03 s, where the held force stays within 1e-3), hence the limit.
+  * ``held`` otherwise: without Model Exchange (no modes to check the step against), with a mode
+    too fast for the extrapolation, with the filtered derivative (the filter is advanced with the
+    position held), or when asked for (``coupling_override``): the force at the step's start
+    held. First order.
 - The linearization is the plant's Model Exchange functions composed with the control law
   (``ClosedLoopFunctions``); the closed loop's energy output is the plant's energy plus the
   controller's virtual spring 0.5 kp (position - r)^2, so M and K, the modes and the modal
@@ -38,11 +55,24 @@ from cosim.run.schedule import restart_point, run_schedule, switch_points
 from cosim.run.settle import Window
 from cosim.shapers.filter import Shaper
 
-__all__ = ["ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult", "ControllerError",
-           "STEP_FRACTION"]
+__all__ = ["COUPLINGS", "ClosedLoop", "ClosedLoopFunctions", "ClosedLoopResult",
+           "ControllerError", "EXTRAPOLATION_LIMIT", "STEP_FRACTION", "coupling_of"]
 
 # Default Co-Simulation communication step: this fraction of the fastest mode's period.
 STEP_FRACTION = 1 / 50
+# The extrapolated coupling only where the closed loop's fastest |eigenvalue| x step is at most
+# this (half its stability limit on the real axis: measured, the error there is still far below
+# the held force's, and grows past it by |eigenvalue| x step = 1)
+EXTRAPOLATION_LIMIT = 0.5
+# The Co-Simulation couplings (cosim.control.runs.CoSimulationRun): name -> (what it does, its
+# order in the step)
+COUPLINGS = {
+    "held": ("the force held over each step", 1),
+    "extrapolated": ("the measured signals extrapolated linearly to each step's middle, their "
+                     "force held", 2),
+    "interpolated": ("predictor-corrector steps, the force a cubic through FMI input derivatives, "
+                     "rolled back through the FMU state", 3),
+}
 _OWN = object()  # model_functions' default: the loop's own energy output
 
 
@@ -81,6 +111,23 @@ def open_plant(fmu, controller: Controller | None = None, energy: str | None = "
     except BaseException:
         plant.close()
         raise
+
+
+def coupling_of(fmu, controller: Controller, parameters: dict[str, float] | None = None,
+                step: float | None = None) -> str | None:
+    """The coupling (a COUPLINGS name) a Co-Simulation loop of ``controller`` around ``fmu``
+    takes at ``parameters`` and the communication ``step`` (default: the controller's, else the
+    default step), for the report's words on it; None where the FMU cannot tell (unreadable, or
+    no Co-Simulation)."""
+    if step is not None:
+        controller = dataclasses.replace(controller, step=step)
+    try:
+        with Plant(fmu, interface="CoSimulation") as plant:
+            loop = ClosedLoop(plant, controller)
+            loop.set_parameters(dict(parameters or {}))
+            return loop.coupling(loop.current_controller())
+    except Exception:  # the report says less, it does not fail
+        return None
 
 
 def check_controller(controller: Controller, plant: Plant) -> None:
@@ -153,9 +200,12 @@ class ClosedLoop:
         self.states = [*plant.states, *controller.states]
         self._gains: dict[str, float] = {}
         self._steps: dict[tuple, float] = {}
+        self._eigenvalues: dict[tuple, np.ndarray] = {}
         self._aliases: dict[str, str] | None = None
         self._layouts: dict[Controller, dict] = {}
         self.loop_structs: dict[tuple, object] = {}
+        # a Co-Simulation coupling to use instead of the best one (a COUPLINGS name), or None
+        self.coupling_override: str | None = None
         if plant.interface == "ModelExchange" and (plant.model_description.numberOfEventIndicators or 0) > 0:
             raise BadInput(f"{plant.name} has event indicators, which cosim's Model Exchange "
                            "loop does not locate; close the loop through Co-Simulation "
@@ -309,7 +359,36 @@ class ClosedLoop:
         native = native_library()
         if self.interface == "ModelExchange":
             return ModelExchangeRun(self, controller, stop_time, initial, native)
-        return CoSimulationRun(self, controller, stop_time, initial, native, self.step(controller))
+        return CoSimulationRun(self, controller, stop_time, initial, native, self.step(controller),
+                               self.coupling(controller))
+
+    def coupling(self, controller: Controller | None = None) -> str:
+        """The Co-Simulation coupling of runs with ``controller`` (a COUPLINGS name): the
+        override where one is set, else ``interpolated`` where the FMU offers what it needs (see
+        the module docstring), ``held`` with the filtered derivative, else ``extrapolated``."""
+        if self.coupling_override is not None:
+            if self.coupling_override not in COUPLINGS:
+                raise BadInput(f"no Co-Simulation coupling {self.coupling_override!r}; "
+                               f"known: {', '.join(COUPLINGS)}")
+            return self.coupling_override
+        controller = controller or self.controller
+        if controller.filtered:
+            return "held"
+        cs = self.plant.model_description.coSimulation
+        outputs = {v.name for v in self.plant.outputs}
+        if (str(self.fmi_version).startswith("2") and cs is not None
+                and cs.canInterpolateInputs and (cs.maxOutputDerivativeOrder or 0) >= 1
+                and cs.canGetAndSetFMUstate
+                and {controller.position, controller.velocity} <= outputs):
+            return "interpolated"
+        if "ModelExchange" not in self.kinds:
+            return "held"
+        try:
+            fastest = float(np.max(np.abs(self.eigenvalues()), initial=0.0))
+            step = self.step(controller)
+        except BadInput:
+            return "held"
+        return "extrapolated" if fastest * step <= EXTRAPOLATION_LIMIT else "held"
 
     def step(self, controller: Controller | None = None) -> float:
         """The Co-Simulation communication step: ``[controller] step``, or STEP_FRACTION of the
@@ -329,13 +408,7 @@ class ClosedLoop:
         if "ModelExchange" not in self.kinds:
             raise BadInput(f"{self.name} has no Model Exchange interface to find its modes from; "
                            "give the communication step as [controller] step")
-        from cosim.modes.linearize import linearize
-
-        functions = self.model_functions(energy_output=None)
-        try:
-            eigenvalues = np.linalg.eigvals(np.asarray(linearize(functions, np.zeros(1)).A))
-        finally:
-            functions.close()
+        eigenvalues = self.eigenvalues()
         oscillating = eigenvalues[np.abs(eigenvalues.imag) > 1e-9 * np.abs(eigenvalues)]
         chosen = oscillating if oscillating.size else eigenvalues
         fastest = float(np.max(np.abs(chosen), initial=0.0))
@@ -343,6 +416,22 @@ class ClosedLoop:
             raise BadInput(f"the closed loop of {self.name} has no mode to take the "
                            "communication step from; give it as [controller] step")
         return fastest
+
+    def eigenvalues(self) -> np.ndarray:
+        """The closed loop's eigenvalues at the equilibrium of r = 0 at the current parameters
+        and gains (from the Model Exchange linearization), worked out once for each."""
+        controller = dataclasses.replace(self.current_controller(), step=None)
+        key = (controller, tuple(sorted(self.parameter_values.items())))
+        if key not in self._eigenvalues:
+            from cosim.modes.linearize import linearize
+
+            functions = self.model_functions(energy_output=None)
+            try:
+                self._eigenvalues[key] = np.linalg.eigvals(
+                    np.asarray(linearize(functions, np.zeros(1)).A))
+            finally:
+                functions.close()
+        return self._eigenvalues[key]
 
     # -- linearization -------------------------------------------------------------------
 
