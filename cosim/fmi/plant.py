@@ -895,7 +895,22 @@ class ModelFunctions:
         self._state_vrs = [v[n].value_reference for n in self.states]
         self.start_states = np.array([v[n].start or 0.0 for n in self.states])
         self.nominals = instance.nominals(len(self.states))
-        self.positions, self.rates = self._second_order_structure()
+        self._structure: tuple[list[str], list[str]] | None = None
+
+    @property
+    def positions(self) -> list[str]:
+        """The states that are positions (their derivative is another state, a rate)."""
+        return self._second_order()[0]
+
+    @property
+    def rates(self) -> list[str]:
+        """The rate of each of ``positions``, in order."""
+        return self._second_order()[1]
+
+    def _second_order(self) -> tuple[list[str], list[str]]:
+        if self._structure is None:  # found when first asked (a settle window never asks)
+            self._structure = self._second_order_structure()
+        return self._structure
 
     def _second_order_structure(self) -> tuple[list[str], list[str]]:
         """Pairs (position, rate) with der(position) = rate: the derivative variable is an alias

@@ -154,11 +154,15 @@ def _increments(A: np.ndarray, c: np.ndarray, step: float, count: int) -> np.nda
 
     phi = expm(np.asarray(A) * step)
     rows = np.empty((count, len(c)))
-    row = np.asarray(c, dtype=float)
-    for m in range(count):
-        rows[m] = row
-        row = row @ phi
-    return rows - np.asarray(c, dtype=float)
+    rows[0] = np.asarray(c, dtype=float)
+    done, power = 1, phi  # rows[:done] are c Phi^m; power is Phi^done
+    while done < count:  # doubling: rows[done:2 done] = rows[:done] Phi^done
+        more = min(done, count - done)
+        rows[done:done + more] = rows[:more] @ power
+        done += more
+        if done < count:
+            power = power @ power
+    return rows - rows[0]
 
 
 @dataclass(frozen=True)
