@@ -1,5 +1,6 @@
 """`cosim design` end to end on both bundled specs: wall time, peak memory, co-simulations
-(targets: each under 120 s wall on 2 cores, peak memory under 500 MB).
+(targets: the crane within 10 s and the oscillator within 5 s wall on two idle cores, peak
+memory under 500 MB).
 
 Each design runs as a subprocess into a temporary folder with the spec's default settings. Peak
 memory is measured two ways:
@@ -14,6 +15,11 @@ memory is measured two ways:
 It measures; it does not gate: the exit status is 0 even when a target is MISSED.
 
     python bench/design.py [--quick] [--spec SPEC ...] [--keep DIR]
+    python bench/design.py --against TREE [--rounds N] [--spec SPEC ...]
+
+``--against TREE`` runs each spec with the cosim source tree TREE (PYTHONPATH; e.g. a git
+worktree of an earlier commit) and with this one, alternating, and prints both wall times and
+each method's worst validation cost and residual with the change (no worse than 0.5 %).
 """
 
 from __future__ import annotations
@@ -32,7 +38,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SPECS = [ROOT / "specs/oscillator.toml", ROOT / "specs/crane.toml"]
-TARGET_WALL = 120.0  # s
+TARGET_WALL = 120.0  # s, a spec without a target of its own
+TARGETS = {"crane": 10.0, "oscillator": 5.0}  # s on two idle cores, the bundled specs
+QUALITY = 0.005  # each method's worst validation cost and residual: no more than 0.5 % above
 TARGET_MEMORY = 500.0  # MB
 MB = 1024 * 1024
 
@@ -182,7 +190,51 @@ def run_one(spec: Path, out: Path) -> dict:
                                  "success": d.get("success")}
                              for m, d in data.get("designs", {}).items()}
         result["files"] = sorted(p.name for p in out.iterdir())
+        result["validation"] = {
+            s["method"]: {"cost": s["validation"]["costs"].get(s["method"], {}).get("max")
+                          if s["method"] != "direct" else s["validation"]["residual"]["max"],
+                          "residual": s["validation"]["residual"]["max"]}
+            for s in data.get("shapers", []) if s.get("role") == "designed"}
     return result
+
+
+def target(spec: Path) -> float:
+    return TARGETS.get(spec.stem, TARGET_WALL)
+
+
+def measured(spec: Path, out: Path, tree: str | None) -> dict | None:
+    """One ``cosim design`` of ``spec`` in the measuring wrapper; ``tree``: a cosim source tree
+    to import instead (PYTHONPATH), for a before/after comparison in the same run."""
+    env = dict(os.environ)
+    if tree:
+        env["PYTHONPATH"] = tree
+    wrapper = subprocess.run([sys.executable, __file__, "--one", str(spec), str(out)],
+                             capture_output=True, text=True, cwd=str(tree or ROOT), env=env)
+    if wrapper.returncode != 0:
+        print(f"  the measuring wrapper failed:\n{wrapper.stderr}")
+        return None
+    return json.loads(wrapper.stdout.strip().splitlines()[-1])
+
+
+def compare(spec: Path, runs: dict[str, list[dict]]) -> None:
+    """Wall time and each method's worst validation cost and residual, before and after."""
+    import statistics
+
+    before, after = runs["before"], runs["after"]
+    wall_b = statistics.median(r["wall_seconds"] for r in before)
+    wall_a = statistics.median(r["wall_seconds"] for r in after)
+    print(f"  {spec.stem}: wall before {wall_b:.1f} s, after {wall_a:.1f} s "
+          f"(after/before {wall_a / wall_b:.3f}; target {target(spec):g} s "
+          f"{verdict(wall_a <= target(spec))}); co-simulations {before[0].get('co_simulations')}"
+          f" -> {after[0].get('co_simulations')}")
+    for method, b in (before[0].get("validation") or {}).items():
+        a = after[0].get("validation", {}).get(method)
+        if not a:
+            continue
+        for what in ("cost", "residual"):
+            change = a[what] / b[what] - 1.0
+            print(f"    {method:14s} worst {what:8s} before {b[what]:.7g}  after {a[what]:.7g}  "
+                  f"{100 * change:+.3f} %  [{verdict(change <= QUALITY)}]")
 
 
 def verdict(ok: bool) -> str:
@@ -196,6 +248,11 @@ def main(argv=None) -> int:
     parser.add_argument("--spec", action="append", help="spec file(s) (default: both bundled)")
     parser.add_argument("--keep", metavar="DIR", help="keep the outputs in DIR")
     parser.add_argument("--one", nargs=2, metavar=("SPEC", "OUT"), help=argparse.SUPPRESS)
+    parser.add_argument("--against", metavar="TREE",
+                        help="also run the cosim source tree TREE (e.g. a worktree of an earlier "
+                             "commit), alternating with this one, and compare wall times and "
+                             "worst validation costs and residuals")
+    parser.add_argument("--rounds", type=int, default=1, help="runs of each tree (--against)")
     options = parser.parse_args(argv)
 
     if options.one:  # the intermediate process: one run, its own RUSAGE_CHILDREN
@@ -209,6 +266,24 @@ def main(argv=None) -> int:
           f"{os.cpu_count()} CPUs{', QUICK (reduced specs)' if options.quick else ''}")
     temporary = Path(tempfile.mkdtemp(prefix="bench-design-"))
     results = []
+    if options.against:
+        try:
+            for spec in specs:
+                runs: dict[str, list[dict]] = {"before": [], "after": []}
+                for r in range(options.rounds):
+                    order = [("before", options.against), ("after", None)]
+                    for name, tree in (order if r % 2 == 0 else order[::-1]):
+                        found = measured(spec, temporary / f"{spec.stem}-{name}-{r}", tree)
+                        if found is not None and found["status"] == 0:
+                            runs[name].append(found)
+                        else:
+                            print(f"  {name}: cosim design failed"
+                                  + (f":\n{found['stderr_tail']}" if found else ""))
+                if runs["before"] and runs["after"]:
+                    compare(spec, runs)
+        finally:
+            shutil.rmtree(temporary, ignore_errors=True)
+        return 0
     try:
         for spec in specs:
             run_spec = quick_spec(spec, temporary) if options.quick else spec
@@ -228,8 +303,8 @@ def main(argv=None) -> int:
             peak = max(r["kernel_peak_mb"], r["main_peak_mb"], r["worker_peak_mb"])
             print(f"  exit status          {r['status']}")
             print(f"  wall                 {r['wall_seconds']:8.1f} s   (results.json "
-                  f"elapsed_seconds {r.get('elapsed_seconds') or float('nan'):.1f} s)  target < "
-                  f"{TARGET_WALL:g} s  {verdict(r['wall_seconds'] < TARGET_WALL)}")
+                  f"elapsed_seconds {r.get('elapsed_seconds') or float('nan'):.1f} s)  target <= "
+                  f"{target(spec):g} s  {verdict(r['wall_seconds'] <= target(spec))}")
             print(f"  CPU (user+sys, tree) {r['cpu_seconds']:8.1f} s   "
                   f"(CPU/wall {r['cpu_seconds'] / r['wall_seconds']:.2f}; >= 1.5 cores busy "
                   f"{r['two_core_share']:.0%} of the time, <= 1.1 cores "
@@ -263,7 +338,7 @@ def main(argv=None) -> int:
     for spec, r in results:
         peak = max(r["kernel_peak_mb"], r["main_peak_mb"], r["worker_peak_mb"])
         print(f"  {spec.stem:11s} status {r['status']}  wall {r['wall_seconds']:6.1f} s "
-              f"[{verdict(r['wall_seconds'] < TARGET_WALL)}]  peak {peak:4.0f} MB/process "
+              f"[{verdict(r['wall_seconds'] <= target(spec))}]  peak {peak:4.0f} MB/process "
               f"[{verdict(peak < TARGET_MEMORY)}], tree {r['tree_uss_peak_mb']:4.0f} MB USS "
               f"[{verdict(r['tree_uss_peak_mb'] < TARGET_MEMORY)}] / {r['tree_peak_mb']:4.0f} MB "
               f"RSS sum [{verdict(r['tree_peak_mb'] < TARGET_MEMORY)}]"
