@@ -49,6 +49,18 @@ def loop_and_reference(case, interface="ModelExchange", controller=None):
     return loop, twin, read_shaper(SPECS / "paper" / shaper), spec.final_time
 
 
+def compiled_and_python(loop, shaper, T):
+    """The same run through the compiled loop and through its Python fallback."""
+    compiled = loop.run(shaper, T)
+    saved = closedloop.native_library
+    closedloop.native_library = lambda: None
+    try:
+        python = loop.run(shaper, T)
+    finally:
+        closedloop.native_library = saved
+    return compiled, python
+
+
 def worst(a, b, names):
     return max(abs(a[n] - b[n]) for n in names)
 
@@ -80,13 +92,7 @@ def test_the_python_loop_is_the_compiled_loop():
         loop, twin, shaper, T = loop_and_reference("oscillator", controller=controller)
         twin.close()
         with loop:
-            compiled = loop.run(shaper, T)
-            saved = closedloop.native_library
-            closedloop.native_library = lambda: None
-            try:
-                python = loop.run(shaper, T)
-            finally:
-                closedloop.native_library = saved
+            compiled, python = compiled_and_python(loop, shaper, T)
         assert worst(compiled.states, python.states, loop.states) <= 1e-7
         # the peak at the Python solver's own steps, a few percent apart at most
         assert python.actuator_peak == pytest.approx(compiled.actuator_peak, rel=0.05)
@@ -183,13 +189,7 @@ def test_the_python_co_simulation_loop_is_the_compiled_loop(coupling):
         twin.close()
         with loop:
             loop.coupling_override = coupling
-            compiled = loop.run(shaper, T)
-            saved = closedloop.native_library
-            closedloop.native_library = lambda: None
-            try:
-                python = loop.run(shaper, T)
-            finally:
-                closedloop.native_library = saved
+            compiled, python = compiled_and_python(loop, shaper, T)
         assert worst(compiled.states, python.states, loop.states) <= 1e-12
         assert python.actuator_peak == compiled.actuator_peak
 

@@ -38,6 +38,17 @@ def plant(request):
     return request.param, SuperposedRunner(runner, samples, T), samples, models, T
 
 
+
+def central_differences(costs: CandidateCosts, x: np.ndarray, h: float) -> np.ndarray:
+    """``[constraint, parameter]``: central differences of the scaled constraints at ``x``."""
+    columns = []
+    for i in range(len(x)):
+        up, down = x.copy(), x.copy()
+        up[i] += h
+        down[i] -= h
+        columns.append((costs.scaled(up).copy() - costs.scaled(down).copy()) / (2 * h))
+    return np.stack(columns, axis=1)
+
 @pytest.mark.parametrize("method", ["energy", "modal", "observability"])
 def test_closed_form_gradient_matches_difference_quotients(plant, method):
     name, runner, samples, models, T = plant
@@ -50,13 +61,7 @@ def test_closed_form_gradient_matches_difference_quotients(plant, method):
     exact = costs.exact_jacobian(x)
     # central differences of the same (superposed) costs, a step where their truncation and
     # rounding are both far below the agreement asked
-    central = np.empty_like(exact)
-    for i in range(filt.size):
-        h = 1e-4
-        up, down = x.copy(), x.copy()
-        up[i] += h
-        down[i] -= h
-        central[:, i] = (costs.scaled(up).copy() - costs.scaled(down).copy()) / (2 * h)
+    central = central_differences(costs, x, 1e-4)
     scale = np.max(np.abs(exact), axis=1, keepdims=True)
     assert np.max(np.abs(exact - central) / scale) < 1e-5, (name, method)
     # and the forward differences the optimizer used before (and still uses elsewhere) agree
@@ -102,13 +107,7 @@ def test_direct_closed_form_gradient_matches_difference_quotients(plant):
     exact = costs.exact_jacobian(x)
     base = costs.scaled(x).copy()
     assert exact.shape == (len(base), filt.size)
-    central = np.empty_like(exact)
-    for i in range(filt.size):
-        h = 1e-6
-        up, down = x.copy(), x.copy()
-        up[i] += h
-        down[i] -= h
-        central[:, i] = (costs.scaled(up).copy() - costs.scaled(down).copy()) / (2 * h)
+    central = central_differences(costs, x, 1e-6)
     away = base > 1e-6 * np.max(base)
     scale = np.max(np.abs(exact[away]))
     assert np.max(np.abs(exact[away] - central[away])) / scale < 1e-5, name
