@@ -92,6 +92,15 @@ class Python:
             closedloop.native_library = saved
 
 
+def both_loops(spec, parameters) -> tuple[ClosedLoop, ClosedLoop]:
+    """The spec's loop around its plant through Model Exchange and through Co-Simulation."""
+    loops = tuple(ClosedLoop(Plant(spec.fmu, interface=kind), spec.controller, spec.energy,
+                             owns=True) for kind in ("ModelExchange", "CoSimulation"))
+    for loop in loops:
+        loop.set_parameters(parameters)
+    return loops
+
+
 def case(name: str, rounds: int, quick: bool) -> None:
     spec_name, compiled_fmu, shaper_name, parameters = CASES[name]
     spec = load_spec(ROOT / "specs" / spec_name)
@@ -99,12 +108,7 @@ def case(name: str, rounds: int, quick: bool) -> None:
     T = spec.final_time
     compiled = Plant(ROOT / "fmus" / compiled_fmu)
     compiled.set_parameters(parameters)
-    me = ClosedLoop(Plant(spec.fmu, interface="ModelExchange"), spec.controller, spec.energy,
-                    owns=True)
-    cs = ClosedLoop(Plant(spec.fmu, interface="CoSimulation"), spec.controller, spec.energy,
-                    owns=True)
-    for loop in (me, cs):
-        loop.set_parameters(parameters)
+    me, cs = both_loops(spec, parameters)
     step = cs.step()
     cs.controller = dataclasses.replace(spec.controller, step=step)
     methods = {
@@ -161,12 +165,7 @@ def couplings(name: str, rounds: int, quick: bool) -> None:
     spec = load_spec(ROOT / "specs" / spec_name)
     shaper = read_shaper(ROOT / "specs" / "paper" / shaper_name)
     T = spec.final_time
-    me = ClosedLoop(Plant(spec.fmu, interface="ModelExchange"), spec.controller, spec.energy,
-                    owns=True)
-    cs = ClosedLoop(Plant(spec.fmu, interface="CoSimulation"), spec.controller, spec.energy,
-                    owns=True)
-    for loop in (me, cs):
-        loop.set_parameters(parameters)
+    me, cs = both_loops(spec, parameters)
     exact = me.run(shaper, T)
     step = cs.step()
     best = cs.coupling()
