@@ -122,12 +122,34 @@ def foreign_fmus(tmp_path_factory):
     return ForeignFMUs(tmp_path_factory.mktemp("foreign-fmus"))
 
 
+#: what the session designs of each bundled spec add to the spec's methods: the crane's adds
+#: direct (the oscillator's has it already), so that one design serves both test_design's
+#: checks of the paper's three methods and test_direct's target on the crane. The three are the
+#: same with direct added, byte for byte: their starts are drawn method after method from the
+#: spec's seeded generator with direct last, and each method's exchange rounds are its own.
+ADDED_METHODS = {"oscillator": (), "crane": ("direct",)}
+
+
+def bundled_spec(name: str, folder: Path) -> Path:
+    """specs/NAME.toml with ADDED_METHODS[name] added to its methods: the spec itself where
+    none are, else a copy in ``folder`` whose paths work from there."""
+    if not ADDED_METHODS[name]:
+        return SPECS / f"{name}.toml"
+    text = spec_text(name)
+    line = next(line for line in text.splitlines() if line.startswith("methods = ["))
+    methods = line[:-1] + "".join(f', "{m}"' for m in ADDED_METHODS[name]) + "]"
+    spec = folder / f"{name}.toml"
+    spec.write_text(text.replace(line, methods))
+    return spec
+
+
 @pytest.fixture(scope="session")
 def bundled_designs(tmp_path_factory):
-    """``cosim design specs/NAME.toml --out FOLDER`` with the spec's default settings, run once
-    per session on first use: ``bundled_designs("crane")`` is the folder. Every test that reads
-    a bundled spec's design reads this one (the tests that share it run in one xdist group,
-    "design-NAME", so that no second worker designs it again)."""
+    """``cosim design specs/NAME.toml --out FOLDER`` with the spec's default settings (and the
+    methods of ADDED_METHODS), run once per session on first use: ``bundled_designs("crane")``
+    is the folder, the spec designed beside it (``FOLDER.parent / "NAME.toml"`` where it is a
+    copy). Every test that reads a bundled spec's design reads this one (the tests that share
+    it run in one xdist group, "design-NAME", so that no second worker designs it again)."""
     designed: dict[str, Path] = {}
     failed: dict[str, str] = {}  # a design that failed (or timed out) is not run again
 
@@ -135,9 +157,10 @@ def bundled_designs(tmp_path_factory):
         if name in failed:
             pytest.fail(f"the session's design of specs/{name}.toml failed: {failed[name]}")
         if name not in designed:
-            out = tmp_path_factory.mktemp(f"design-{name}")
+            folder = tmp_path_factory.mktemp(f"design-{name}")
+            out = folder / "out"
             try:
-                result = cosim("design", SPECS / f"{name}.toml", "--out", out)
+                result = cosim("design", bundled_spec(name, folder), "--out", out)
                 assert result.returncode == 0, result.stderr[-2000:]
             except (Exception, pytest.fail.Exception) as error:
                 failed[name] = f"{type(error).__name__}: {str(error)[:2000]}"
@@ -160,3 +183,18 @@ def tiny_disk(tmp_path):
         pytest.skip("cannot mount a tmpfs here")
     yield folder
     subprocess.run(["umount", str(folder)], check=True)
+
+
+# -- the order tests start in ----------------------------------------------------------------
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(items):
+    """The tests that say they are long (a time limit above the default, by
+    @pytest.mark.timeout) first, longest first; the rest in their order. xdist then starts its
+    groups, largest first, before the single tests (--dist loadgroup): a long test started last
+    would keep one worker busy while the other has nothing left to do."""
+    def limit(item) -> float:
+        marker = item.get_closest_marker("timeout")
+        return float(marker.args[0]) if marker and marker.args else 0.0
+
+    items.sort(key=lambda item: -limit(item))

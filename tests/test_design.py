@@ -21,15 +21,16 @@ def evaluate(spec, shapers, *options):
 
 
 # the full-size designs of the bundled specs and their evaluations on the validation grid
-# (minutes; the crane's co-simulates every candidate) are the slow tier's
+# (minutes; the crane's co-simulates every candidate, direct's too) are the slow tier's
 @pytest.fixture(params=[
-    pytest.param(name, marks=[pytest.mark.slow, pytest.mark.timeout(1200),
+    pytest.param(name, marks=[pytest.mark.slow, pytest.mark.timeout(1800),
                               pytest.mark.xdist_group(f"design-{name}")])
     for name in BUNDLED
 ])
 def designed(request, bundled_designs):
-    """``cosim design`` on a bundled spec with its default settings (the session's one design
-    of it, tests/conftest.py)."""
+    """``cosim design`` on a bundled spec with its default settings, the crane's with direct
+    added (the session's one design of it, tests/conftest.py: its energy, modal and
+    observability shapers are those of the spec as it stands)."""
     return request.param, bundled_designs(request.param)
 
 
@@ -41,7 +42,7 @@ def worst(entry, key):
 
 def test_design_writes_the_documented_files(designed):
     name, out = designed
-    methods = METHODS + (("direct",) if name == "oscillator" else ())
+    methods = METHODS + ("direct",)  # the crane's session design adds it (tests/conftest.py)
     for method in methods:
         shaper = read_shaper(out / f"shaper-{method}.toml")
         assert shaper.method == method
@@ -116,12 +117,15 @@ def test_evaluate_matches_the_closed_form_sample_by_sample():
 
 
 
-# three whole designs of one spec, byte for byte: minutes
+# three whole designs of one spec, byte for byte: a minute
 @pytest.mark.slow
 def test_same_spec_and_seed_give_the_same_shaper_files(tmp_path):
-    """Starts are seeded and independent of how many workers run them."""
+    """Starts are seeded and independent of how many workers run them. Two starts a method
+    (four, and direct's seeded one, over two workers) of eight iterations: how the starts are
+    shared out over the workers does not depend on how long each runs, and a difference that
+    the worker count made would show from the first iteration on."""
     spec = tmp_path / "small.toml"
-    spec.write_text(small_spec(OSCILLATOR, seed=7))
+    spec.write_text(small_spec(OSCILLATOR, seed=7, starts=2, iterations=8))
     outputs = []
     for run, workers in enumerate((1, 2, 2)):
         out = tmp_path / f"out{run}"

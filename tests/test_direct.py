@@ -5,7 +5,7 @@ import dataclasses
 import json
 
 import pytest
-from conftest import OSCILLATOR, cosim, spec_text
+from conftest import OSCILLATOR, cosim
 from small_spec import small_spec
 
 
@@ -41,19 +41,17 @@ def test_direct_has_the_lowest_worst_residual_on_a_small_spec(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)
-def test_direct_meets_the_residual_target_on_the_crane(tmp_path):
+@pytest.mark.xdist_group("design-crane")
+def test_direct_meets_the_residual_target_on_the_crane(bundled_designs):
     """specs/crane.toml with direct added (minutes: the crane fails the linearity check, so
     every candidate's settle window is co-simulated), on the validation grid (33 samples): the
     worst-case residual of direct at most the best of the energy, modal and observability
-    designs'. (The oscillator's target: test_design.test_oscillator_direct_design_of_the_residual.)"""
-    name = "crane"
-    text = spec_text(name).replace('methods = ["energy", "modal", "observability"]',
-                                           'methods = ["energy", "modal", "observability", "direct"]')
-    spec = tmp_path / f"{name}.toml"
-    spec.write_text(text)
-    out = tmp_path / "out"
-    result = cosim("design", spec, "--out", out)
-    assert result.returncode == 0, result.stderr[-2000:]
+    designs'. The design is the session's of the crane (tests/conftest.py adds direct to it,
+    the one design test_design checks against the paper). (The oscillator's target:
+    test_design.test_oscillator_direct_design_of_the_residual.)"""
+    out = bundled_designs("crane")
+    spec = out.parent / "crane.toml"
+    assert '"direct"]' in spec.read_text()
     methods = ("direct", "energy", "modal", "observability")
     worst = {m: e["residual_max"] for m, e in zip(methods, evaluate(
         spec, [out / f"shaper-{m}.toml" for m in methods], "--samples", 33))}
