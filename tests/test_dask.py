@@ -26,8 +26,11 @@ def cluster(tmp_path_factory):
 @pytest.mark.slow
 @pytest.mark.timeout(1200)
 def test_design_on_dask_equals_local(tmp_path, cluster):
+    # two starts a method of eight iterations: enough tasks (starts, seeded start, exchange
+    # rounds, validation) to go through every kind of task the cluster runs, and a result that
+    # differs between the executors shows from the first iteration on
     spec = tmp_path / "small.toml"
-    spec.write_text(small_spec(OSCILLATOR))
+    spec.write_text(small_spec(OSCILLATOR, starts=2, iterations=8))
     local = cosim("design", spec, "--out", tmp_path / "local")
     assert local.returncode == 0, local.stderr[-2000:]
     remote = cosim("design", spec, "--out", tmp_path / "dask", "--scheduler", cluster)

@@ -10,7 +10,7 @@ import sys
 import time
 
 import pytest
-from conftest import ROOT, cosim_process
+from conftest import ROOT, cosim_process, spec_text
 from faulty import faulty_fmu
 from small_spec import small_spec
 
@@ -149,24 +149,39 @@ def _interrupt(tmp_path, spec, out, signum, tmp):
     return process.returncode, stderr
 
 
-# a reduced oscillator design done whole, then again interrupted and resumed: minutes each
-@pytest.mark.slow
-@pytest.mark.timeout(1200)
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_design_resumes_to_the_same_shapers(tmp_path, signum):
-    spec = ROOT / "specs" / "oscillator.toml"
-    text = spec.read_text().replace('"../fmus/', f'"{ROOT}/fmus/').replace(
-        '"paper/', f'"{ROOT}/specs/paper/')
+@pytest.fixture(scope="module")
+def whole_design(tmp_path_factory):
+    """A reduced oscillator design done whole, once for the module: (its spec, its folder).
+    The interrupted designs are of this spec and write beside it, so that their shaper files
+    name it by the same relative path as this one's.
+
+    Two methods of two starts each (and direct's start from the modal design): the claim, that a
+    design resumed from its checkpoint ends with the shapers of one never interrupted, needs a
+    start finished before the signal (the checkpoint holds it) and starts still to run after
+    it (the resumed design runs them); more starts would check nothing more."""
+    folder = tmp_path_factory.mktemp("resumable")
+    text = spec_text("oscillator")
     text = text.replace('methods = ["energy", "modal", "observability", "direct"]',
                         'methods = ["modal", "direct"]').replace("max_iterations = 200",
                                                                  "max_iterations = 20")
-    text = text.replace("starts = 6", "starts = 4").replace("baselines = [", "# baselines = [")
-    spec = tmp_path / "oscillator.toml"
+    text = text.replace("starts = 6", "starts = 2").replace("baselines = [", "# baselines = [")
+    spec = folder / "oscillator.toml"
     spec.write_text(text)
-    whole = cosim("design", spec, "--out", tmp_path / "whole")
+    whole = cosim("design", spec, "--out", folder / "whole")
     assert whole.returncode == 0, whole.stderr[-2000:]
+    return spec, folder / "whole"
+
+
+# a reduced oscillator design interrupted and resumed (beside the module's whole one, on its
+# xdist worker): a minute each
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
+@pytest.mark.xdist_group("resumed-designs")
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_design_resumes_to_the_same_shapers(tmp_path, whole_design, signum):
+    spec, whole = whole_design
     tmp = private_tmp(tmp_path)
-    out = tmp_path / "out"
+    out = spec.parent / f"out-{signum}"
     status, stderr = _interrupt(tmp_path, spec, out, signum, tmp)
     assert status == 130, stderr[-2000:]
     assert "interrupted;" in stderr and "--resume" in stderr and "Traceback" not in stderr
@@ -178,7 +193,7 @@ def test_an_interrupted_design_resumes_to_the_same_shapers(tmp_path, signum):
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     for method in ("modal", "direct"):
         assert ((out / f"shaper-{method}.toml").read_text()
-                == (tmp_path / "whole" / f"shaper-{method}.toml").read_text())
+                == (whole / f"shaper-{method}.toml").read_text())
     assert not (out / "checkpoint.json").exists()
 
 

@@ -32,8 +32,11 @@ def design(spec, out, threads: int | None):
 # two whole designs in processes of their own, byte for byte: minutes
 @pytest.mark.slow
 def test_the_design_is_the_same_under_one_blas_thread_and_the_default(tmp_path):
+    # two starts a method of eight iterations: every iteration runs the same linear algebra
+    # (the costs over the samples, the optimizer's steps), so a difference BLAS threading made
+    # would show in the first ones; more would only take longer
     spec = tmp_path / "small.toml"
-    spec.write_text(small_spec(OSCILLATOR))
+    spec.write_text(small_spec(OSCILLATOR, starts=2, iterations=8))
     design(spec, tmp_path / "one", threads=1)
     # the default, or two threads on a machine whose default is one (the difference must show)
     design(spec, tmp_path / "default", threads=None if (os.cpu_count() or 1) > 1 else 2)
