@@ -81,16 +81,21 @@ class WorkerPool(Executor):
     """``workers`` spawned processes (not forked: a worker must not inherit this process's threads
     or loaded libraries), each in a process group of its own, with its output kept apart
     (cosim.runtime.output), its memory bounded, and reporting what it runs in a status file of
-    its own. Workers start when work needs them and are kept for the next tasks."""
+    its own. Workers start when work needs them (or at ``start()``, so that they start while
+    the caller prepares that work) and are kept for the next tasks."""
 
-    def __init__(self, workers: int, max_memory: int | None = None, fmu: str | None = None):
+    def __init__(self, workers: int, max_memory: int | None = None, fmu: str | None = None,
+                 warm: tuple[str, ...] | None = None):
         """``max_memory``: each worker's bound in MiB (default: cosim.runtime.status's
-        default_worker_memory for ``workers``); ``fmu``: the FMU's name, for the messages."""
+        default_worker_memory for ``workers``); ``fmu``: the FMU's name, for the messages;
+        ``warm``: the modules each worker imports as it starts, before any task's time limit
+        runs (default: cosim.runtime.status.WARM_MODULES, all a task may import)."""
         from cosim.runtime.status import default_worker_memory
 
         self.workers = max(1, int(workers))
         self.max_memory = int(max_memory or default_worker_memory(self.workers))
         self.fmu = fmu
+        self.warm = None if warm is None else tuple(warm)
         remove_orphaned(STATUS_PREFIX)  # the folders of pools whose process was killed
         self._status = owned_folder(STATUS_PREFIX)
         self._context = _WorkerContext()
@@ -105,14 +110,14 @@ class WorkerPool(Executor):
         # the workers die with this process (cosim.runtime.lifetime); the kernel's parent-death
         # signal follows the thread that starts them, so it is asked for only from the main thread
         main = threading.current_thread() is threading.main_thread()
-        worker = _Worker(self._context, self._status, main, self.max_memory << 20)
+        worker = _Worker(self._context, self._status, main, self.max_memory << 20, self.warm)
         self._live.add(worker)
         return worker
 
-    def _lease(self, most: int) -> list[_Worker]:
-        """Up to ``most`` workers for one caller (at least one), idle ones first; waits while
-        other callers hold them all. The pool's first lease starts all its workers at once, so
-        that they warm up side by side (cosim.runtime.status.warm_up)."""
+    def start(self) -> WorkerPool:
+        """Start every worker now, without waiting for them: each imports its libraries
+        (cosim.runtime.status.warm_up) while the caller goes on preparing the work (reading
+        the FMU, the samples). The first lease does it otherwise."""
         with self._condition:
             try:  # started under the lock, so that two callers never start too many
                 while len(self._live) < self.workers:
@@ -120,6 +125,14 @@ class WorkerPool(Executor):
             except BaseException:
                 if not self._live:
                     raise
+        return self
+
+    def _lease(self, most: int) -> list[_Worker]:
+        """Up to ``most`` workers for one caller (at least one), idle ones first; waits while
+        other callers hold them all. The pool's first lease starts all its workers at once
+        (``start``), so that they warm up side by side (cosim.runtime.status.warm_up)."""
+        with self._condition:
+            self.start()
             while True:
                 if self._closed:
                     raise RuntimeError("the worker pool is shut down")
@@ -272,10 +285,11 @@ class _Worker:
     """One worker process, the leader of its own process group, and the pipe it takes its
     tasks from and gives their outcomes on."""
 
-    def __init__(self, context, status: Path, main: bool, memory: int):
+    def __init__(self, context, status: Path, main: bool, memory: int,
+                 warm: tuple[str, ...] | None = None):
         here, there = context.Pipe()
         self.process = context.Process(target=_serve, args=(there, str(status), os.getpid(),
-                                                            main, memory), daemon=True)
+                                                            main, memory, warm), daemon=True)
         self.process.start()
         there.close()
         self.connection = here
@@ -374,7 +388,8 @@ def _finished(busy: dict[_Worker, int]) -> list[tuple[_Worker, tuple | None]]:
     return found
 
 
-def _serve(connection, status: str, parent: int, main: bool, memory: int) -> None:
+def _serve(connection, status: str, parent: int, main: bool, memory: int,
+           warm: tuple[str, ...] | None = None) -> None:
     """A worker's life: its own process group, then tasks from ``connection`` until told to
     stop (None) or its memory passes the recycling mark (cosim.runtime.status)."""
     with contextlib.suppress(OSError):
@@ -382,7 +397,7 @@ def _serve(connection, status: str, parent: int, main: bool, memory: int) -> Non
     from cosim.runtime import output
     from cosim.runtime import status as worker
 
-    worker.initialize_worker(status, parent, main, memory)
+    worker.initialize_worker(status, parent, main, memory, warm)
     while True:
         try:
             message = connection.recv()
@@ -656,12 +671,17 @@ def _on_dask_worker(fn, args, kwargs, channel=None, every_run=False):
 
 
 def make_executor(workers: int, scheduler: str | None = None, max_memory: int | None = None,
-                  fmu: str | None = None) -> tuple[Executor, int]:
+                  fmu: str | None = None, warm: tuple[str, ...] | None = None,
+                  start: bool = False) -> tuple[Executor, int]:
     """The executor and how many tasks it can run at once. ``max_memory``: each local
     worker's bound in MiB (``[execution] max_worker_memory``; default from the machine's
-    memory); ``fmu``: the FMU's name, for the messages."""
+    memory); ``fmu``: the FMU's name, for the messages; ``warm``: what each local worker
+    imports as it starts (WorkerPool); ``start``: local workers started now (WorkerPool.start),
+    not at the first task."""
     if scheduler:
         executor = DaskExecutor(scheduler)
         return executor, executor.workers
-    pool = WorkerPool(workers, max_memory, fmu)
+    pool = WorkerPool(workers, max_memory, fmu, warm)
+    if start:
+        pool.start()
     return pool, pool.workers

@@ -29,6 +29,10 @@ RECYCLE_FRACTION = 0.75  # of the memory bound: past it a worker is replaced aft
 WARM_MODULES = ("numpy", "numpy.linalg", "scipy.linalg", "scipy.optimize", "scipy.signal",
                 "scipy.integrate", "scipy.interpolate", "control", "fmpy", "fmpy.fmi2",
                 "fmpy.fmi3")
+# what a worker that only runs the plant imports (an evaluation without costs: runs to T, the
+# settle models and windows after it): not the optimizers, python-control or scipy.signal,
+# seconds of a worker's start that none of its tasks would use
+RUN_MODULES = ("numpy", "numpy.linalg", "scipy.linalg", "fmpy", "fmpy.fmi2", "fmpy.fmi3")
 
 STATUS_SIZE = 4096
 
@@ -117,12 +121,12 @@ WORKER_STATUS = WorkerStatus(None)
 
 
 def initialize_worker(status_folder: str, parent: int, signal_on_death: bool = True,
-                      memory: int | None = None) -> None:
+                      memory: int | None = None, warm: tuple[str, ...] | None = None) -> None:
     """A local pool's worker initializer: die with the process ``parent``
     (cosim.runtime.lifetime); leave SIGINT to the directing process, which ends the workers
     itself; the FMU's output into a tail of its own (cosim.runtime.output); numerical
-    libraries on one thread (cosim.runtime.threads) and imported; report into
-    ``status_folder``, ended past ``memory`` bytes."""
+    libraries on one thread (cosim.runtime.threads) and ``warm`` imported (default
+    WARM_MODULES); report into ``status_folder``, ended past ``memory`` bytes."""
     global WORKER_STATUS
     from cosim.runtime.lifetime import tie_to_parent
     from cosim.runtime.output import capture_output
@@ -132,30 +136,32 @@ def initialize_worker(status_folder: str, parent: int, signal_on_death: bool = T
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     capture_output(Path(status_folder) / f"output-{os.getpid()}")
     pin_to_one_thread()  # the same numbers whatever the machine's BLAS threading
-    warm_up()
+    warm_up(warm)
     WORKER_STATUS = WorkerStatus(status_folder, memory)
     WORKER_STATUS.idle()
 
 
-_warm = False
+_warm: set[str] = set()  # the modules warm_up has imported in this process
 
 
-def warm_up() -> None:
-    """Import WARM_MODULES (those installed) once, before any clock of a time limit runs."""
-    global _warm
-    if _warm:
-        return
+def warm_up(modules: tuple[str, ...] | None = None) -> None:
+    """Import ``modules`` (default WARM_MODULES; those installed) once, before any clock of a
+    time limit runs."""
     import importlib
     import warnings
 
+    todo = [name for name in (WARM_MODULES if modules is None else modules)
+            if name not in _warm]
+    if not todo:
+        return
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for name in WARM_MODULES:
+        for name in todo:
             try:
                 importlib.import_module(name)
             except ImportError:
                 pass
-    _warm = True
+            _warm.add(name)
 
 
 def resident_memory() -> int | None:

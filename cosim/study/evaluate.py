@@ -20,6 +20,7 @@ import numpy as np
 from cosim.errors import BadInput
 from cosim.robust.costs import MODAL_METHODS
 from cosim.robust.sampling import Samples, check_count, design_samples, validation_samples
+from cosim.runtime.status import RUN_MODULES
 from cosim.shapers.export import Rounded, round_to_cycles
 from cosim.shapers.filter import Shaper
 from cosim.spec import workload
@@ -80,8 +81,10 @@ def evaluate_shapers(spec: Spec, labelled: list[tuple[str, Shaper]], samples=Non
         checked += ("direct",)
     else:
         wanted = tuple(m for m in wanted if m != "direct")
+    # without costs the workers only run the plant: they import no more than that needs
+    warm = None if costs else RUN_MODULES
     with Session(spec, workers, need_modes=costs, scheduler=scheduler, samples=points,
-                 shapers=len(labelled), methods=checked) as session:
+                 shapers=len(labelled), methods=checked, warm=warm) as session:
         methods = session.available(wanted)
         sample_set = session.sample_set("evaluate", _samples(spec, samples), windows=residual)
         # two shapers may carry the same label; evaluate them one by one, in order

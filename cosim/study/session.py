@@ -54,37 +54,47 @@ class Session:
     def __init__(self, spec: Spec, workers: int | None = None, need_modes: bool = True,
                  scheduler: str | None = None, executor: tuple[Executor, int] | None = None,
                  samples: int | None = None, shapers: int | None = None,
-                 methods: tuple[str, ...] | None = None):
+                 methods: tuple[str, ...] | None = None, warm: tuple[str, ...] | None = None):
         """``executor``: an (executor, capacity) pair to share, which this session then neither
         makes nor shuts down; otherwise one is made from ``workers`` (capped to the work,
-        cosim.spec.workload.useful_workers) or ``scheduler``. ``samples`` and ``shapers``: the
-        largest sample set and the number of shapers it will evaluate (default: the spec's
-        design), whose memory is checked against ``[execution] max_memory`` before any work.
-        ``methods``: those whose needs the plant is checked for (default: the spec's where
-        modes are needed, else direct alone)."""
+        cosim.spec.workload.useful_workers) or ``scheduler``, its local workers started first,
+        so that they import their libraries while this process opens the FMU. ``samples`` and
+        ``shapers``: the largest sample set and the number of shapers it will evaluate
+        (default: the spec's design), whose memory is checked against ``[execution]
+        max_memory`` before any work. ``methods``: those whose needs the plant is checked for
+        (default: the spec's where modes are needed, else direct alone). ``warm``: what each
+        local worker imports as it starts (default: all a task may need,
+        cosim.runtime.status.WARM_MODULES)."""
         self.spec = spec
-        interface = loop_interface(spec.fmu, spec.interface) if spec.controller else spec.interface
-        if methods is None:
-            methods = spec.methods if need_modes else ("direct",)
-        # the spec is checked against the bare plant (a controller that does not fit it is
-        # refused naming the spec's line), which the spec's controller then closes
-        self.plant = open_plant(spec.fmu, spec.controller, spec.energy,
-                                check=lambda plant: check_against(spec, plant, methods),
-                                interface=interface, tolerance=spec.tolerance, input=spec.input)
-        # what this process computes (costs, exchange rounds) on one BLAS thread, as the
-        # workers do (cosim.runtime.threads); restored on close
-        self._threads = one_thread()
         self.executor = None
         self._owns_executor = executor is None
+        self._threads = None
+        self.plant = None
         self.notes: list[str] = []
+        self.need_modes = need_modes
+        if methods is None:
+            methods = spec.methods if need_modes else ("direct",)
         try:
-            self.route = modes_route(spec, self.plant)
-            self.need_modes = need_modes
-            self._check_memory(samples, shapers)
+            # the workers first: they start (spawned, importing numpy, scipy, fmpy) while this
+            # process reads the FMU and checks the spec against it
             if executor is None and not scheduler:
                 workers = self._useful_workers(workers or spec.workers)
             self.executor, self.capacity = executor or make_executor(
-                workers or spec.workers, scheduler, spec.max_worker_memory, spec.fmu.name)
+                workers or spec.workers, scheduler, spec.max_worker_memory, spec.fmu.name,
+                warm=warm, start=True)
+            interface = (loop_interface(spec.fmu, spec.interface) if spec.controller
+                         else spec.interface)
+            # the spec is checked against the bare plant (a controller that does not fit it is
+            # refused naming the spec's line), which the spec's controller then closes
+            self.plant = open_plant(spec.fmu, spec.controller, spec.energy,
+                                    check=lambda plant: check_against(spec, plant, methods),
+                                    interface=interface, tolerance=spec.tolerance,
+                                    input=spec.input)
+            # what this process computes (costs, exchange rounds) on one BLAS thread, as the
+            # workers do (cosim.runtime.threads); restored on close
+            self._threads = one_thread()
+            self.route = modes_route(spec, self.plant)
+            self._check_memory(samples, shapers)
             self.interface, self.interface_reason = self._interface(interface)
             self.time_grid = self._time_grid()
             self.setup = RunSetup.from_file(spec.fmu, interface=self.interface,
@@ -400,8 +410,11 @@ class Session:
         if self.executor is not None and self._owns_executor:
             self.executor.shutdown(wait=True, cancel_futures=True)
         self.executor = None
-        self.plant.close()
-        self._threads.restore_original_limits()
+        if self.plant is not None:  # None where opening it failed
+            self.plant.close()
+        if self._threads is not None:
+            self._threads.restore_original_limits()
+            self._threads = None
 
     def __enter__(self) -> Session:
         return self
