@@ -55,7 +55,7 @@ def _as_a_fresh_process(cwd):
     old = os.getcwd()
     handler = signal.getsignal(signal.SIGTERM)
     interrupt = signal.getsignal(signal.SIGINT)
-    pin = threads.pin_to_one_thread
+    pin, pin_later = threads.pin_to_one_thread, threads.pin_when_computing
     with warnings.catch_warnings(), threads.one_thread():
         warnings.resetwarnings()  # Python's defaults (-W default less the ignored categories)
         warnings.simplefilter("default")
@@ -63,14 +63,15 @@ def _as_a_fresh_process(cwd):
                          ResourceWarning):
             warnings.simplefilter("ignore", category)
         warnings.showwarning = _show_on_stderr
-        threads.pin_to_one_thread = lambda: None  # held by one_thread() for this command only
+        # held by one_thread() for this command only
+        threads.pin_to_one_thread = threads.pin_when_computing = lambda: None
         try:
             if cwd is not None:
                 os.chdir(cwd)
             yield
         finally:
             os.chdir(old)
-            threads.pin_to_one_thread = pin
+            threads.pin_to_one_thread, threads.pin_when_computing = pin, pin_later
             signal.signal(signal.SIGTERM, handler)
             signal.signal(signal.SIGINT, interrupt)
 

@@ -3,9 +3,11 @@ libraries on one thread (cosim.runtime.threads), so a design under OPENBLAS_NUM_
 the machine's default give the same files, byte for byte."""
 
 import os
+import subprocess
+import sys
 
 import pytest
-from conftest import OSCILLATOR, cosim_process
+from conftest import OSCILLATOR, SPECS, cosim_process
 from small_spec import small_spec
 from threadpoolctl import threadpool_info
 
@@ -55,3 +57,19 @@ def test_local_workers_and_the_directing_session_run_blas_on_one_thread(tmp_path
     with Session(load_spec(spec), workers=1, need_modes=False):
         assert blas_threads() == [1]
     assert blas_threads() == before  # a user's own session gets its threads back
+
+
+def test_evaluate_pins_blas_once_its_session_starts(tmp_path):
+    """`cosim evaluate` loads and pins BLAS only as its session starts (after its workers,
+    cosim.runtime.threads.pin_when_computing): the process still ends on one thread, as a
+    command pinned at its start would."""
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    env["OPENBLAS_NUM_THREADS"] = "2"  # a default of two, that the pin must bring to one
+    code = ("import sys\nfrom cosim.cli import main\ntry:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\nfrom threadpoolctl import threadpool_info\n"
+            "print(sorted({p['num_threads'] for p in threadpool_info()}))")
+    result = subprocess.run([sys.executable, "-c", code, "evaluate", str(SPECS / "oscillator.toml"),
+                             str(SPECS / "paper/table1-modal.toml"), "--samples", "2",
+                             "--workers", "1", "--no-residual"],
+                            capture_output=True, text=True, env=env, timeout=300)
+    assert result.stdout.strip().splitlines()[-1] == "[1]", result.stdout + result.stderr

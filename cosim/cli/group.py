@@ -119,14 +119,22 @@ def main():
         signal.signal(signal.SIGINT, _interrupted)
     ctx = click.get_current_context()
     if ctx.invoked_subcommand not in _NO_ALGEBRA and not ctx.meta.get("cosim.help"):
-        from cosim.runtime.threads import pin_to_one_thread
+        from cosim.runtime import threads
 
-        pin_to_one_thread()  # results that do not depend on the machine's BLAS threading
+        # results that do not depend on the machine's BLAS threading
+        if ctx.invoked_subcommand in _PINNED_IN_SESSION:
+            threads.pin_when_computing()
+        else:
+            threads.pin_to_one_thread()
 
 
 # Commands that do no linear algebra: they start without loading BLAS and LAPACK (scipy.linalg
 # alone takes a quarter of a second), which pinning them to one thread would need.
 _NO_ALGEBRA = frozenset({"info"})
+# Commands that compute only in a session: pinned as it starts, once its workers are starting
+# (cosim.runtime.threads.pin_when_computing), so that loading BLAS and LAPACK here and the
+# workers' own start overlap.
+_PINNED_IN_SESSION = frozenset({"design", "evaluate"})
 
 
 def _open(fmu: str, interface: str | None = None):

@@ -13,9 +13,10 @@ libraries on one thread; the work is parallel over processes instead.
 
 from __future__ import annotations
 
-__all__ = ["one_thread", "pin_to_one_thread"]
+__all__ = ["one_thread", "pin_to_one_thread", "pin_when_computing"]
 
 _pinned = None  # this process's threadpoolctl limiter, once set
+_deferred = False  # pin_when_computing asked for: the next one_thread() pins for good
 
 
 def _load_numerical_libraries() -> None:
@@ -36,10 +37,25 @@ def pin_to_one_thread() -> None:
         _pinned = threadpool_limits(limits=1)
 
 
+def pin_when_computing() -> None:
+    """Hold this process's numerical libraries to one thread for good from its first
+    ``one_thread()`` on: for a command whose computing starts in a session (cosim design,
+    cosim evaluate), which starts its workers before it loads BLAS and LAPACK here, so that the
+    two starts overlap. Nothing before the session computes."""
+    global _deferred
+    _deferred = True
+
+
 def one_thread():
     """A context in which this process's numerical libraries run on one thread, restored
-    after (the directing process's side, which may be a user's own session)."""
+    after (the directing process's side, which may be a user's own session); after
+    ``pin_when_computing`` the first one pins them for good."""
+    global _deferred
     from threadpoolctl import threadpool_limits
+
+    if _deferred:
+        _deferred = False
+        pin_to_one_thread()
 
     _load_numerical_libraries()
     return threadpool_limits(limits=1)
