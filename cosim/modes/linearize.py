@@ -250,19 +250,20 @@ def newton_view(model: ModelFunctions, u: np.ndarray, outputs: list[str] | None 
     where the model has none, the Jacobian is singular, Newton does not converge within
     ``iterations`` to `equilibrium`'s tolerance, or the derivatives disagree with central
     differences along a direction through all states (then `equilibrium` and differences serve).
+    Where a Newton step lands at rest, the Jacobian it was taken with stands for the one there
+    if it passes that check (a linear plant's is the same everywhere), else it is made anew.
     Rows of C are checked for ``outputs`` alone (default: all), those a caller reads.
     """
     u = _inputs(model, u)
     x = np.asarray(model.start_states, dtype=float).copy()
     f = np.asarray(model.derivatives(x, u), dtype=float)
     tolerance = EQUILIBRIUM_TOLERANCE * max(1.0, float(np.max(np.abs(f), initial=0.0)))
-    for _ in range(iterations + 1):
-        found = model.directional_jacobians(x, u)
+    stale = False  # A and C are the previous iterate's (checked at x below, else made anew)
+    for step in range(iterations + 1):
+        found = _directional(model, x, u)
         if found is None:
             return None
-        A, _, C, _ = (np.asarray(m, dtype=float) for m in found)
-        if not (np.isfinite(A).all() and np.isfinite(C).all()):
-            return None
+        A, C = found
         if np.max(np.abs(f), initial=0.0) <= tolerance:
             break
         try:
@@ -270,13 +271,41 @@ def newton_view(model: ModelFunctions, u: np.ndarray, outputs: list[str] | None 
         except np.linalg.LinAlgError:
             return None
         f = np.asarray(model.derivatives(x, u), dtype=float)
+        if step < iterations and np.max(np.abs(f), initial=0.0) <= tolerance:
+            stale = True  # (a linear plant's Jacobian is the same here: one Jacobian in all)
+            break
     else:
         return None
-    # the directional derivatives against central differences along one direction through
-    # every state: a wrong entry shows, a right Jacobian agrees to the differences' error
+    rows = [i for i, name in enumerate(model.outputs) if outputs is None or name in outputs]
+    if not _agrees(model, x, u, A, C, rows):
+        if not stale:
+            return None
+        found = _directional(model, x, u)
+        if found is None or not _agrees(model, x, u, *found, rows):
+            return None
+        A, C = found
+    return x, A, C
+
+
+def _directional(model: ModelFunctions, x: np.ndarray, u: np.ndarray):
+    """(A, C) from the model's directional derivatives at (x, u); None without them or where
+    they are not finite."""
+    found = model.directional_jacobians(x, u)
+    if found is None:
+        return None
+    A, _, C, _ = (np.asarray(m, dtype=float) for m in found)
+    if not (np.isfinite(A).all() and np.isfinite(C).all()):
+        return None
+    return A, C
+
+
+def _agrees(model: ModelFunctions, x: np.ndarray, u: np.ndarray, A: np.ndarray, C: np.ndarray,
+            rows: list[int]) -> bool:
+    """Whether A and the ``rows`` of C agree with central differences of the derivatives and
+    outputs at (x, u) along one direction through every state, to JACOBIAN_TOLERANCE: a wrong
+    entry shows, a right Jacobian agrees to the differences' error."""
     direction = _steps(model, x) * np.where(np.arange(len(x)) % 2, 1.0, -1.0) * (
         1.0 + np.arange(len(x)) / max(1, len(x)))
-    rows = [i for i, name in enumerate(model.outputs) if outputs is None or name in outputs]
     for exact, fun, keep in ((A, model.derivatives, slice(None)),
                              (C, model.output_values, rows)):
         central = (np.asarray(fun(x + direction, u), dtype=float)
@@ -285,8 +314,8 @@ def newton_view(model: ModelFunctions, u: np.ndarray, outputs: list[str] | None 
         size = max(float(np.max(np.abs(predicted), initial=0.0)),
                    float(np.max(np.abs(central), initial=0.0)), np.finfo(float).tiny)
         if not np.max(np.abs(predicted - central), initial=0.0) <= JACOBIAN_TOLERANCE * size:
-            return None
-    return x, A, C
+            return False
+    return True
 
 
 def output_jacobian(model: ModelFunctions, x: np.ndarray, u: np.ndarray) -> np.ndarray:
