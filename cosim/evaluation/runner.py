@@ -322,8 +322,7 @@ class SuperposedRunner:
         self._splines, self._start, self._functions = {}, {}, {}
         self._stacks: dict[tuple, tuple] = {}
         self._expressions: dict[str, object] = {}
-        self._linear_outputs: dict[tuple, tuple[np.ndarray, float]] = {}
-        self._partials_checked: dict[str, set] = {}
+        self._linear_outputs: dict[tuple, tuple[np.ndarray, float] | None] = {}
         self.add(samples)
 
     def add(self, samples) -> None:
@@ -440,11 +439,10 @@ class SuperposedRunner:
 
     def _output_partials(self, key, functions, window: Window, x: np.ndarray,
                          r: float) -> tuple[np.ndarray, float]:
-        """dy/dx and dy/dr of the window's output at (x, r), by central differences; where the
-        output is found linear (the partials at a second point, a tenth of the states' scale
-        away, equal to 1e-9), the first ones serve every later call."""
-        if (key, window.output) in self._linear_outputs:
-            return self._linear_outputs[key, window.output]
+        """dy/dx and dy/dr of the window's output at (x, r), by central differences. Where the
+        output is linear (its partials at the window's equilibrium and final input equal, to
+        1e-9, those a tenth of the states' scale away) those at the equilibrium serve every
+        call: found at a fixed point, they do not depend on which candidate came first."""
 
         def partials(x, r):
             gradient = np.empty(len(x))
@@ -460,16 +458,22 @@ class SuperposedRunner:
                      - self._window_output(functions, window, x, r - h)) / (2 * h)
             return gradient, slope
 
-        found = partials(x, r)
-        if key not in self._partials_checked.setdefault(window.output, set()):
-            self._partials_checked[window.output].add(key)
-            shift = 0.1 * max(1.0, float(np.max(np.abs(x))))
-            other = partials(x + shift, r + shift)
-            scale = max(float(np.max(np.abs(found[0]))), abs(found[1]), 1e-300)
-            if (np.max(np.abs(other[0] - found[0])) <= 1e-9 * scale
-                    and abs(other[1] - found[1]) <= 1e-9 * scale):
-                self._linear_outputs[key, window.output] = found
-        return found
+        cached = (key, window.output)
+        if cached not in self._linear_outputs:
+            linear = None
+            if window.equilibrium is not None:
+                at = np.asarray(window.equilibrium, dtype=float)
+                final = self.setup.final
+                found = partials(at, final)
+                shift = 0.1 * max(1.0, float(np.max(np.abs(at))))
+                other = partials(at + shift, final + shift)
+                scale = max(float(np.max(np.abs(found[0]))), abs(found[1]), 1e-300)
+                if (np.max(np.abs(other[0] - found[0])) <= 1e-9 * scale
+                        and abs(other[1] - found[1]) <= 1e-9 * scale):
+                    linear = found
+            self._linear_outputs[cached] = linear
+        linear = self._linear_outputs[cached]
+        return linear if linear is not None else partials(x, r)
 
     def _stacked(self, samples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The knots, the splines' coefficients ``[power, interval, sample, state]`` and the
