@@ -349,33 +349,27 @@ class SuperposedRunner:
                      traces: bool = False, outputs: bool = True):
         """As Runner.final_values; ``outputs=False``: the states alone, the outputs NaN (no
         call into the FMU)."""
-        if not outputs and windows is None and not traces:
-            values = np.full((len(shapers), len(samples), len(self.names)), np.nan)
-            values[..., :len(self.states)] = self.final_states(shapers, samples, stop_times)
-            self.superposed += len(shapers) * len(samples)
-            return values
-        setup = self.setup
-        by_sample = [[] for _ in samples]
-        values = np.empty((len(shapers), len(samples), len(self.names)))
         n, m = len(self.states), len(self.outputs)
-        windows = windows or [None] * len(samples)
-        for j, (sample, window) in enumerate(zip(samples, windows)):
-            key = tuple(sorted(sample.items()))
-            spline, start, functions = self._splines[key], self._start[key], self._functions[key]
-            if window is not None and (key, window) not in self._whole:
-                self._whole[key, window] = window.whole()
-            for c, (shaper, stop) in enumerate(zip(shapers, stop_times)):
-                times = np.asarray(shaper.times)
-                amplitudes = np.asarray(shaper.amplitudes)
-                active = times <= stop
-                x = start + amplitudes[active] @ spline(stop - times[active])
-                r = setup.initial + (setup.final - setup.initial) * amplitudes[active].sum()
-                values[c, j, :n] = x
-                values[c, j, n:] = np.nan
-                if not outputs:
-                    continue
-                values[c, j, n:n + m] = read = functions.output_values(x, np.array([r]))
-                if window is not None:
+        states = self.final_states(shapers, samples, stop_times)
+        values = np.full((len(shapers), len(samples), len(self.names)), np.nan)
+        values[..., :n] = states
+        by_sample = [[] for _ in samples]
+        if outputs:
+            setup = self.setup
+            windows = windows or [None] * len(samples)
+            for j, (sample, window) in enumerate(zip(samples, windows)):
+                key = tuple(sorted(sample.items()))
+                functions = self._functions[key]
+                if window is not None and (key, window) not in self._whole:
+                    self._whole[key, window] = window.whole()
+                for c, (shaper, stop) in enumerate(zip(shapers, stop_times)):
+                    amplitudes = np.asarray(shaper.amplitudes)
+                    active = np.asarray(shaper.times) <= stop
+                    r = setup.initial + (setup.final - setup.initial) * amplitudes[active].sum()
+                    x = states[c, j]
+                    values[c, j, n:n + m] = read = functions.output_values(x, np.array([r]))
+                    if window is None:
+                        continue
                     y = self._window_output(functions, window, x, r, read)
                     e = y - window.target + self._whole[key, window] @ (x - window.equilibrium)
                     residual = measure_residual(window.step * np.arange(len(e)), e, window.band)

@@ -498,14 +498,12 @@ def filter_zeros(amplitudes, times, real_range: tuple[float, float],
     re, im = np.meshgrid(grid(re_low, re_high), grid(im_low, im_high))
     starts = (re + 1j * im).ravel()
 
-    def g(s):
-        return np.exp(-np.multiply.outer(s, t)) @ a
-
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
         roots = _newton(a, t, starts)
-        residual = np.abs(g(roots))
-        scale = np.abs(np.exp(-np.multiply.outer(roots, t))) @ np.abs(a)
+        e = np.exp(-np.multiply.outer(roots, t))
+        residual = np.abs(e @ a)
+        scale = np.abs(e) @ np.abs(a)
     small = np.isfinite(residual) & (residual <= 1e-9 * scale)
     margin = 1e-9 * (1.0 + max(abs(re_low), abs(re_high), abs(im_low), abs(im_high)))
     inside = ((roots.real >= re_low - margin) & (roots.real <= re_high + margin)
